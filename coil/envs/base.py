@@ -1,0 +1,177 @@
+"""A Gymnasium environment over a parametric robot, with markers every step.
+
+The body is rebuilt from its ``MjSpec`` when the morphology changes; the change is applied at the
+next ``reset()`` so an episode never switches bodies half way. Subclasses give the task: its
+observation, reward and termination (Gymnasium's HalfCheetah-v5 and Humanoid-v5 definitions for
+the built-in robots).
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from coil.markers import MarkerReader, refresh_kinematics
+from coil.robots.base import Robot
+
+DEFAULT_CAMERA = {"distance": 4.0, "elevation": -10.0, "azimuth": 90.0}
+
+
+class SimulationDiverged(RuntimeError):
+    """The physics produced a non-finite state (the episode cannot continue)."""
+
+
+class MorphologyEnv(gym.Env):
+    """Base class: a robot at a morphology, stepped with MuJoCo.
+
+    ``info["features"]`` holds the full marker feature table (see :mod:`coil.markers`) after
+    ``reset`` and every ``step``; ``feature_names`` names its columns. When the state becomes
+    non-finite the step returns ``truncated=True`` and ``info["diverged"] = True`` with the last
+    finite observation, so a training loop can drop the episode and go on.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(self, robot: Robot, morphology=None, render_mode: str | None = None,
+                 reset_noise_scale: float = 0.1, width: int = 480, height: int = 480) -> None:
+        self.robot = robot
+        self._morphology = (robot.space.default if morphology is None
+                            else robot.space.validate(morphology, f"{robot.name} morphology"))
+        self._pending: np.ndarray | None = None
+        self.render_mode = render_mode
+        self.reset_noise_scale = reset_noise_scale
+        self._width, self._height = width, height
+        self._renderer: mujoco.Renderer | None = None
+        self._load(self._morphology)
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+        self.action_space = gym.spaces.Box(
+            low=self.model.actuator_ctrlrange[:, 0].astype(np.float32),
+            high=self.model.actuator_ctrlrange[:, 1].astype(np.float32),
+            dtype=np.float32,
+        )
+        obs = self._get_obs()
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=obs.shape,
+                                                dtype=np.float64)
+        self._last_obs = obs
+
+    # ----- morphology ---------------------------------------------------------------------
+    @property
+    def morphology(self) -> np.ndarray:
+        """The morphology of the body being simulated now (a copy)."""
+        return self._morphology.copy()
+
+    def set_morphology(self, xi) -> None:
+        """Validate ``xi`` and use it from the next ``reset()`` on."""
+        self._pending = self.robot.space.validate(xi, f"{self.robot.name} morphology")
+
+    def _load(self, xi: np.ndarray) -> None:
+        self.model = self.robot.build(xi)
+        self.data = mujoco.MjData(self.model)
+        self.markers = MarkerReader(self.model, self.robot.layout)
+        self.init_qpos = self.data.qpos.copy()
+        self.init_qvel = self.data.qvel.copy()
+        self._morphology = xi.copy()
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        return self.markers.names
+
+    @property
+    def dt(self) -> float:
+        return float(self.model.opt.timestep * self.robot.frame_skip)
+
+    # ----- task hooks ----------------------------------------------------------------------
+    @abstractmethod
+    def _get_obs(self) -> np.ndarray: ...
+
+    @abstractmethod
+    def _reward(self, state_before: dict[str, Any], action: np.ndarray
+                ) -> tuple[float, dict[str, float]]:
+        """Reward of the step just taken and its terms for ``info``."""
+
+    def _terminated(self) -> bool:
+        return False
+
+    def _state_summary(self) -> dict[str, Any]:
+        """Whatever the reward needs from before the step (default: the torso's x)."""
+        return {"x": float(self.data.qpos[0])}
+
+    def _reset_state(self) -> None:
+        """Gymnasium's reset noise: uniform on positions, Gaussian on velocities."""
+        s = self.reset_noise_scale
+        qpos = self.init_qpos + self.np_random.uniform(low=-s, high=s, size=self.model.nq)
+        qvel = self.init_qvel + s * self.np_random.standard_normal(self.model.nv)
+        self.set_state(qpos, qvel)
+
+    def _after_step(self) -> None:
+        """Hook after ``mj_step`` and before the observation (Humanoid: contact forces)."""
+
+    # ----- Gymnasium API -------------------------------------------------------------------
+    def set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = qvel
+        if self.model.na == 0:
+            self.data.act[:] = None
+        mujoco.mj_forward(self.model, self.data)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if options and "morphology" in options:
+            self.set_morphology(options["morphology"])
+        if self._pending is not None:
+            if not np.array_equal(self._pending, self._morphology):
+                self._load(self._pending)
+            self._pending = None
+        mujoco.mj_resetData(self.model, self.data)
+        self._reset_state()
+        obs = self._get_obs()
+        self._last_obs = obs
+        refresh_kinematics(self.model, self.data)
+        return obs, {"features": self.markers.read(self.data), "morphology": self.morphology}
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action has shape {action.shape}, expected "
+                             f"{self.action_space.shape} for {self.robot.name}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action contains non-finite values: {action}")
+        before = self._state_summary()
+        self.data.ctrl[:] = action
+        mujoco.mj_step(self.model, self.data, nstep=self.robot.frame_skip)
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            info = {"diverged": True, "features": None, "morphology": self.morphology}
+            return self._last_obs, 0.0, False, True, info
+        self._after_step()
+        obs = self._get_obs()
+        reward, terms = self._reward(before, action)
+        terminated = self._terminated()
+        refresh_kinematics(self.model, self.data)
+        self._last_obs = obs
+        info = {**terms, "features": self.markers.read(self.data), "morphology": self.morphology}
+        return obs, float(reward), bool(terminated), False, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, height=self._height, width=self._width)
+            self._camera = mujoco.MjvCamera()
+            self._camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            self._camera.trackbodyid = 1
+            for key, value in DEFAULT_CAMERA.items():
+                setattr(self._camera, key, value)
+        self._renderer.update_scene(self.data, camera=self._camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,214 @@
+"""The shared feature space φ: marker positions and velocities with stable names.
+
+Every feature is named ``limb/marker/quantity/axis``:
+
+- ``limb`` and ``marker`` come from the robot's :class:`~coil.robots.base.MarkerLayout`
+  (``back/knee``, ``left_leg/foot`` ...); the torso extras use ``torso/root`` and ``torso/head``.
+- ``quantity`` is one of
+  ``pos_abs`` (world position), ``pos_rel`` (minus the limb base), ``pos_norm`` (``pos_rel``
+  divided by the limb's cumulative segment length from the base up to that marker, measured at the
+  body's reference pose), ``vel_abs`` (world linear velocity) and ``vel_rel`` (minus the base's
+  velocity).
+- ``axis`` is ``x``, ``y`` or ``z`` of the world frame (x forward, z up).
+
+The full table of a body holds every quantity of every non-base marker, then
+``torso/root/vel_abs/*`` (the torso's absolute velocity, the forward motion) and, where the body
+has a head, ``torso/head/pos_rel/*``. A :class:`FeatureSelection` picks columns by name, so a
+2-segment demonstrator and a 3-segment imitator line up key by key when both select the markers
+they share.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from coil.robots.base import MarkerLayout
+
+AXES = ("x", "y", "z")
+QUANTITIES = ("pos_abs", "pos_rel", "pos_norm", "vel_abs", "vel_rel")
+POSITION_FLAVOURS = ("abs", "rel", "norm")
+VELOCITY_FLAVOURS = ("abs", "rel")
+
+
+def feature_names(layout: MarkerLayout) -> tuple[str, ...]:
+    """The full, ordered feature table of a body with this marker layout."""
+    names = []
+    for limb in layout.limbs:
+        for marker in limb.markers[1:]:
+            for quantity in QUANTITIES:
+                names.extend(f"{limb.name}/{marker}/{quantity}/{a}" for a in AXES)
+    names.extend(f"torso/root/vel_abs/{a}" for a in AXES)
+    if layout.head_site is not None:
+        names.extend(f"torso/head/pos_rel/{a}" for a in AXES)
+    return tuple(names)
+
+
+def is_position(name: str) -> bool:
+    """True for position features (the ones the morphology distance uses)."""
+    parts = name.split("/")
+    return len(parts) == 4 and parts[2].startswith("pos")
+
+
+@dataclass(frozen=True)
+class FeatureSelection:
+    """Which columns of the feature table form φ.
+
+    Defaults follow the paper authors' choice: normalised positions and relative velocities of
+    each limb's markers; no torso velocity (the humanoid tasks switch it on).
+
+    Attributes:
+        markers: per-limb marker names to keep (``None``: every non-base marker). Markers a body
+            lacks are an error, so a mismatch between demonstrator and imitator is caught early.
+        limbs: limb names to keep (``None``: all).
+        positions / velocities: flavour of each, or ``None`` to leave that quantity out.
+        torso_velocity: include ``torso/root/vel_abs``.
+        head: include ``torso/head/pos_rel``.
+    """
+
+    markers: tuple[str, ...] | None = None
+    limbs: tuple[str, ...] | None = None
+    positions: str | None = "norm"
+    velocities: str | None = "rel"
+    torso_velocity: bool = False
+    head: bool = False
+
+    def __post_init__(self) -> None:
+        if self.positions is not None and self.positions not in POSITION_FLAVOURS:
+            raise ValueError(f"positions flavour {self.positions!r} is not one of "
+                             f"{POSITION_FLAVOURS} (or None)")
+        if self.velocities is not None and self.velocities not in VELOCITY_FLAVOURS:
+            raise ValueError(f"velocities flavour {self.velocities!r} is not one of "
+                             f"{VELOCITY_FLAVOURS} (or None)")
+
+    def names(self, layout: MarkerLayout) -> tuple[str, ...]:
+        """The selected feature names for a body with ``layout``, in table order."""
+        limbs = layout.limbs
+        if self.limbs is not None:
+            known = {limb.name for limb in limbs}
+            missing = [name for name in self.limbs if name not in known]
+            if missing:
+                raise ValueError(f"limbs {missing} are not in this body's layout {sorted(known)}")
+            limbs = tuple(limb for limb in limbs if limb.name in self.limbs)
+        quantities = []
+        if self.positions is not None:
+            quantities.append(f"pos_{self.positions}")
+        if self.velocities is not None:
+            quantities.append(f"vel_{self.velocities}")
+        names = []
+        for limb in limbs:
+            markers = limb.markers[1:] if self.markers is None else self.markers
+            for marker in markers:
+                if marker not in limb.markers[1:]:
+                    raise ValueError(f"marker {marker!r} is not on limb {limb.name!r} "
+                                     f"(its markers: {limb.markers[1:]})")
+                for quantity in quantities:
+                    names.extend(f"{limb.name}/{marker}/{quantity}/{a}" for a in AXES)
+        if self.torso_velocity:
+            names.extend(f"torso/root/vel_abs/{a}" for a in AXES)
+        if self.head:
+            if layout.head_site is None:
+                raise ValueError("head features requested but this body has no head marker")
+            names.extend(f"torso/head/pos_rel/{a}" for a in AXES)
+        table = feature_names(layout)
+        return tuple(n for n in table if n in set(names))
+
+    def to_json(self) -> dict:
+        return {"markers": None if self.markers is None else list(self.markers),
+                "limbs": None if self.limbs is None else list(self.limbs),
+                "positions": self.positions, "velocities": self.velocities,
+                "torso_velocity": self.torso_velocity, "head": self.head}
+
+
+def column_indices(table: Sequence[str], wanted: Sequence[str]) -> np.ndarray:
+    """Indices of ``wanted`` names in ``table``; the error lists what is missing."""
+    index = {name: i for i, name in enumerate(table)}
+    missing = [name for name in wanted if name not in index]
+    if missing:
+        raise KeyError(f"features {missing[:5]}{' ...' if len(missing) > 5 else ''} are not in "
+                       f"the feature table ({len(table)} names)")
+    return np.array([index[name] for name in wanted], dtype=np.int64)
+
+
+class MarkerReader:
+    """Reads the full feature table from a compiled model's sites, vectorised.
+
+    Built once per model (cheap); :meth:`read` costs a few microseconds. The caller must have
+    refreshed kinematics and body velocities for the current state (``mj_kinematics``,
+    ``mj_comPos``, ``mj_comVel`` — see :func:`refresh_kinematics`).
+    """
+
+    def __init__(self, model: mujoco.MjModel, layout: MarkerLayout) -> None:
+        self.layout = layout
+        self.names = feature_names(layout)
+
+        def site_id(name: str) -> int:
+            i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+            if i < 0:
+                raise ValueError(f"the model has no marker site {name!r}")
+            return i
+
+        marker_sites, base_sites = [], []
+        for limb in layout.limbs:
+            for marker in limb.markers[1:]:
+                marker_sites.append(site_id(limb.site(marker)))
+                base_sites.append(site_id(limb.site(limb.base)))
+        self._markers = np.array(marker_sites)
+        self._bases = np.array(base_sites)
+        self._root = site_id(layout.root_site)
+        self._head = None if layout.head_site is None else site_id(layout.head_site)
+        sites = np.unique(np.concatenate([self._markers, self._bases, [self._root]]
+                                         + ([[self._head]] if self._head is not None else [])))
+        self._sites = sites
+        self._bodies = model.site_bodyid[sites]
+        self._roots = model.body_rootid[self._bodies]
+        slot = {int(s): i for i, s in enumerate(sites)}
+        self._marker_slots = np.array([slot[int(s)] for s in self._markers])
+        self._base_slots = np.array([slot[int(s)] for s in self._bases])
+        self._root_slot = slot[self._root]
+        self._head_slot = None if self._head is None else slot[self._head]
+        self._cum_length = self._reference_lengths(model)
+
+    def _reference_lengths(self, model: mujoco.MjModel) -> np.ndarray:
+        """Cumulative segment length from the base to each marker, at the reference pose."""
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        lengths = []
+        for limb in self.layout.limbs:
+            ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, limb.site(m))
+                   for m in limb.markers]
+            pos = data.site_xpos[ids]
+            cumulative = np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))
+            lengths.extend(cumulative)
+        return np.maximum(np.array(lengths), 1e-6)
+
+    def read(self, data: mujoco.MjData) -> np.ndarray:
+        """The full feature vector (float64, ordered as :attr:`names`)."""
+        pos = data.site_xpos[self._sites]
+        cvel = data.cvel[self._bodies]
+        offset = pos - data.subtree_com[self._roots]
+        vel = cvel[:, 3:] + np.cross(cvel[:, :3], offset)
+        mi, bi = self._marker_slots, self._base_slots
+        p, pb = pos[mi], pos[bi]
+        v, vb = vel[mi], vel[bi]
+        rel = p - pb
+        norm = rel / self._cum_length[:, None]
+        per_marker = np.stack([p, rel, norm, v, v - vb], axis=1)  # (markers, 5, 3)
+        parts = [per_marker.reshape(-1), vel[self._root_slot]]
+        if self._head_slot is not None:
+            parts.append(pos[self._head_slot] - pos[self._root_slot])
+        return np.concatenate(parts)
+
+
+def refresh_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Bring positions and body velocities in ``data`` up to date with ``qpos``/``qvel``.
+
+    After ``mj_step`` MuJoCo's derived quantities describe the state *before* integration; the
+    markers must describe the state the agent observes.
+    """
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    mujoco.mj_comVel(model, data)

@@ -1,0 +1,271 @@
+"""Exact Wasserstein distances between sets of marker-feature samples.
+
+The paper scores a morphology (the BO target y(ξ)) and every evaluation with the *exact* optimal
+transport cost between imitator and demonstrator marker positions, so this module only ever calls
+POT's network simplex (``ot.emd2``) and refuses a result the solver did not certify as optimal.
+
+Two ground costs are offered:
+
+- ``"euclidean"`` (default): W₁, "the average distance by which markers need to be moved" — the
+  paper's definition.
+- ``"sqeuclidean"``: W₂², what the authors' code reported (POT's default metric).
+
+Feature selection: arrays are ``(N, F)``; with ``feature_names`` the default keeps only *position*
+features (third ``/``-component starting with ``pos``, e.g. ``back/knee/pos_norm/x``), because the
+paper computes the distance on positions so that no scale between positions and velocities is needed.
+Without names every column is used.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from itertools import combinations
+from typing import Literal
+
+import numpy as np
+import ot
+from scipy.spatial.distance import cdist
+
+Ground = Literal["euclidean", "sqeuclidean"]
+Select = Sequence[str] | Callable[[str], bool] | Literal["positions", "all"] | None
+
+GROUNDS: tuple[str, ...] = ("euclidean", "sqeuclidean")
+
+# POT's result code for a certified optimum (others: infeasible, unbounded, max iterations).
+_OPTIMAL = 1
+
+
+class NotConvergedError(RuntimeError):
+    """The network simplex stopped before certifying optimality; its value would be inexact."""
+
+
+def is_position_feature(name: str) -> bool:
+    """``True`` for names like ``limb/marker/pos_*/axis`` (third component starts with ``pos``)."""
+    parts = name.split("/")
+    return len(parts) >= 3 and parts[2].startswith("pos")
+
+
+def feature_columns(
+    n_features: int, feature_names: Sequence[str] | None = None, select: Select = None
+) -> np.ndarray:
+    """Indices of the columns to compare.
+
+    ``select`` is ``None``/``"positions"`` (position features; every column when there are no
+    names), ``"all"``, a list of feature names, or a predicate on a name.
+    """
+    if feature_names is None:
+        if select in (None, "positions", "all"):
+            return np.arange(n_features)
+        raise ValueError("select by name or predicate needs feature_names")
+    names = list(feature_names)
+    if len(names) != n_features:
+        raise ValueError(f"{len(names)} feature names given for {n_features} feature columns")
+    if select == "all":
+        return np.arange(n_features)
+    if select is None or select == "positions":
+        cols = [i for i, n in enumerate(names) if is_position_feature(n)]
+        if not cols:
+            raise ValueError(
+                "no position features (names whose third '/'-component starts with 'pos') among "
+                f"{names[:6]}{'...' if len(names) > 6 else ''}; pass select= explicitly"
+            )
+        return np.asarray(cols, dtype=np.intp)
+    if callable(select):
+        cols = [i for i, n in enumerate(names) if select(n)]
+        if not cols:
+            raise ValueError("the select predicate kept no feature")
+        return np.asarray(cols, dtype=np.intp)
+    if isinstance(select, str):
+        raise ValueError(f"select must be 'positions', 'all', a list of names or a predicate, "
+                         f"got {select!r}")
+    index = {n: i for i, n in enumerate(names)}
+    missing = [s for s in select if s not in index]
+    if missing:
+        raise ValueError(f"selected features not in feature_names: {missing}")
+    if not select:
+        raise ValueError("select is an empty list")
+    return np.asarray([index[s] for s in select], dtype=np.intp)
+
+
+def _as_samples(x: np.ndarray, what: str) -> np.ndarray:
+    arr = np.asarray(x, dtype=np.float64)
+    if arr.ndim != 2:
+        raise ValueError(f"{what} must have shape (N, F), got {arr.shape}")
+    if arr.shape[0] == 0:
+        raise ValueError(f"{what} is empty (0 samples)")
+    if arr.shape[1] == 0:
+        raise ValueError(f"{what} has no features")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise ValueError(f"{what} contains a non-finite value at sample {bad[0]}, "
+                         f"feature {bad[1]}: {arr[bad[0], bad[1]]}")
+    return arr
+
+
+def _check_ground(ground: str) -> None:
+    if ground not in GROUNDS:
+        raise ValueError(f"ground must be one of {GROUNDS}, got {ground!r}")
+
+
+def cost_matrix(a: np.ndarray, b: np.ndarray, ground: Ground = "euclidean") -> np.ndarray:
+    """Pairwise ground costs, float64, from exact coordinate differences.
+
+    ``scipy``'s ``cdist`` subtracts coordinates rather than expanding ``|a|²+|b|²-2ab``, so identical
+    points cost exactly 0 (the expansion leaves ~1e-8 after the square root).
+    """
+    _check_ground(ground)
+    return cdist(a, b, metric=ground)
+
+
+def _emd2(m: np.ndarray, num_iter_max: int) -> float:
+    """Exact OT cost with uniform weights; raises unless the solver certifies optimality."""
+    n, k = m.shape
+    cost, log = ot.emd2(
+        np.full(n, 1.0 / n), np.full(k, 1.0 / k), m, numItermax=num_iter_max, log=True
+    )
+    if log["result_code"] != _OPTIMAL:
+        raise NotConvergedError(
+            f"ot.emd2 did not reach optimality on a {n}x{k} problem "
+            f"(result_code={log['result_code']}, warning={log['warning']!r}); "
+            f"raise num_iter_max (now {num_iter_max})"
+        )
+    return float(cost)
+
+
+def default_num_iter_max(n: int, k: int) -> int:
+    """An iteration cap far above what the network simplex needs, so it never stops early.
+
+    Pivots grow roughly like the number of cells; 100 per cell with a 10⁷ floor is generous, and a
+    certified-optimal check guards the rest.
+    """
+    return max(10_000_000, 100 * n * k)
+
+
+def wasserstein(
+    a: np.ndarray,
+    b: np.ndarray,
+    ground: Ground = "euclidean",
+    *,
+    feature_names: Sequence[str] | None = None,
+    select: Select = None,
+    num_iter_max: int | None = None,
+) -> float:
+    """Exact Wasserstein distance between two uniformly weighted sample sets of shape (N, F).
+
+    Returns W₁ for ``ground="euclidean"`` and W₂² for ``"sqeuclidean"``.
+    """
+    a = _as_samples(a, "a")
+    b = _as_samples(b, "b")
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"feature dimensions differ: a has {a.shape[1]}, b has {b.shape[1]}")
+    cols = feature_columns(a.shape[1], feature_names, select)
+    m = cost_matrix(a[:, cols], b[:, cols], ground)
+    return _emd2(m, num_iter_max or default_num_iter_max(*m.shape))
+
+
+def _episodes(episodes: Sequence[np.ndarray], what: str) -> list[np.ndarray]:
+    if len(episodes) == 0:
+        raise ValueError(f"{what}: no episodes")
+    eps = [_as_samples(e, f"{what}[{i}]") for i, e in enumerate(episodes)]
+    dims = {e.shape[1] for e in eps}
+    if len(dims) != 1:
+        raise ValueError(f"{what}: episodes have different feature dimensions {sorted(dims)}")
+    return eps
+
+
+def _workers(workers: int | None, n_jobs: int) -> int:
+    # POT's solver releases the GIL, so threads run solves truly in parallel.
+    if workers is None:
+        workers = os.cpu_count() or 1
+    return max(1, min(int(workers), n_jobs))
+
+
+def _solve_all(costs: list[Callable[[], np.ndarray]], workers: int | None) -> list[float]:
+    """Solve each problem (built lazily, so only ``workers`` cost matrices live at once)."""
+
+    def solve(build: Callable[[], np.ndarray]) -> float:
+        m = build()
+        return _emd2(m, default_num_iter_max(*m.shape))
+
+    n = _workers(workers, len(costs))
+    if n == 1:
+        return [solve(c) for c in costs]
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        return list(pool.map(solve, costs))
+
+
+def demonstrations_baseline(
+    demo_episodes: Sequence[np.ndarray],
+    ground: Ground = "euclidean",
+    *,
+    feature_names: Sequence[str] | None = None,
+    select: Select = None,
+    workers: int | None = 1,
+) -> float:
+    """Mean distance over unordered pairs of demonstration episodes.
+
+    The paper's "Demonstrations" reference line: how far the demonstrator is from itself, i.e. the
+    best an imitator can hope to score.
+    """
+    _check_ground(ground)
+    eps = _episodes(demo_episodes, "demo_episodes")
+    if len(eps) < 2:
+        raise ValueError("demonstrations_baseline needs at least 2 demonstration episodes")
+    cols = feature_columns(eps[0].shape[1], feature_names, select)
+    eps = [np.ascontiguousarray(e[:, cols]) for e in eps]
+    jobs = [
+        (lambda x=eps[i], y=eps[j]: cost_matrix(x, y, ground))
+        for i, j in combinations(range(len(eps)), 2)
+    ]
+    return float(np.mean(_solve_all(jobs, workers)))
+
+
+def episode_distances(
+    episodes: Sequence[np.ndarray],
+    demo_episodes: Sequence[np.ndarray],
+    ground: Ground = "euclidean",
+    *,
+    feature_names: Sequence[str] | None = None,
+    select: Select = None,
+    workers: int | None = 1,
+) -> np.ndarray:
+    """Distance of each episode to all demonstration frames stacked (one value per episode)."""
+    _check_ground(ground)
+    eps = _episodes(episodes, "episodes")
+    demos = _episodes(demo_episodes, "demo_episodes")
+    if eps[0].shape[1] != demos[0].shape[1]:
+        raise ValueError(f"feature dimensions differ: episodes have {eps[0].shape[1]}, "
+                         f"demonstrations have {demos[0].shape[1]}")
+    cols = feature_columns(eps[0].shape[1], feature_names, select)
+    # Reuse: the stacked demonstrations are selected and laid out once for every episode.
+    demo = np.ascontiguousarray(np.concatenate(demos)[:, cols])
+    jobs = [
+        (lambda x=np.ascontiguousarray(e[:, cols]): cost_matrix(x, demo, ground)) for e in eps
+    ]
+    return np.asarray(_solve_all(jobs, workers))
+
+
+def morphology_distance(
+    episodes: Sequence[np.ndarray],
+    demo_episodes: Sequence[np.ndarray],
+    ground: Ground = "euclidean",
+    *,
+    feature_names: Sequence[str] | None = None,
+    select: Select = None,
+    workers: int | None = 1,
+) -> float:
+    """The paper's BO target y(ξ): mean over ξ's episodes of distance(episode, all demo frames)."""
+    return float(
+        np.mean(
+            episode_distances(
+                episodes,
+                demo_episodes,
+                ground,
+                feature_names=feature_names,
+                select=select,
+                workers=workers,
+            )
+        )
+    )
