@@ -1,0 +1,191 @@
+"""Demonstrations: episodes of named marker features, stored as ``.npz`` without pickle.
+
+File layout (format version 1), all arrays plain numeric or unicode so ``np.load`` needs no
+pickle:
+
+- ``metadata``: a 0-d unicode array holding JSON — ``format``, ``format_version``,
+  ``feature_names``, ``dt`` (seconds per frame), ``episode_lengths``, ``terminated`` (per episode)
+  and ``provenance`` (source, body, morphology, seed, tool version, and any extras such as mocap
+  subject/trial and source file hashes);
+- ``episode_000``, ``episode_001``, ...: float64 arrays of shape ``(T_i, F)``, one row per visited
+  state (including the initial state, so ``T_i`` is the number of steps + 1).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from coil.markers import column_indices, is_position
+
+FORMAT = "coil-demonstrations"
+FORMAT_VERSION = 1
+
+
+class DemonstrationFormatError(ValueError):
+    """A demonstration file or object is malformed; the message names the file and field."""
+
+
+@dataclass
+class Demonstrations:
+    """A set of episodes of named marker features at a known control frequency."""
+
+    episodes: list[np.ndarray]
+    feature_names: tuple[str, ...]
+    dt: float
+    provenance: dict[str, Any] = field(default_factory=dict)
+    terminated: list[bool] | None = None
+
+    def __post_init__(self) -> None:
+        self.feature_names = tuple(self.feature_names)
+        self.episodes = [np.asarray(e, dtype=np.float64) for e in self.episodes]
+        if self.terminated is None:
+            self.terminated = [False] * len(self.episodes)
+        self.validate()
+
+    # ----- checks -------------------------------------------------------------------------
+    def validate(self, where: str = "Demonstrations") -> None:
+        """Raise :class:`DemonstrationFormatError` naming the first inconsistent field."""
+        if not self.episodes:
+            raise DemonstrationFormatError(f"{where}: no episodes")
+        if len(set(self.feature_names)) != len(self.feature_names):
+            raise DemonstrationFormatError(f"{where}: feature_names has duplicates")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise DemonstrationFormatError(f"{where}: dt = {self.dt}, expected a positive number")
+        if len(self.terminated) != len(self.episodes):
+            raise DemonstrationFormatError(
+                f"{where}: terminated has {len(self.terminated)} entries for "
+                f"{len(self.episodes)} episodes")
+        width = len(self.feature_names)
+        for i, ep in enumerate(self.episodes):
+            name = f"{where}: episode_{i:03d}"
+            if ep.ndim != 2 or ep.shape[1] != width:
+                raise DemonstrationFormatError(
+                    f"{name} has shape {ep.shape}, expected (T, {width}) for {width} features")
+            if ep.shape[0] < 2:
+                raise DemonstrationFormatError(f"{name} has {ep.shape[0]} frames, expected ≥ 2")
+            if not np.all(np.isfinite(ep)):
+                row, col = np.argwhere(~np.isfinite(ep))[0]
+                raise DemonstrationFormatError(
+                    f"{name} has a non-finite value at frame {row}, feature "
+                    f"{self.feature_names[col]!r}")
+
+    # ----- views --------------------------------------------------------------------------
+    @property
+    def num_frames(self) -> int:
+        return int(sum(len(e) for e in self.episodes))
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def select(self, names: Sequence[str]) -> Demonstrations:
+        """The same episodes restricted to ``names`` (in that order)."""
+        idx = column_indices(self.feature_names, names)
+        return Demonstrations([e[:, idx] for e in self.episodes], tuple(names), self.dt,
+                              dict(self.provenance), list(self.terminated))
+
+    def positions(self) -> Demonstrations:
+        """Only the position features (what the morphology distance compares)."""
+        return self.select([n for n in self.feature_names if is_position(n)])
+
+    def stacked(self) -> np.ndarray:
+        """All frames of all episodes, ``(sum T_i, F)``."""
+        return np.concatenate(self.episodes, axis=0)
+
+    def transitions(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(φ(s), φ(s'))`` pairs of all episodes, each ``(sum (T_i - 1), F)``."""
+        return (np.concatenate([e[:-1] for e in self.episodes]),
+                np.concatenate([e[1:] for e in self.episodes]))
+
+    def content_hash(self) -> str:
+        """SHA-256 of names, dt and every value: the key for caches built on this set."""
+        h = hashlib.sha256()
+        h.update(json.dumps([list(self.feature_names), self.dt]).encode())
+        for ep in self.episodes:
+            h.update(np.ascontiguousarray(ep, dtype=np.float64).tobytes())
+        return h.hexdigest()
+
+    # ----- storage ------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Write ``path`` (``.npz``) atomically."""
+        self.validate()
+        meta = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "feature_names": list(self.feature_names),
+            "dt": self.dt,
+            "episode_lengths": [int(len(e)) for e in self.episodes],
+            "terminated": [bool(t) for t in self.terminated],
+            "provenance": _jsonable(self.provenance),
+        }
+        arrays = {f"episode_{i:03d}": ep for i, ep in enumerate(self.episodes)}
+        path = os.fspath(path)
+        tmp = path + ".tmp.npz"
+        np.savez_compressed(tmp, metadata=np.array(json.dumps(meta)), **arrays)
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Demonstrations:
+        """Read and check a file written by :meth:`save`; errors name the file and field."""
+        path = os.fspath(path)
+        try:
+            archive = np.load(path, allow_pickle=False)
+        except FileNotFoundError:
+            raise
+        except Exception as exc:  # zip or format corruption
+            raise DemonstrationFormatError(f"{path}: not a readable .npz file ({exc})") from exc
+        with archive:
+            if "metadata" not in archive.files:
+                raise DemonstrationFormatError(f"{path}: missing field 'metadata'")
+            try:
+                meta = json.loads(str(archive["metadata"][()]))
+            except (ValueError, TypeError) as exc:
+                raise DemonstrationFormatError(f"{path}: field 'metadata' is not JSON ({exc})"
+                                               ) from exc
+            if meta.get("format") != FORMAT:
+                raise DemonstrationFormatError(
+                    f"{path}: metadata.format is {meta.get('format')!r}, expected {FORMAT!r}")
+            version = meta.get("format_version")
+            if version != FORMAT_VERSION:
+                raise DemonstrationFormatError(
+                    f"{path}: metadata.format_version is {version!r}; this coil reads version "
+                    f"{FORMAT_VERSION}")
+            for key in ("feature_names", "dt", "episode_lengths"):
+                if key not in meta:
+                    raise DemonstrationFormatError(f"{path}: metadata has no field {key!r}")
+            lengths = meta["episode_lengths"]
+            episodes = []
+            for i, length in enumerate(lengths):
+                key = f"episode_{i:03d}"
+                if key not in archive.files:
+                    raise DemonstrationFormatError(
+                        f"{path}: field {key!r} is missing ({len(lengths)} episodes listed)")
+                ep = archive[key]
+                if ep.shape[0] != length:
+                    raise DemonstrationFormatError(
+                        f"{path}: field {key!r} has {ep.shape[0]} frames, metadata says {length}"
+                        " (truncated file?)")
+                episodes.append(ep)
+        try:
+            return cls(episodes, tuple(meta["feature_names"]), float(meta["dt"]),
+                       meta.get("provenance", {}), meta.get("terminated"))
+        except DemonstrationFormatError as exc:
+            raise DemonstrationFormatError(f"{path}: {exc}") from None
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
