@@ -30,6 +30,8 @@ from coil.robots.base import MarkerLayout
 
 AXES = ("x", "y", "z")
 QUANTITIES = ("pos_abs", "pos_rel", "pos_norm", "vel_abs", "vel_rel")
+_P1 = np.array([1, 2, 0])  # index permutations for a vectorised cross product
+_P2 = np.array([2, 0, 1])
 POSITION_FLAVOURS = ("abs", "rel", "norm")
 VELOCITY_FLAVOURS = ("abs", "rel")
 
@@ -168,9 +170,15 @@ class MarkerReader:
         slot = {int(s): i for i, s in enumerate(sites)}
         self._marker_slots = np.array([slot[int(s)] for s in self._markers])
         self._base_slots = np.array([slot[int(s)] for s in self._bases])
+        self._pair_slots = np.concatenate([self._marker_slots, self._base_slots])
         self._root_slot = slot[self._root]
         self._head_slot = None if self._head is None else slot[self._head]
         self._cum_length = self._reference_lengths(model)
+        self._inv_length = (1.0 / self._cum_length)[:, None]
+        self._out = np.zeros(len(self.names))
+        self._n_marker_features = 15 * len(self._markers)
+        # A view into ``_out``: markers × quantities × xyz, filled in place by ``read``.
+        self._per_marker = self._out[: self._n_marker_features].reshape(len(self._markers), 5, 3)
 
     def _reference_lengths(self, model: mujoco.MjModel) -> np.ndarray:
         """Cumulative segment length from the base to each marker, at the reference pose."""
@@ -186,21 +194,31 @@ class MarkerReader:
         return np.maximum(np.array(lengths), 1e-6)
 
     def read(self, data: mujoco.MjData) -> np.ndarray:
-        """The full feature vector (float64, ordered as :attr:`names`)."""
+        """The full feature vector (float64, ordered as :attr:`names`).
+
+        Written with whole-array slices: on bodies this small, per-call overhead of NumPy
+        (not arithmetic) is the cost, and this runs every environment step.
+        """
         pos = data.site_xpos[self._sites]
         cvel = data.cvel[self._bodies]
-        offset = pos - data.subtree_com[self._roots]
-        vel = cvel[:, 3:] + np.cross(cvel[:, :3], offset)
-        mi, bi = self._marker_slots, self._base_slots
-        p, pb = pos[mi], pos[bi]
-        v, vb = vel[mi], vel[bi]
-        rel = p - pb
-        norm = rel / self._cum_length[:, None]
-        per_marker = np.stack([p, rel, norm, v, v - vb], axis=1)  # (markers, 5, 3)
-        parts = [per_marker.reshape(-1), vel[self._root_slot]]
+        off = pos - data.subtree_com[self._roots]
+        # Linear velocity of each site: v + ω × offset (what mj_objectVelocity computes).
+        w = cvel[:, :3]
+        vel = cvel[:, 3:] + w[:, _P1] * off[:, _P2] - w[:, _P2] * off[:, _P1]
+        m = len(self._marker_slots)
+        pm = self._per_marker
+        gathered = pos[self._pair_slots]  # markers then their bases
+        pm[:, 0] = gathered[:m]
+        np.subtract(gathered[:m], gathered[m:], out=pm[:, 1])
+        np.multiply(pm[:, 1], self._inv_length, out=pm[:, 2])
+        gathered = vel[self._pair_slots]
+        pm[:, 3] = gathered[:m]
+        np.subtract(gathered[:m], gathered[m:], out=pm[:, 4])
+        out = self._out
+        out[self._n_marker_features:self._n_marker_features + 3] = vel[self._root_slot]
         if self._head_slot is not None:
-            parts.append(pos[self._head_slot] - pos[self._root_slot])
-        return np.concatenate(parts)
+            out[-3:] = pos[self._head_slot] - pos[self._root_slot]
+        return out.copy()
 
 
 def refresh_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:

@@ -8,6 +8,7 @@ the built-in robots).
 
 from __future__ import annotations
 
+import math
 from abc import abstractmethod
 from typing import Any
 
@@ -141,22 +142,22 @@ class MorphologyEnv(gym.Env):
         if action.shape != self.action_space.shape:
             raise ValueError(f"action has shape {action.shape}, expected "
                              f"{self.action_space.shape} for {self.robot.name}")
-        if not np.all(np.isfinite(action)):
+        if not math.isfinite(action.sum()):
             raise ValueError(f"action contains non-finite values: {action}")
         before = self._state_summary()
         self.data.ctrl[:] = action
         mujoco.mj_step(self.model, self.data, nstep=self.robot.frame_skip)
-        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
-            info = {"diverged": True, "features": None, "morphology": self.morphology}
-            return self._last_obs, 0.0, False, True, info
+        # A sum is finite only if every term is: one cheap check for the whole state.
+        if not math.isfinite(self.data.qpos.sum() + self.data.qvel.sum()):
+            return self._last_obs, 0.0, False, True, {"diverged": True, "features": None}
         self._after_step()
         obs = self._get_obs()
         reward, terms = self._reward(before, action)
         terminated = self._terminated()
         refresh_kinematics(self.model, self.data)
         self._last_obs = obs
-        info = {**terms, "features": self.markers.read(self.data), "morphology": self.morphology}
-        return obs, float(reward), bool(terminated), False, info
+        terms["features"] = self.markers.read(self.data)
+        return obs, float(reward), bool(terminated), False, terms
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -29,7 +29,7 @@ class CheetahEnv(MorphologyEnv):
         x_after = float(self.data.qpos[0])
         x_velocity = (x_after - state_before["x"]) / self.dt
         forward = self.forward_reward_weight * x_velocity
-        ctrl_cost = self.ctrl_cost_weight * float(np.sum(np.square(action)))
+        ctrl_cost = self.ctrl_cost_weight * float(action @ action)
         return forward - ctrl_cost, {"x_position": x_after, "x_velocity": x_velocity,
                                      "reward_forward": forward, "reward_ctrl": -ctrl_cost}
 
