@@ -44,14 +44,26 @@ def mass_center(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
 
 
 class HumanoidEnv(MorphologyEnv):
-    """Humanoid-v5's walking task on :class:`~coil.robots.humanoid.Humanoid` at morphology ξ."""
+    """Humanoid-v5's walking task on :class:`~coil.robots.humanoid.Humanoid` at morphology ξ.
 
-    def __init__(self, morphology=None, forward_reward_weight: float = 1.25,
-                 ctrl_cost_weight: float = 0.1, contact_cost_weight: float = 5e-7,
-                 contact_cost_range: tuple[float, float] = (-np.inf, 10.0),
-                 healthy_reward: float = 5.0, terminate_when_unhealthy: bool = True,
-                 healthy_z_range: tuple[float, float] = (1.0, 2.0),
-                 reset_noise_scale: float = 1e-2, **kwargs) -> None:
+    Keyword arguments are Humanoid-v5's, with its defaults, plus ``morphology`` (``None``: the
+    default body); ``healthy_z_range`` is given for the default body and scaled per body
+    (``self.healthy_z_range`` holds the range in use).
+    """
+
+    def __init__(
+        self,
+        morphology=None,
+        forward_reward_weight: float = 1.25,
+        ctrl_cost_weight: float = 0.1,
+        contact_cost_weight: float = 5e-7,
+        contact_cost_range: tuple[float, float] = (-np.inf, 10.0),
+        healthy_reward: float = 5.0,
+        terminate_when_unhealthy: bool = True,
+        healthy_z_range: tuple[float, float] = (1.0, 2.0),
+        reset_noise_scale: float = 1e-2,
+        **kwargs,
+    ) -> None:
         self.forward_reward_weight = forward_reward_weight
         self.ctrl_cost_weight = ctrl_cost_weight
         self.contact_cost_weight = contact_cost_weight
@@ -59,12 +71,13 @@ class HumanoidEnv(MorphologyEnv):
         self.healthy_reward = healthy_reward
         self.terminate_when_unhealthy = terminate_when_unhealthy
         self.base_healthy_z_range = tuple(float(z) for z in healthy_z_range)
-        super().__init__(Humanoid(), morphology=morphology,
-                         reset_noise_scale=reset_noise_scale, **kwargs)
+        super().__init__(
+            Humanoid(), morphology=morphology, reset_noise_scale=reset_noise_scale, **kwargs
+        )
 
     def _load(self, xi: np.ndarray) -> None:
         super()._load(xi)
-        ratio = standing_height(self.model) / _default_standing_height()
+        ratio = standing_height(self.model, self.data) / _default_standing_height()
         self.healthy_z_range = tuple(z * ratio for z in self.base_healthy_z_range)
         self._com = np.zeros(2)  # set with the state by ``set_state`` at reset
 
@@ -93,8 +106,16 @@ class HumanoidEnv(MorphologyEnv):
 
     def _get_obs(self) -> np.ndarray:
         d = self.data
-        return np.concatenate([d.qpos.flat[2:], d.qvel.flat, d.cinert[1:].flat, d.cvel[1:].flat,
-                               d.qfrc_actuator[6:].flat, d.cfrc_ext[1:].flat])
+        return np.concatenate(
+            [
+                d.qpos.flat[2:],
+                d.qvel.flat,
+                d.cinert[1:].flat,
+                d.cvel[1:].flat,
+                d.qfrc_actuator[6:].flat,
+                d.cfrc_ext[1:].flat,
+            ]
+        )
 
     def _reward(self, state_before, action):
         x_velocity = (self._com[0] - state_before["x"]) / self.dt
@@ -102,19 +123,26 @@ class HumanoidEnv(MorphologyEnv):
         forward = self.forward_reward_weight * x_velocity
         healthy = self.healthy_reward * self.is_healthy
         ctrl_cost = self.ctrl_cost_weight * float(np.sum(np.square(self.data.ctrl)))
-        contact_cost = float(np.clip(
-            self.contact_cost_weight * np.sum(np.square(self.data.cfrc_ext)),
-            *self.contact_cost_range))
+        contact_cost = float(
+            np.clip(
+                self.contact_cost_weight * np.sum(np.square(self.data.cfrc_ext)),
+                *self.contact_cost_range,
+            )
+        )
         reward = forward + healthy - ctrl_cost - contact_cost
         qpos = self.data.qpos
         return reward, {
-            "x_position": float(qpos[0]), "y_position": float(qpos[1]),
+            "x_position": float(qpos[0]),
+            "y_position": float(qpos[1]),
             "tendon_length": self.data.ten_length.copy(),
             "tendon_velocity": self.data.ten_velocity.copy(),
             "distance_from_origin": float(np.linalg.norm(qpos[:2])),
-            "x_velocity": x_velocity, "y_velocity": y_velocity,
-            "reward_survive": healthy, "reward_forward": forward,
-            "reward_ctrl": -ctrl_cost, "reward_contact": -contact_cost,
+            "x_velocity": x_velocity,
+            "y_velocity": y_velocity,
+            "reward_survive": healthy,
+            "reward_forward": forward,
+            "reward_ctrl": -ctrl_cost,
+            "reward_contact": -contact_cost,
         }
 
     def _terminated(self) -> bool:

@@ -2,9 +2,10 @@
 
 from coil.robots.base import Limb, MarkerLayout, Robot
 from coil.robots.cheetah import Cheetah2, Cheetah3
+from coil.robots.humanoid import Humanoid
 from coil.robots.morphology import MorphologySpace
 
-ROBOTS: dict[str, type[Robot]] = {"cheetah3": Cheetah3, "cheetah2": Cheetah2}
+ROBOTS: dict[str, type[Robot]] = {"cheetah3": Cheetah3, "cheetah2": Cheetah2, "humanoid": Humanoid}
 
 
 def get_robot(name: str) -> Robot:

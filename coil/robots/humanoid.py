@@ -1,0 +1,259 @@
+"""Gymnasium's Humanoid-v5 body with three scale factors: ``torso``, ``arms`` and ``legs``.
+
+The body is Gymnasium's ``humanoid.xml`` parsed into an ``MjSpec`` and edited there; at the
+default morphology ``[1, 1, 1]`` it compiles to exactly Gymnasium's model (plus marker sites).
+Timestep 0.003 s × frame skip 5 = 0.015 s per control step, the paper's.
+
+Morphology: one dimensionless factor per part, bounds ``[0.5, 2]``, default 1.
+
+- ``legs``: thighs, shins and feet (``right_thigh``, ``right_shin``, ``right_foot`` and the left
+  ones).
+- ``arms``: upper and lower arms with the hands (``right_upper_arm``, ``right_lower_arm`` ...).
+- ``torso``: the trunk chain ``torso``, ``lwaist``, ``pelvis`` with the head.
+
+Scaling rule: everything a body holds in its own frame is scaled by its part's factor ``s`` —
+capsule ``fromto`` end points, geom centres, joint anchors and the positions of its child
+bodies. Every child thus stays attached at the (moved) end of its parent segment, and each
+segment keeps its direction. The hip and shoulder attachment points are positions in the
+pelvis and torso frames, so they follow ``torso``; the knee, foot and elbow attachment points
+follow ``legs`` and ``arms``. Radii: the trunk is scaled uniformly (lengths *and* radii of its
+capsules and the head, the paper's "diameter of torso elements"); limbs scale in length only,
+their capsule and sphere radii stay Gymnasium's. Joint ranges, stiffness, damping, armature and
+actuator gears are unchanged.
+
+Hip spacing: the limbs keep their radii, so a narrow trunk (``torso < 0.8 + 0.1 · legs``)
+would put the two legs inside each other at rest (feet first: their spheres are 0.075 m in
+radius). There, both hips are moved outward, symmetrically, just far enough that the legs
+clear each other by ``LEG_GAP`` = 1 cm at ``qpos0``. Gymnasium's body clears by 3 cm and is
+not touched; the map from ξ to the body stays continuous.
+
+Mass rule: as in Gymnasium's model (``inertiafromgeom``), masses and inertias follow the
+geometry at MuJoCo's default density of 1000 kg/m³; no total-mass normalisation. Doubling the
+torso multiplies the trunk's mass by 8, doubling the legs roughly doubles the leg capsules' mass.
+
+Placement: the torso starts at the height that keeps the feet the same 0.107 m above the floor
+as in Gymnasium's model (torso origin at 1.4 m for the default body), so a long-legged body
+does not start inside the floor nor a short one in the air. :func:`standing_height` measures the
+torso's height above the soles at ``qpos0``; the environment scales its healthy range by it.
+
+Markers (sites): limbs ``left_leg``/``right_leg`` with ``hip`` (thigh body origin), ``knee``
+(shin body origin) and ``foot`` (foot sphere centre); ``left_arm``/``right_arm`` with
+``shoulder`` (upper-arm body origin), ``elbow`` (lower-arm body origin) and ``hand`` (hand
+sphere centre). ``torso/root`` is the torso body origin and ``torso/head`` the head's centre.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+
+import mujoco
+import numpy as np
+
+from coil.robots.base import Limb, MarkerLayout, Robot
+from coil.robots.morphology import MorphologySpace
+
+SIDES = ("left", "right")
+PARTS: dict[str, tuple[str, ...]] = {
+    "torso": ("torso", "lwaist", "pelvis"),
+    "arms": tuple(f"{s}_{b}" for s in SIDES for b in ("upper_arm", "lower_arm")),
+    "legs": tuple(f"{s}_{b}" for s in SIDES for b in ("thigh", "shin", "foot")),
+}
+SCALES_RADII = {"torso": True, "arms": False, "legs": False}
+FOOT_GEOMS = ("left_foot", "right_foot")
+MARKER_SIZE = 0.02
+LEG_GAP = 0.01  # least gap between the legs at rest (m); Gymnasium's body has 0.03
+
+# marker -> (body, geom whose centre it marks or None for the body origin), per side.
+_LEG_MARKERS = {
+    "hip": ("{s}_thigh", None),
+    "knee": ("{s}_shin", None),
+    "foot": ("{s}_foot", "{s}_foot"),
+}
+_ARM_MARKERS = {
+    "shoulder": ("{s}_upper_arm", None),
+    "elbow": ("{s}_lower_arm", None),
+    "hand": ("{s}_lower_arm", "{s}_hand"),
+}
+
+
+def humanoid_xml_path() -> str:
+    from gymnasium.envs.mujoco import humanoid_v5
+
+    return os.path.join(os.path.dirname(humanoid_v5.__file__), "assets", "humanoid.xml")
+
+
+@functools.cache
+def _template() -> mujoco.MjSpec:
+    with open(humanoid_xml_path()) as f:
+        return mujoco.MjSpec.from_string(f.read())
+
+
+def humanoid_spec() -> mujoco.MjSpec:
+    """A fresh ``MjSpec`` of Gymnasium's Humanoid-v5 model, unedited.
+
+    A copy of a template parsed once: copying is 20× cheaper than parsing the XML again.
+    """
+    return _template().copy()
+
+
+def _is_fromto(geom: mujoco.MjsGeom) -> bool:
+    return not math.isnan(geom.fromto[0])  # MuJoCo marks an unset ``fromto`` with NaN
+
+
+def _scale_body(body: mujoco.MjsBody, length: float, radius: float, info: str) -> None:
+    """Scale what ``body`` holds in its frame: geoms, joint anchors, child attachment points."""
+    body.info = info
+    for geom in body.geoms:
+        size = geom.size * np.array([radius, 1.0, 1.0])
+        if _is_fromto(geom):  # end points define centre and half-length at compile time
+            geom.fromto = geom.fromto * length
+        else:
+            geom.pos = geom.pos * length
+            if geom.type in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):
+                size[1] *= length
+        geom.size = size
+        geom.info = info
+    for joint in body.joints:
+        joint.pos = joint.pos * length
+    for child in body.bodies:
+        child.pos = child.pos * length
+
+
+def _geom_centre(geom: mujoco.MjsGeom) -> np.ndarray:
+    if _is_fromto(geom):
+        ft = np.asarray(geom.fromto, dtype=np.float64)
+        return (ft[:3] + ft[3:]) / 2
+    return np.asarray(geom.pos, dtype=np.float64).copy()
+
+
+def _rotate(quat: np.ndarray, vec: np.ndarray) -> np.ndarray:
+    out = np.zeros(3)
+    mujoco.mju_rotVecQuat(out, np.asarray(vec, dtype=np.float64), quat)
+    return out
+
+
+def _frame_in(body: mujoco.MjsBody, ancestor: mujoco.MjsBody) -> tuple[np.ndarray, np.ndarray]:
+    """Position and orientation of ``body`` in ``ancestor``'s frame at ``qpos0``."""
+    chain = []
+    while body.name != ancestor.name:
+        chain.append(body)
+        body = body.parent
+    pos, quat = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
+    for link in reversed(chain):
+        pos = pos + _rotate(quat, link.pos)
+        local = np.asarray(link.quat, dtype=np.float64).copy()
+        mujoco.mju_normalize4(local)
+        mujoco.mju_mulQuat(quat, quat.copy(), local)
+    return pos, quat
+
+
+def _geom_points(geom: mujoco.MjsGeom) -> np.ndarray:
+    """A capsule's two end points (from ``fromto``), or a geom's centre, in its body frame."""
+    if _is_fromto(geom):
+        return np.asarray(geom.fromto, dtype=np.float64).reshape(2, 3)
+    return np.asarray(geom.pos, dtype=np.float64).reshape(1, 3)
+
+
+def _sole_depth(spec: mujoco.MjSpec) -> float:
+    """Depth of the lowest sole below the torso origin at ``qpos0``, from the spec's frames."""
+    torso = spec.body("torso")
+    depth = -np.inf
+    for name in FOOT_GEOMS:
+        geom = spec.geom(name)
+        pos, quat = _frame_in(geom.parent, torso)
+        centre = pos + _rotate(quat, _geom_centre(geom))
+        depth = max(depth, float(geom.size[0]) - centre[2])
+    return float(depth)
+
+
+def _separate_legs(spec: mujoco.MjSpec) -> None:
+    """Move the hips apart where the legs would overlap at rest (see the module docstring)."""
+    for side in SIDES:
+        hip = spec.body(f"{side}_thigh")
+        pelvis = hip.parent
+        outward = np.sign(hip.pos[1])
+        clearance = np.inf  # distance of the leg's inner surface from the mid-plane y = 0
+        for body in (spec.body(f"{side}_{b}") for b in ("thigh", "shin", "foot")):
+            pos, quat = _frame_in(body, pelvis)
+            for geom in body.geoms:
+                lateral = [(pos + _rotate(quat, p))[1] for p in _geom_points(geom)]
+                clearance = min(clearance, min(outward * y for y in lateral) - geom.size[0])
+        if clearance < LEG_GAP / 2:
+            hip.pos = np.asarray(hip.pos) + [0.0, outward * (LEG_GAP / 2 - clearance), 0.0]
+
+
+@functools.cache
+def _default_torso_height_and_depth() -> tuple[float, float]:
+    spec = humanoid_spec()
+    return float(spec.body("torso").pos[2]), _sole_depth(spec)
+
+
+def standing_height(model: mujoco.MjModel, data: mujoco.MjData | None = None) -> float:
+    """Height of the torso origin above the lowest sole at ``qpos0`` (compiled model).
+
+    Gymnasium's body: 1.293 m. The environment's healthy torso-height range scales with it.
+    ``data``, if given, must hold ``qpos0`` (a fresh ``MjData``); it saves allocating one.
+    """
+    data = mujoco.MjData(model) if data is None else data
+    mujoco.mj_kinematics(model, data)
+    torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+    soles = [
+        data.geom_xpos[g, 2] - model.geom_size[g, 0]
+        for g in (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in FOOT_GEOMS)
+    ]
+    return float(data.xpos[torso, 2] - min(soles))
+
+
+class Humanoid(Robot):
+    """Gymnasium's Humanoid-v5 with ``torso``, ``arms`` and ``legs`` scale factors."""
+
+    name = "humanoid"
+    frame_skip = 5
+
+    def __init__(self) -> None:
+        self.space = MorphologySpace(
+            names=("torso", "arms", "legs"),
+            defaults=(1.0, 1.0, 1.0),
+            lower=(0.5, 0.5, 0.5),
+            upper=(2.0, 2.0, 2.0),
+            units=("x", "x", "x"),
+        )
+        self.layout = MarkerLayout(
+            limbs=tuple(Limb(f"{s}_leg", tuple(_LEG_MARKERS)) for s in SIDES)
+            + tuple(Limb(f"{s}_arm", tuple(_ARM_MARKERS)) for s in SIDES),
+            root_site="torso/root",
+            head_site="torso/head",
+        )
+
+    def spec(self, xi: np.ndarray) -> mujoco.MjSpec:
+        spec = humanoid_spec()
+        factors = dict(zip(self.space.names, (float(v) for v in xi), strict=True))
+        for part, bodies in PARTS.items():
+            s = factors[part]
+            radius = s if SCALES_RADII[part] else 1.0
+            for name in bodies:
+                _scale_body(spec.body(name), s, radius, f"coil: {part}={s:g}")
+        _separate_legs(spec)
+        height, depth = _default_torso_height_and_depth()
+        torso = spec.body("torso")
+        torso.pos = [torso.pos[0], torso.pos[1], height + (_sole_depth(spec) - depth)]
+        self._add_markers(spec)
+        return spec
+
+    def _add_markers(self, spec: mujoco.MjSpec) -> None:
+        for side in SIDES:
+            for limb, markers in ((f"{side}_leg", _LEG_MARKERS), (f"{side}_arm", _ARM_MARKERS)):
+                for marker, (body, geom) in markers.items():
+                    pos = (
+                        np.zeros(3)
+                        if geom is None
+                        else _geom_centre(spec.geom(geom.format(s=side)))
+                    )
+                    spec.body(body.format(s=side)).add_site(
+                        name=f"{limb}/{marker}", pos=pos, size=[MARKER_SIZE]
+                    )
+        torso = spec.body("torso")
+        torso.add_site(name="torso/root", pos=[0, 0, 0], size=[MARKER_SIZE])
+        torso.add_site(name="torso/head", pos=_geom_centre(spec.geom("head")), size=[MARKER_SIZE])
