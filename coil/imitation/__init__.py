@@ -1,0 +1,45 @@
+"""Imitation rewarders behind one interface: GAIL (AIRL reward), SAIL and PWIL.
+
+``make_rewarder(name, feat_dim, **kw)`` builds one by name; see :mod:`coil.imitation.base` for
+the interface and the training-loop contract, :mod:`coil.imitation.pwil` for the episode-stateful
+PWIL contract, and :mod:`coil.imitation.cache` for caching pre-trained SAIL models.
+"""
+
+from coil.imitation.base import (
+    FeatureNormalizer,
+    Rewarder,
+    RewarderConfig,
+    make_rewarder,
+    rewarder_names,
+)
+from coil.imitation.cache import array_hash, cache_key, load_or_train, pretrain_key_parts
+from coil.imitation.gail import GAIL, GAILConfig
+from coil.imitation.inverse_dynamics import InverseDynamics, pretrain_inverse_dynamics
+from coil.imitation.penalty import gradient_penalty
+from coil.imitation.pwil import PWIL, PWILConfig
+from coil.imitation.sail import SAIL, SAILConfig, policy_prior_loss
+from coil.imitation.vae import NextStateVAE, pretrain_vae
+
+__all__ = [
+    "GAIL",
+    "PWIL",
+    "SAIL",
+    "FeatureNormalizer",
+    "GAILConfig",
+    "InverseDynamics",
+    "NextStateVAE",
+    "PWILConfig",
+    "Rewarder",
+    "RewarderConfig",
+    "SAILConfig",
+    "array_hash",
+    "cache_key",
+    "gradient_penalty",
+    "load_or_train",
+    "make_rewarder",
+    "policy_prior_loss",
+    "pretrain_inverse_dynamics",
+    "pretrain_key_parts",
+    "pretrain_vae",
+    "rewarder_names",
+]

@@ -1,0 +1,148 @@
+"""On-disk cache for pre-trained models (SAIL's VAE and inverse dynamics).
+
+The authors' code cached these by environment name alone, so runs with different demonstration
+sets silently shared one model (DESIGN §4). Here the key is the SHA-256 of a canonical JSON of
+*everything that changes the result*: the demonstration content hash, the body, the feature
+names, the training settings (including a hash of any other training data) and the seed.
+:func:`cache_key` refuses key parts that lack any of these.
+
+Files are ``<directory>/<key>.pt`` (a ``torch.save`` of a state dict: tensors and plain values,
+loaded back with ``weights_only=True``, so a cache file cannot run code) and ``<key>.json``
+beside it, the readable key parts. Writes are atomic (temporary file + rename), so concurrent
+runs at worst train the same model twice.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+CACHE_VERSION = 1
+REQUIRED_KEY_PARTS: tuple[str, ...] = ("demo_hash", "body", "feature_names", "settings", "seed")
+
+
+def _canonical(value: Any, where: str) -> Any:
+    """JSON-ready copy of ``value``; tuples become lists, numpy scalars Python numbers."""
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_canonical(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    raise TypeError(f"cache key part {where} has type {type(value).__name__}; use plain values")
+
+
+def cache_key(key_parts: Mapping[str, Any]) -> str:
+    """SHA-256 hex digest of the canonical JSON of ``key_parts`` (plus the cache version)."""
+    missing = [k for k in REQUIRED_KEY_PARTS if k not in key_parts]
+    if missing:
+        raise ValueError(
+            f"cache key parts lack {missing}; a pre-trained model depends on the demonstrations, "
+            f"the body, the features, the settings and the seed, never on the env name alone"
+        )
+    canon = _canonical({**key_parts, "cache_version": CACHE_VERSION}, "key_parts")
+    text = json.dumps(canon, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def array_hash(*arrays: Any) -> str:
+    """SHA-256 of arrays' shapes, dtypes and bytes: names training data other than demos."""
+    h = hashlib.sha256()
+    for a in arrays:
+        if isinstance(a, torch.Tensor):
+            a = a.detach().cpu().numpy()
+        a = np.ascontiguousarray(a)
+        h.update(json.dumps([list(a.shape), str(a.dtype)]).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def pretrain_key_parts(
+    kind: str,
+    demos: Any,
+    body: str,
+    settings: Mapping[str, Any],
+    seed: int | None,
+    feature_names: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """Key parts for a model pre-trained with ``demos`` (a ``Demonstrations``) on ``body``."""
+    names = feature_names if feature_names is not None else demos.feature_names
+    return {
+        "kind": kind,
+        "demo_hash": demos.content_hash(),
+        "body": body,
+        "feature_names": list(names),
+        "settings": dict(settings),
+        "seed": seed,
+    }
+
+
+def _atomic_write(path: Path, write: Callable[[str], None]) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_or_train(
+    key_parts: Mapping[str, Any],
+    train_fn: Callable[[], Mapping[str, Any]],
+    directory: str | os.PathLike,
+) -> tuple[dict[str, Any], bool]:
+    """The cached state dict for ``key_parts``, or ``train_fn()``'s result, saved for next time.
+
+    Returns ``(state_dict, from_cache)``. Tensors come back on the CPU; ``load_state_dict``
+    copies them to the model's device. An unreadable cache file is retrained and replaced.
+    """
+    key = cache_key(key_parts)
+    directory = Path(directory)
+    path = directory / f"{key}.pt"
+    if path.exists():
+        try:
+            return torch.load(path, map_location="cpu", weights_only=True), True
+        except Exception as exc:  # truncated or foreign file: rebuild it
+            warnings.warn(f"ignoring unreadable cache file {path}: {exc}", stacklevel=2)
+    state = dict(train_fn())
+    directory.mkdir(parents=True, exist_ok=True)
+    canon = _canonical(dict(key_parts), "key_parts")
+    _atomic_write(path, lambda tmp: torch.save(state, tmp))
+    _atomic_write(
+        directory / f"{key}.json",
+        lambda tmp: Path(tmp).write_text(json.dumps(canon, indent=1, sort_keys=True)),
+    )
+    return state, False
+
+
+def load_or_train_module(
+    module: nn.Module,
+    key_parts: Mapping[str, Any],
+    fit_fn: Callable[[], Any],
+    directory: str | os.PathLike,
+) -> bool:
+    """Load ``module``'s weights from the cache, or run ``fit_fn()`` (which trains ``module`` in
+    place) and cache them. Returns True on a cache hit."""
+
+    def train() -> dict[str, Any]:
+        fit_fn()
+        return {k: v.detach().cpu() for k, v in module.state_dict().items()}
+
+    state, hit = load_or_train(key_parts, train, directory)
+    if hit:
+        module.load_state_dict(state)
+    return hit
