@@ -1,0 +1,63 @@
+"""``coil expert train | record``: the demonstrators of the cheetah tasks."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def add_expert_parser(subparsers) -> None:
+    p = subparsers.add_parser("expert", help="train and record SAC experts (demonstrators)")
+    sub = p.add_subparsers(dest="expert_command", metavar="ACTION", required=True)
+
+    t = sub.add_parser("train", help="train SAC on a body's running reward (checkpoints, resume)")
+    t.add_argument("--body", required=True, choices=["cheetah3", "cheetah2"])
+    t.add_argument("--steps", type=int, default=300_000, help="environment steps (default 300k)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", required=True, help="run directory")
+    t.add_argument("--device", default="cpu", help="cpu or cuda")
+    t.add_argument("--resume", action="store_true", help="continue the run in --out")
+    t.add_argument("--checkpoint-every", type=int, default=10, help="episodes between checkpoints")
+    t.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    t.set_defaults(func=_train)
+
+    r = sub.add_parser("record", help="roll an expert out deterministically into demonstrations")
+    r.add_argument("--body", required=True, choices=["cheetah3", "cheetah2"])
+    r.add_argument("--policy", required=True, help="expert checkpoint (.pt)")
+    r.add_argument("--episodes", type=int, default=10)
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("-o", "--output", required=True, help="output .npz")
+    r.add_argument("--device", default="cpu")
+    r.set_defaults(func=_record)
+
+
+def _train(args: argparse.Namespace) -> int:
+    import torch
+
+    from coil.rl.expert import train_expert
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    run = train_expert(args.body, args.out, total_steps=args.steps, seed=args.seed,
+                       device=args.device, resume=args.resume,
+                       checkpoint_every=args.checkpoint_every)
+    last = run.returns[-10:]
+    print(f"trained {run.body} for {run.steps} steps ({run.episodes} episodes); mean return of "
+          f"the last {len(last)} episodes {np.mean(last):.1f}; policy: "
+          f"{args.out}/expert_{run.body}.pt")
+    return 0
+
+
+def _record(args: argparse.Namespace) -> int:
+    from coil.rl.expert import record_expert
+
+    demo = record_expert(args.body, args.policy, episodes=args.episodes, seed=args.seed,
+                         device=args.device)
+    demo.save(args.output)
+    returns = demo.provenance["episode_returns"]
+    col = demo.feature_names.index("torso/root/vel_abs/x")
+    speed = float(np.mean([ep[1:, col].mean() for ep in demo.episodes]))
+    print(f"wrote {args.output}: {len(demo)} episodes × {len(demo.episodes[0]) - 1} steps; "
+          f"return {np.mean(returns):.1f} ± {np.std(returns):.1f}; forward speed {speed:.2f} m/s")
+    return 0
