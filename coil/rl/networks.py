@@ -19,12 +19,34 @@ _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 _LOG_2 = math.log(2.0)
 
 
+def mlp_forward(net: nn.Sequential, x: Tensor, hidden_dtype: torch.dtype | None) -> Tensor:
+    """Run an :func:`mlp`, its hidden layers optionally in a low precision (e.g. bfloat16).
+
+    The output layer always runs in float32 on float32 activations, so values such as Q
+    estimates keep full precision; master weights and their gradients stay float32.
+    """
+    if hidden_dtype is None:
+        return net(x)
+    *hidden, head = net
+    h = x.to(hidden_dtype)
+    for layer in hidden:
+        if isinstance(layer, nn.Linear):
+            h = nn.functional.linear(h, layer.weight.to(hidden_dtype), layer.bias.to(hidden_dtype))
+        else:
+            h = layer(h)
+    return head(h.float())
+
+
 def mlp(in_dim: int, hidden: Sequence[int], out_dim: int) -> nn.Sequential:
-    """A plain ReLU multi-layer perceptron with a linear output layer."""
+    """A ReLU multi-layer perceptron with a linear output layer.
+
+    The ReLUs work in place: a linear layer's backward never needs its own output, so this is
+    autograd-safe and saves one activation-sized allocation and copy per layer.
+    """
     layers: list[nn.Module] = []
     last = in_dim
     for width in hidden:
-        layers += [nn.Linear(last, width), nn.ReLU()]
+        layers += [nn.Linear(last, width), nn.ReLU(inplace=True)]
         last = width
     layers.append(nn.Linear(last, out_dim))
     return nn.Sequential(*layers)
@@ -38,9 +60,16 @@ class SquashedGaussianActor(nn.Module):
     ``log(1 - tanh(u)²) = 2 (log 2 - u - softplus(-2u))``.
     """
 
-    def __init__(self, in_dim: int, act_dim: int, hidden: Sequence[int]) -> None:
+    def __init__(
+        self,
+        in_dim: int,
+        act_dim: int,
+        hidden: Sequence[int],
+        hidden_dtype: torch.dtype | None = None,
+    ) -> None:
         super().__init__()
         self.act_dim = act_dim
+        self.hidden_dtype = hidden_dtype
         self.net = mlp(in_dim, hidden, 2 * act_dim)
 
     def forward(
@@ -51,7 +80,7 @@ class SquashedGaussianActor(nn.Module):
         generator: torch.Generator | None = None,
     ) -> tuple[Tensor, Tensor | None, Tensor]:
         """Return ``(action, log_prob or None, mean_action)``; ``mean_action = tanh(μ)``."""
-        mu, log_std = self.net(x).chunk(2, dim=-1)
+        mu, log_std = mlp_forward(self.net, x, self.hidden_dtype).chunk(2, dim=-1)
         # Smooth squashing of log σ into [LOG_STD_MIN, LOG_STD_MAX] keeps gradients alive.
         log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(log_std) + 1.0)
         mean_action = torch.tanh(mu)
@@ -75,11 +104,20 @@ class EnsembleMLP(nn.Module):
 
     Weights are stored as ``[n_members, in, out]`` and biases as ``[n_members, 1, out]``;
     initialisation matches ``nn.Linear`` (uniform in ±1/sqrt(fan_in)) member by member.
+    ``hidden_dtype`` runs the hidden layers in low precision as in :func:`mlp_forward`.
     """
 
-    def __init__(self, in_dim: int, hidden: Sequence[int], out_dim: int, n_members: int) -> None:
+    def __init__(
+        self,
+        in_dim: int,
+        hidden: Sequence[int],
+        out_dim: int,
+        n_members: int,
+        hidden_dtype: torch.dtype | None = None,
+    ) -> None:
         super().__init__()
         self.n_members = n_members
+        self.hidden_dtype = hidden_dtype
         self.out_dim = out_dim
         dims = [in_dim, *hidden, out_dim]
         self.weights = nn.ParameterList()
@@ -100,11 +138,16 @@ class EnsembleMLP(nn.Module):
         if params is None:
             params = [t for pair in zip(self.weights, self.biases, strict=True) for t in pair]
         n_layers = len(params) // 2
+        low = self.hidden_dtype
         h = x.unsqueeze(0).expand(self.n_members, *x.shape)
         for i in range(n_layers):
-            h = torch.baddbmm(params[2 * i + 1], h, params[2 * i])
+            w, b = params[2 * i], params[2 * i + 1]
+            if low is not None:
+                last = i == n_layers - 1
+                h, w, b = (h.float(), w, b) if last else (h.to(low), w.to(low), b.to(low))
+            h = torch.baddbmm(b, h, w)
             if i < n_layers - 1:
-                h = torch.relu(h)
+                h = h.relu_()  # safe: baddbmm's backward does not need its output
         return h
 
     def flat_params(self, detach: bool = False) -> list[Tensor]:

@@ -49,6 +49,10 @@ class SACConfig:
         learn_alpha: automatic entropy tuning (paper: on); off keeps α fixed at ``init_alpha``.
         absorbing: append a DAC absorbing-state flag to the actor and critic inputs.
         n_critics: size of the critic ensemble; the target is its minimum (2 = clipped double Q).
+        hidden_dtype: ``"float32"`` (default, the paper's setting) or ``"bfloat16"``: run the
+            hidden layers in bfloat16 (output layers, weights, optimiser stay float32). About
+            2x faster at batch 1024 on CPUs with AMX/AVX512-BF16 and on GPUs; an opt-in
+            speed/precision trade.
         seed: seed of the agent's own random generator (action noise); ``None`` draws one.
         num_threads: if set, ``torch.set_num_threads`` is called with it (process-wide).
         device: torch device for every tensor of the agent.
@@ -66,6 +70,7 @@ class SACConfig:
     learn_alpha: bool = True
     absorbing: bool = False
     n_critics: int = 2
+    hidden_dtype: str = "float32"
     seed: int | None = 0
     num_threads: int | None = None
     device: str = "cpu"
@@ -151,6 +156,11 @@ class SAC:
         self.device = torch.device(config.device)
         self.in_dim = self.obs_dim + self.morph_dim + int(config.absorbing)
         hidden = list(config.hidden_sizes)
+        if config.hidden_dtype not in ("float32", "bfloat16"):
+            raise ValueError(
+                f"hidden_dtype must be 'float32' or 'bfloat16', not {config.hidden_dtype!r}"
+            )
+        low = torch.bfloat16 if config.hidden_dtype == "bfloat16" else None
         self.target_entropy = (
             float(-act_dim) if config.target_entropy is None else float(config.target_entropy)
         )
@@ -161,8 +171,9 @@ class SAC:
         # Initialise weights from the agent's seed without touching the global RNG stream.
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.actor = SquashedGaussianActor(self.in_dim, act_dim, hidden).to(self.device)
-            self.critic = EnsembleMLP(self.in_dim + act_dim, hidden, 1, config.n_critics)
+            self.actor = SquashedGaussianActor(self.in_dim, act_dim, hidden, low)
+            self.actor = self.actor.to(self.device)
+            self.critic = EnsembleMLP(self.in_dim + act_dim, hidden, 1, config.n_critics, low)
             self.critic = self.critic.to(self.device)
         self.critic_target = copy.deepcopy(self.critic)
         self.critic_target.requires_grad_(False)
@@ -247,6 +258,7 @@ class SAC:
         SAIL's policy prior on the tanh-mean action.
         """
         cfg = self.config
+        self._check_batch(batch)
         obs, next_obs, action = batch["obs"], batch["next_obs"], batch["action"]
         n = obs.shape[0]
         xi = batch["xi"] if self.morph_dim else obs.new_zeros(n, 0)
@@ -311,6 +323,17 @@ class SAC:
         if extra is not None:
             stats["actor_extra_loss"] = extra.detach()
         return UpdateInfo(stats)
+
+    def _check_batch(self, batch: Batch) -> None:
+        widths = {"obs": self.obs_dim, "next_obs": self.obs_dim, "action": self.act_dim}
+        if self.morph_dim:
+            widths["xi"] = self.morph_dim
+        for key, width in widths.items():
+            if key not in batch:
+                raise ValueError(f"batch has no {key!r}; keys: {sorted(batch)}")
+            shape = tuple(batch[key].shape)
+            if len(shape) != 2 or shape[1] != width:
+                raise ValueError(f"batch[{key!r}] has shape {shape}, expected (N, {width})")
 
     def _soft_update_targets(self) -> None:
         with torch.no_grad():
