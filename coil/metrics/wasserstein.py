@@ -11,8 +11,9 @@ Two ground costs are offered:
 - ``"sqeuclidean"``: W₂², what the authors' code reported (POT's default metric).
 
 Feature selection: arrays are ``(N, F)``; with ``feature_names`` the default keeps only *position*
-features (third ``/``-component starting with ``pos``, e.g. ``back/knee/pos_norm/x``), because the
-paper computes the distance on positions so that no scale between positions and velocities is needed.
+features (third ``/``-component starting with ``pos``, e.g. ``back/knee/pos_norm/x``), because
+the paper computes the distance on positions, so no scale between positions and velocities is
+needed.
 Without names every column is used.
 """
 
@@ -21,6 +22,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 from itertools import combinations
 from typing import Literal
 
@@ -78,8 +80,9 @@ def feature_columns(
             raise ValueError("the select predicate kept no feature")
         return np.asarray(cols, dtype=np.intp)
     if isinstance(select, str):
-        raise ValueError(f"select must be 'positions', 'all', a list of names or a predicate, "
-                         f"got {select!r}")
+        raise ValueError(
+            f"select must be 'positions', 'all', a list of names or a predicate, got {select!r}"
+        )
     index = {n: i for i, n in enumerate(names)}
     missing = [s for s in select if s not in index]
     if missing:
@@ -99,8 +102,10 @@ def _as_samples(x: np.ndarray, what: str) -> np.ndarray:
         raise ValueError(f"{what} has no features")
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
-        raise ValueError(f"{what} contains a non-finite value at sample {bad[0]}, "
-                         f"feature {bad[1]}: {arr[bad[0], bad[1]]}")
+        raise ValueError(
+            f"{what} contains a non-finite value at sample {bad[0]}, "
+            f"feature {bad[1]}: {arr[bad[0], bad[1]]}"
+        )
     return arr
 
 
@@ -112,15 +117,21 @@ def _check_ground(ground: str) -> None:
 def cost_matrix(a: np.ndarray, b: np.ndarray, ground: Ground = "euclidean") -> np.ndarray:
     """Pairwise ground costs, float64, from exact coordinate differences.
 
-    ``scipy``'s ``cdist`` subtracts coordinates rather than expanding ``|a|²+|b|²-2ab``, so identical
-    points cost exactly 0 (the expansion leaves ~1e-8 after the square root).
+    ``scipy``'s ``cdist`` subtracts coordinates rather than expanding ``|a|²+|b|²-2ab``, so
+    identical points cost exactly 0 (the expansion leaves ~1e-8 after the square root).
     """
     _check_ground(ground)
     return cdist(a, b, metric=ground)
 
 
 def _emd2(m: np.ndarray, num_iter_max: int) -> float:
-    """Exact OT cost with uniform weights; raises unless the solver certifies optimality."""
+    """Exact OT cost with uniform weights; raises unless the solver certifies optimality.
+
+    The cost is symmetric in the two sets, and POT's network simplex runs ~1.4x faster with the
+    smaller set as rows (measured on 1000 x 10000), so the matrix is transposed when taller.
+    """
+    if m.shape[0] > m.shape[1]:
+        m = np.ascontiguousarray(m.T)
     n, k = m.shape
     cost, log = ot.emd2(
         np.full(n, 1.0 / n), np.full(k, 1.0 / k), m, numItermax=num_iter_max, log=True
@@ -161,6 +172,8 @@ def wasserstein(
     if a.shape[1] != b.shape[1]:
         raise ValueError(f"feature dimensions differ: a has {a.shape[1]}, b has {b.shape[1]}")
     cols = feature_columns(a.shape[1], feature_names, select)
+    if a.shape[0] > b.shape[0]:
+        a, b = b, a  # smaller set as rows: see _emd2
     m = cost_matrix(a[:, cols], b[:, cols], ground)
     return _emd2(m, num_iter_max or default_num_iter_max(*m.shape))
 
@@ -216,8 +229,7 @@ def demonstrations_baseline(
     cols = feature_columns(eps[0].shape[1], feature_names, select)
     eps = [np.ascontiguousarray(e[:, cols]) for e in eps]
     jobs = [
-        (lambda x=eps[i], y=eps[j]: cost_matrix(x, y, ground))
-        for i, j in combinations(range(len(eps)), 2)
+        partial(cost_matrix, eps[i], eps[j], ground) for i, j in combinations(range(len(eps)), 2)
     ]
     return float(np.mean(_solve_all(jobs, workers)))
 
@@ -236,14 +248,14 @@ def episode_distances(
     eps = _episodes(episodes, "episodes")
     demos = _episodes(demo_episodes, "demo_episodes")
     if eps[0].shape[1] != demos[0].shape[1]:
-        raise ValueError(f"feature dimensions differ: episodes have {eps[0].shape[1]}, "
-                         f"demonstrations have {demos[0].shape[1]}")
+        raise ValueError(
+            f"feature dimensions differ: episodes have {eps[0].shape[1]}, "
+            f"demonstrations have {demos[0].shape[1]}"
+        )
     cols = feature_columns(eps[0].shape[1], feature_names, select)
     # Reuse: the stacked demonstrations are selected and laid out once for every episode.
     demo = np.ascontiguousarray(np.concatenate(demos)[:, cols])
-    jobs = [
-        (lambda x=np.ascontiguousarray(e[:, cols]): cost_matrix(x, demo, ground)) for e in eps
-    ]
+    jobs = [partial(cost_matrix, np.ascontiguousarray(e[:, cols]), demo, ground) for e in eps]
     return np.asarray(_solve_all(jobs, workers))
 
 

@@ -1,0 +1,25 @@
+"""Evaluation metrics: exact Wasserstein distances between marker-feature samples."""
+
+from coil.metrics.wasserstein import (
+    GROUNDS,
+    NotConvergedError,
+    cost_matrix,
+    demonstrations_baseline,
+    episode_distances,
+    feature_columns,
+    is_position_feature,
+    morphology_distance,
+    wasserstein,
+)
+
+__all__ = [
+    "GROUNDS",
+    "NotConvergedError",
+    "cost_matrix",
+    "demonstrations_baseline",
+    "episode_distances",
+    "feature_columns",
+    "is_position_feature",
+    "morphology_distance",
+    "wasserstein",
+]

@@ -1,0 +1,132 @@
+"""The one interface every morphology optimiser (Morpho-Opt of Algorithm 1) implements.
+
+The experiment loop owns the data: after each batch of ``N_ξ`` episodes it appends ``(ξ, y)`` to a
+history and asks the optimiser for the next ξ. Optimisers therefore take the full history on every
+call rather than being told results one by one, which keeps them easy to checkpoint and lets BO
+re-fit on the most recent window. Lower ``y`` is better (it is a distance).
+
+Initial design: with an empty history *every* optimiser proposes the robot's default morphology,
+the ξ₀ of Algorithm 1 (random search included, so all methods start from the same body).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import numpy as np
+
+from coil.robots.morphology import MorphologySpace
+
+HistoryEntry = tuple[Sequence[float] | np.ndarray, float]
+History = Sequence[HistoryEntry]
+
+
+def validate_history(space: MorphologySpace, history: History) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(X, y)`` arrays of shape ``(n, d)`` and ``(n,)``, or raise naming the bad entry."""
+    xs, ys = [], []
+    for i, entry in enumerate(history):
+        try:
+            xi, y = entry
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"history entry {i} is not an (xi, y) pair: {entry!r}") from err
+        xs.append(space.validate(xi, what=f"history entry {i}"))
+        try:
+            y = float(y)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"history entry {i}: y = {y!r} is not a number") from err
+        if not math.isfinite(y):
+            raise ValueError(f"history entry {i}: y = {y} is not finite")
+        ys.append(y)
+    x = np.stack(xs) if xs else np.zeros((0, space.dim))
+    return x, np.asarray(ys, dtype=np.float64)
+
+
+def rng_state(rng: np.random.Generator) -> dict[str, Any]:
+    """JSON-able snapshot of a numpy Generator (ints only; Python's json keeps big ints exact)."""
+    return rng.bit_generator.state
+
+
+def restore_rng(state: dict[str, Any]) -> np.random.Generator:
+    name = state["bit_generator"]
+    bit_gen = getattr(np.random, name)()
+    bit_gen.state = state
+    return np.random.Generator(bit_gen)
+
+
+class MorphologyOptimizer(ABC):
+    """Propose morphologies ξ inside ``space`` that minimise a noisy, drifting distance ``y(ξ)``.
+
+    Subclasses implement :meth:`_propose` and :meth:`_best` on validated arrays; the public
+    methods validate the history and guarantee the returned ξ is inside the bounds.
+    """
+
+    name: ClassVar[str] = "base"
+
+    def __init__(self, space: MorphologySpace, seed: int = 0) -> None:
+        self.space = space
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.env_steps = 0
+
+    # -- public API -------------------------------------------------------------------------
+    def propose(self, history: History) -> np.ndarray:
+        """The next morphology to evaluate (the default body when ``history`` is empty)."""
+        x, y = validate_history(self.space, history)
+        xi = self.space.default if len(y) == 0 else self._propose(x, y)
+        return self._inside(xi)
+
+    def best(self, history: History) -> np.ndarray:
+        """Current best estimate of the minimiser (for evaluation episodes)."""
+        x, y = validate_history(self.space, history)
+        xi = self.space.default if len(y) == 0 else self._best(x, y)
+        return self._inside(xi)
+
+    def set_env_steps(self, steps: int) -> None:
+        """Tell the optimiser how many environment steps have run (schedules use it).
+
+        Every optimiser accepts it so the loop can call it uniformly; only the Q-function
+        baseline's ε-schedule reads it.
+        """
+        if steps < 0:
+            raise ValueError(f"env steps must be >= 0, got {steps}")
+        self.env_steps = int(steps)
+
+    def state_dict(self) -> dict[str, Any]:
+        """JSON-able state (plus numpy arrays where noted) so a resumed run proposes the same ξ."""
+        return {
+            "name": self.name,
+            "seed": self.seed,
+            "rng": rng_state(self.rng),
+            "env_steps": self.env_steps,
+            **self._extra_state(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state.get("name") != self.name:
+            raise ValueError(f"state is for optimiser {state.get('name')!r}, not {self.name!r}")
+        self.seed = int(state["seed"])
+        self.rng = restore_rng(state["rng"])
+        self.env_steps = int(state["env_steps"])
+        self._load_extra_state(state)
+
+    # -- for subclasses ---------------------------------------------------------------------
+    @abstractmethod
+    def _propose(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Next ξ from a non-empty validated history ``x (n, d)``, ``y (n,)``."""
+
+    def _best(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Default: the best observed morphology."""
+        return x[int(np.argmin(y))]
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {}
+
+    def _load_extra_state(self, state: dict[str, Any]) -> None:
+        return None
+
+    def _inside(self, xi: np.ndarray) -> np.ndarray:
+        # Clip away round-off from unit-cube maps, then insist: a proposal outside is a bug.
+        return self.space.validate(self.space.clip(xi), what=f"{self.name} proposal")

@@ -1,0 +1,153 @@
+"""Bayesian morphology optimisation (the paper's Algorithm 2).
+
+GP surrogate of y(ξ): BoTorch ``SingleTaskGP`` with a Matérn-5/2 ARD kernel (scaled) and a constant
+mean, hyper-parameters by maximising the exact marginal likelihood with L-BFGS
+(``fit_gpytorch_mll``). Inputs are mapped to the unit cube and outputs standardised, so one set of
+kernel settings suits every robot. Only the most recent ``window`` (200) points are used: the
+policy keeps improving, so old distances describe a worse policy and deserve less trust. Next ξ =
+argmin of the lower confidence bound ``μ − β σ`` (β = 2); best ξ = argmin of the posterior mean.
+Everything runs in float64.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+import torch
+from botorch.acquisition import PosteriorMean, UpperConfidenceBound
+from botorch.fit import fit_gpytorch_mll
+from botorch.models import SingleTaskGP
+from botorch.models.transforms.outcome import Standardize
+from botorch.optim import optimize_acqf
+from gpytorch.kernels import MaternKernel, ScaleKernel
+from gpytorch.means import ConstantMean
+from gpytorch.mlls import ExactMarginalLogLikelihood
+
+from coil.morpho.base import MorphologyOptimizer
+from coil.robots.morphology import MorphologySpace
+
+DTYPE = torch.float64
+
+
+class BayesianOptimizer(MorphologyOptimizer):
+    """GP + LCB Bayesian optimisation over the morphology box.
+
+    Args:
+        beta: LCB exploration weight β in ``μ − β σ`` (paper: 2).
+        window: number of most recent history points the GP is fitted on (paper: 200).
+        num_restarts, raw_samples, maxiter: multi-start L-BFGS-B settings for minimising the
+            acquisition and the posterior mean (fewer make it faster, e.g. in tests).
+        fit_maxiter: cap on the hyper-parameter L-BFGS iterations (``None``: BoTorch's default).
+    """
+
+    name = "bo"
+
+    def __init__(
+        self,
+        space: MorphologySpace,
+        seed: int = 0,
+        beta: float = 2.0,
+        window: int = 200,
+        num_restarts: int = 10,
+        raw_samples: int = 512,
+        maxiter: int = 200,
+        fit_maxiter: int | None = None,
+    ) -> None:
+        super().__init__(space, seed)
+        if window < 1:
+            raise ValueError(f"window must be >= 1, got {window}")
+        self.beta = float(beta)
+        self.window = int(window)
+        self.num_restarts = int(num_restarts)
+        self.raw_samples = int(raw_samples)
+        self.maxiter = int(maxiter)
+        self.fit_maxiter = None if fit_maxiter is None else int(fit_maxiter)
+        self._cache: tuple[bytes, SingleTaskGP] | None = None
+
+    # -- surrogate --------------------------------------------------------------------------
+    def fit(self, x: np.ndarray, y: np.ndarray) -> SingleTaskGP:
+        """Fit (or reuse) the GP on the last ``window`` points; deterministic given the data."""
+        x, y = x[-self.window :], y[-self.window :]
+        key = x.tobytes() + y.tobytes()
+        if self._cache is not None and self._cache[0] == key:
+            return self._cache[1]
+        train_x = torch.as_tensor(self.space.to_unit(x), dtype=DTYPE)
+        train_y = torch.as_tensor(y, dtype=DTYPE).unsqueeze(-1)
+        d = self.space.dim
+        model = SingleTaskGP(
+            train_x,
+            train_y,
+            covar_module=ScaleKernel(MaternKernel(nu=2.5, ard_num_dims=d)),
+            mean_module=ConstantMean(),
+            outcome_transform=Standardize(m=1),
+        )
+        mll = ExactMarginalLogLikelihood(model.likelihood, model)
+        with torch.random.fork_rng():
+            torch.manual_seed(self.seed)  # fit_gpytorch_mll's retries draw random restarts
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", category=RuntimeWarning)
+                kwargs = {}
+                if self.fit_maxiter is not None:
+                    kwargs["optimizer_kwargs"] = {"options": {"maxiter": self.fit_maxiter}}
+                fit_gpytorch_mll(mll, **kwargs)
+        model.eval()
+        self._cache = (key, model)
+        return model
+
+    # -- MorphologyOptimizer ----------------------------------------------------------------
+    def _propose(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        model = self.fit(x, y)
+        # BoTorch's UCB is mean + sqrt(beta) * sigma; maximize=False gives -mean + sqrt(beta)*sigma
+        # = -(μ − √beta σ), so beta = β² makes maximising it minimise the paper's LCB μ − β σ.
+        acq = UpperConfidenceBound(model, beta=self.beta**2, maximize=False)
+        return self._minimise(acq, seed=int(self.rng.integers(2**31 - 1)))
+
+    def _best(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Minimiser of the GP posterior mean; the observed points are candidates too."""
+        model = self.fit(x, y)
+        acq = PosteriorMean(model, maximize=False)  # returns −μ
+        # A fixed seed: asking for the best must not shift the proposal sequence.
+        u = self.space.to_unit(self._minimise(acq, seed=self.seed))
+        train_x = model.train_inputs[0]
+        cands = torch.cat([torch.as_tensor(u, dtype=DTYPE).unsqueeze(0), train_x])
+        with torch.no_grad():
+            values = acq(cands.unsqueeze(1))
+        return self.space.from_unit(cands[int(torch.argmax(values))].numpy())
+
+    def _minimise(self, acq: Any, seed: int) -> np.ndarray:
+        """Multi-start L-BFGS-B on the unit cube, maximising ``acq``; returns ξ in real units."""
+        d = self.space.dim
+        bounds = torch.stack([torch.zeros(d, dtype=DTYPE), torch.ones(d, dtype=DTYPE)])
+        with torch.random.fork_rng(), warnings.catch_warnings():
+            torch.manual_seed(seed)
+            warnings.simplefilter("ignore", category=RuntimeWarning)
+            cand, _ = optimize_acqf(
+                acq,
+                bounds=bounds,
+                q=1,
+                num_restarts=self.num_restarts,
+                raw_samples=self.raw_samples,
+                options={"seed": seed, "maxiter": self.maxiter},
+            )
+        return self.space.from_unit(cand.detach().squeeze(0).numpy())
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {
+            "beta": self.beta,
+            "window": self.window,
+            "num_restarts": self.num_restarts,
+            "raw_samples": self.raw_samples,
+            "maxiter": self.maxiter,
+            "fit_maxiter": self.fit_maxiter,
+        }
+
+    def _load_extra_state(self, state: dict[str, Any]) -> None:
+        self.beta = float(state["beta"])
+        self.window = int(state["window"])
+        self.num_restarts = int(state["num_restarts"])
+        self.raw_samples = int(state["raw_samples"])
+        self.maxiter = int(state["maxiter"])
+        self.fit_maxiter = None if state["fit_maxiter"] is None else int(state["fit_maxiter"])
+        self._cache = None
