@@ -94,7 +94,7 @@ def main() -> None:
     }
 
     # One episode vs all demonstration frames.
-    ours, t_ours = timed(lambda: wasserstein(imitator[0], demo_stack, g))
+    ours, t_ours = timed(lambda: wasserstein(demo_stack, imitator[0], g))
     plain, t_plain = timed(lambda: plain_pot(demo_stack, imitator[0], g))
     print(
         f"episode  {frames}x{len(demo_stack)}: coil {t_ours:.2f}s  plain POT {t_plain:.2f}s  "
@@ -133,7 +133,7 @@ def main() -> None:
 
     # Test set: 10 episodes stacked vs all demonstration frames.
     test_stack = np.concatenate(imitator[:10])
-    ours, t_ours = timed(lambda: wasserstein(test_stack, demo_stack, g))
+    ours, t_ours = timed(lambda: wasserstein(demo_stack, test_stack, g))
     plain, t_plain = timed(lambda: plain_pot(demo_stack, test_stack, g))
     print(
         f"test set {len(test_stack)}x{len(demo_stack)}: coil {t_ours:.2f}s  plain POT "

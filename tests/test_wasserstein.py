@@ -157,6 +157,7 @@ def test_orientation_does_not_change_value():
     assert wasserstein(a, b) == pytest.approx(wasserstein(b, a), rel=1e-12)
     m = wmod.cost_matrix(a, b)
     assert wmod._emd2(m, 10**7) == pytest.approx(wmod._emd2(m.T.copy(), 10**7), rel=1e-12)
+    np.testing.assert_array_equal(m, wmod.cost_matrix(b, a).T)
 
 
 @pytest.mark.parametrize("workers", [1, 2])

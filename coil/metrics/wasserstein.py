@@ -127,11 +127,9 @@ def cost_matrix(a: np.ndarray, b: np.ndarray, ground: Ground = "euclidean") -> n
 def _emd2(m: np.ndarray, num_iter_max: int) -> float:
     """Exact OT cost with uniform weights; raises unless the solver certifies optimality.
 
-    The cost is symmetric in the two sets, and POT's network simplex runs ~1.4x faster with the
-    smaller set as rows (measured on 1000 x 10000), so the matrix is transposed when taller.
+    No orientation trick: which side as rows runs faster depends on the data (1.4x either way
+    in measurements on Gaussian vs gait-like samples), so the caller's layout is kept.
     """
-    if m.shape[0] > m.shape[1]:
-        m = np.ascontiguousarray(m.T)
     n, k = m.shape
     cost, log = ot.emd2(
         np.full(n, 1.0 / n), np.full(k, 1.0 / k), m, numItermax=num_iter_max, log=True
@@ -172,8 +170,6 @@ def wasserstein(
     if a.shape[1] != b.shape[1]:
         raise ValueError(f"feature dimensions differ: a has {a.shape[1]}, b has {b.shape[1]}")
     cols = feature_columns(a.shape[1], feature_names, select)
-    if a.shape[0] > b.shape[0]:
-        a, b = b, a  # smaller set as rows: see _emd2
     m = cost_matrix(a[:, cols], b[:, cols], ground)
     return _emd2(m, num_iter_max or default_num_iter_max(*m.shape))
 
@@ -255,7 +251,8 @@ def episode_distances(
     cols = feature_columns(eps[0].shape[1], feature_names, select)
     # Reuse: the stacked demonstrations are selected and laid out once for every episode.
     demo = np.ascontiguousarray(np.concatenate(demos)[:, cols])
-    jobs = [partial(cost_matrix, np.ascontiguousarray(e[:, cols]), demo, ground) for e in eps]
+    # Demonstrations as rows, as POT is usually called (and measured faster on gait-like data).
+    jobs = [partial(cost_matrix, demo, np.ascontiguousarray(e[:, cols]), ground) for e in eps]
     return np.asarray(_solve_all(jobs, workers))
 
 
