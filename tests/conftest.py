@@ -2,6 +2,10 @@ import os
 from pathlib import Path
 
 import pytest
+import torch
+
+# Tests use small networks: one thread is fastest and keeps parallel jobs from thrashing.
+torch.set_num_threads(1)
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 

@@ -19,6 +19,9 @@ import numpy as np
 from coil.markers import MarkerReader, refresh_kinematics
 from coil.robots.base import Robot
 
+_INSTABILITY_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQPOS),
+                         int(mujoco.mjtWarning.mjWARN_BADQVEL),
+                         int(mujoco.mjtWarning.mjWARN_BADQACC))
 DEFAULT_CAMERA = {"distance": 4.0, "elevation": -10.0, "azimuth": 90.0}
 
 
@@ -147,8 +150,10 @@ class MorphologyEnv(gym.Env):
         before = self._state_summary()
         self.data.ctrl[:] = action
         mujoco.mj_step(self.model, self.data, nstep=self.robot.frame_skip)
-        # A sum is finite only if every term is: one cheap check for the whole state.
-        if not math.isfinite(self.data.qpos.sum() + self.data.qvel.sum()):
+        # A sum is finite only if every term is: one cheap check for the whole state. MuJoCo
+        # itself resets a simulation whose state went bad and counts a warning: that counts too.
+        if not math.isfinite(self.data.qpos.sum() + self.data.qvel.sum()) or any(
+                self.data.warning[w].number for w in _INSTABILITY_WARNINGS):
             return self._last_obs, 0.0, False, True, {"diverged": True, "features": None}
         self._after_step()
         obs = self._get_obs()

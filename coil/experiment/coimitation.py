@@ -1,0 +1,524 @@
+"""Algorithm 1 of the paper: co-imitation of morphology and behaviour.
+
+Repeat: run ``N_ξ`` episodes on the current morphology ξ, one SAC update per environment step with
+rewards from the current rewarder computed when the batch is sampled; then score ξ by
+``y(ξ)`` — the mean over those episodes of the exact Wasserstein distance between the episode's
+marker positions and all demonstration frames — and ask the morphology optimiser for the next ξ.
+
+Schedule (the authors' code, DESIGN §4b; every number is a configuration value): random actions
+for the first ``random_action_steps``; the rewarder trains from the first full batch, SAC updates
+start at ``rewarder_warmup_steps``; while ``morphology_warmup_steps`` have not passed, the next ξ
+is drawn uniformly from the bounds (these warm-up morphologies are scored and enter the history,
+giving BO its initial design). Methods without adaptation keep the default body throughout.
+
+One loop serves every method: the rewarder and the optimiser come from registries.
+Checkpoints are written at episode ends only (atomically: a new directory swapped in), so a
+resumed run continues exactly where the checkpoint left it; on CPU with a fixed seed it produces
+the same metrics as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+import coil
+from coil.demos.format import Demonstrations
+from coil.experiment.config import RunConfig
+from coil.experiment.logger import RunLogger
+from coil.experiment.tasks import Method, Task, get_method, get_task
+from coil.imitation import make_rewarder
+from coil.markers import column_indices, is_position
+from coil.metrics.wasserstein import demonstrations_baseline, episode_distances, wasserstein
+from coil.morpho import make_optimizer
+from coil.rl.replay import ReplayBuffer
+from coil.rl.sac import SAC
+
+ABSORBING = "absorbing"
+
+
+# --------------------------------------------------------------------------------- helpers
+def _encode(value: Any) -> Any:
+    """JSON with numpy arrays tagged (optimiser and RNG states hold them)."""
+    if isinstance(value, np.ndarray):
+        return {"__ndarray__": value.tolist(), "dtype": str(value.dtype)}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _encode(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_encode(v) for v in value]
+    return value
+
+
+def _decode(value: Any) -> Any:
+    if isinstance(value, dict):
+        if "__ndarray__" in value:
+            return np.asarray(value["__ndarray__"], dtype=value["dtype"])
+        return {k: _decode(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_decode(v) for v in value]
+    return value
+
+
+@dataclass
+class LoopState:
+    """Everything about the run's progress that is not a network or the replay."""
+
+    steps: int = 0
+    episodes: int = 0
+    xi: list[float] = field(default_factory=list)
+    history: list[list] = field(default_factory=list)  # [[xi, y], ...]
+    block_distances: list[float] = field(default_factory=list)  # episodes on the current ξ
+    initial_states: list[list[float]] = field(default_factory=list)
+    diverged_episodes: int = 0
+    best_eval: float | None = None
+    wall_s: float = 0.0
+
+
+class CoImitation:
+    """One run of a method on a task, in a run directory."""
+
+    def __init__(self, config: RunConfig, run_dir: str | os.PathLike,
+                 demos: Demonstrations | None = None, progress: bool = True) -> None:
+        self.config = config
+        self.dir = Path(run_dir)
+        self.progress = progress
+        self.task: Task = get_task(config.task)
+        self.method: Method = get_method(config.method)
+        if config.metric.ground not in ("euclidean", "sqeuclidean"):
+            raise ValueError(f"metric.ground is {config.metric.ground!r}; expected 'euclidean' "
+                             "or 'sqeuclidean'")
+        if config.threads and config.device == "cpu":
+            torch.set_num_threads(config.threads)
+        torch.manual_seed(config.seed)
+        self.rng = np.random.default_rng(config.seed)
+        sched = config.schedule
+        make_kw = {}
+        if sched.max_episode_steps is not None:
+            make_kw["max_episode_steps"] = sched.max_episode_steps
+        self.env = gym.make(self.task.env_id, **make_kw)
+        self.eval_env = gym.make(self.task.env_id, **make_kw)
+        self.space = self.env.unwrapped.robot.space
+
+        # Features: φ for the rewarder, its position columns for the distance.
+        selection = self.task.selection(config.metric.positions, config.metric.velocities)
+        self.phi_names = selection.names(self.env.unwrapped.robot.layout)
+        self.phi_idx = column_indices(self.env.unwrapped.feature_names, self.phi_names)
+        self.pos_cols = np.array([i for i, n in enumerate(self.phi_names) if is_position(n)])
+        self.absorbing = self.task.absorbing
+        self.demos = (demos if demos is not None else self.task.demos()).select(self.phi_names)
+        self.demo_positions = [e[:, self.pos_cols] for e in self.demos.episodes]
+        feat_dim = len(self.phi_names) + int(self.absorbing)
+        demo_feat, demo_next = self._demo_transitions()
+        self.demo_feat = torch.as_tensor(demo_feat, dtype=torch.float32, device=config.device)
+        self.demo_next = torch.as_tensor(demo_next, dtype=torch.float32, device=config.device)
+
+        obs_dim = self.env.observation_space.shape[0]
+        act_dim = self.env.action_space.shape[0]
+        self.act_low, self.act_high = self.env.action_space.low, self.env.action_space.high
+        config.sac.absorbing = self.absorbing
+        config.sac.device = config.device
+        config.sac.seed = config.seed
+        self.agent = SAC(obs_dim, act_dim, self.space.dim, config.sac)
+        self.replay = ReplayBuffer(min(config.replay_capacity, sched.total_steps + 10_000),
+                                   obs_dim, act_dim, self.space.dim, feat_dim, seed=config.seed)
+        rkw: dict[str, Any] = {"device": config.device, "use_transitions":
+                               config.rewarder.use_transitions,
+                               "normalize_features": config.rewarder.normalize_features,
+                               "reward_scale": config.rewarder.reward_scale,
+                               "seed": config.seed, **config.rewarder.extra}
+        if self.method.rewarder == "sail":
+            rkw.update(act_dim=act_dim, xi_dim=self.space.dim, vae_scaler=config.prior.vae_scaler)
+        if self.method.rewarder != "gail" or "batch_size" not in config.rewarder.extra:
+            rkw.setdefault("batch_size", config.rewarder.batch_size)
+        self.rewarder = make_rewarder(self.method.rewarder, feat_dim, **rkw)
+        if config.rewarder.normalize_features or self.method.rewarder == "pwil":
+            self.rewarder.fit_normalizer(demo_feat)
+        self.rewarder.set_demonstrations(demo_feat, demo_next)
+        okw = dict(config.optimizer)
+        if self.method.optimizer == "qfunction":
+            okw.setdefault("device", config.device)
+        self.optimizer = make_optimizer(self.method.optimizer, self.space, seed=config.seed,
+                                        **okw)
+        if self.method.optimizer == "qfunction":
+            self.optimizer.set_q_function(lambda obs, xi: self.agent.q_value(obs, xi))
+        self.state = LoopState(xi=self.space.default.tolist())
+        self.baseline = demonstrations_baseline(self.demo_positions, config.metric.ground) \
+            if len(self.demo_positions) > 1 else float("nan")
+        self._last_losses: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ features
+    def _phi(self, full: np.ndarray, absorbing: bool = False) -> np.ndarray:
+        phi = full[self.phi_idx]
+        if self.absorbing:
+            phi = np.append(phi, 0.0)
+            if absorbing:
+                phi[:] = 0.0
+                phi[-1] = 1.0
+        return phi
+
+    def _demo_transitions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Demonstration ``(φ(s), φ(s'))``; with absorbing states, terminated episodes end in an
+        absorbing self-loop as in DAC."""
+        feats, nexts = [], []
+        for ep, term in zip(self.demos.episodes, self.demos.terminated, strict=True):
+            if self.absorbing:
+                ep = np.hstack([ep, np.zeros((len(ep), 1))])
+                if term:
+                    absorb = np.zeros(ep.shape[1])
+                    absorb[-1] = 1.0
+                    ep = np.vstack([ep, absorb, absorb])
+            feats.append(ep[:-1])
+            nexts.append(ep[1:])
+        return np.concatenate(feats), np.concatenate(nexts)
+
+    # ------------------------------------------------------------------ pre-training
+    def pretrain(self) -> None:
+        """SAIL's prior: the VAE on the demonstrations, g_inv on random-action transitions."""
+        if self.method.rewarder != "sail":
+            return
+        prior = self.config.prior
+        cache = str(self.dir.parent / ".cache")  # shared by the runs beside this one
+        demos = Demonstrations([e for e in self.demos.episodes], self.demos.feature_names,
+                               self.demos.dt, self.demos.provenance, self.demos.terminated)
+        if self.absorbing:
+            demo_pair = self._demo_transitions()
+            self.rewarder.pretrain_vae(demo_pair, epochs=prior.vae_epochs, seed=self.config.seed)
+        else:
+            self.rewarder.pretrain_vae(demos, epochs=prior.vae_epochs, seed=self.config.seed,
+                                       cache_dir=cache, body=self.env.unwrapped.robot.name)
+        if prior.pretrain_steps <= 0:
+            return
+        feats, nexts, xis, actions = [], [], [], []
+        rng = np.random.default_rng(self.config.seed + 7919)
+        env = self.eval_env
+        episode = 0
+        while len(actions) < prior.pretrain_steps:
+            xi = self.space.sample(rng) if self.method.adapts_morphology else self.space.default
+            env.unwrapped.set_morphology(xi)
+            _, info = env.reset(seed=10_000_019 + episode)
+            episode += 1
+            phi = self._phi(info["features"])
+            done = False
+            while not done and len(actions) < prior.pretrain_steps:
+                a = rng.uniform(-1.0, 1.0, len(self.act_low))
+                _, _, term, trunc, info = env.step(self._scale_action(a))
+                if info.get("diverged"):
+                    break
+                nxt = self._phi(info["features"])
+                feats.append(phi)
+                nexts.append(nxt)
+                xis.append(xi)
+                actions.append(a)
+                phi = nxt
+                done = term or trunc
+        arrays = [np.asarray(v, dtype=np.float32) for v in (feats, nexts, xis, actions)]
+        self.rewarder.pretrain_inverse_dynamics(*arrays, epochs=prior.inverse_epochs,
+                                                seed=self.config.seed)
+
+    # ------------------------------------------------------------------ acting
+    def _scale_action(self, a: np.ndarray) -> np.ndarray:
+        """SAC acts in [-1, 1]; the env's bounds may differ (the humanoid's are ±0.4)."""
+        return self.act_low + (a + 1.0) * 0.5 * (self.act_high - self.act_low)
+
+    def _run_episode(self, xi: np.ndarray) -> dict[str, Any]:
+        """One training episode on ``xi``: act, store, update every step."""
+        cfg, sched, st = self.config, self.config.schedule, self.state
+        env = self.env
+        env.unwrapped.set_morphology(xi)
+        obs, info = env.reset(seed=cfg.seed * 1_000_003 + st.episodes)
+        st.initial_states = (st.initial_states + [obs.tolist()])[-50:]
+        phi = self._phi(info["features"])
+        positions = [info["features"][self.phi_idx][self.pos_cols]]
+        pwil = not self.rewarder.rewards_at_sampling_time
+        if pwil:
+            self.rewarder.reset_episode()
+        ep_return, length, diverged, done = 0.0, 0, False, False
+        while not done:
+            if st.steps < sched.random_action_steps:
+                a = self.rng.uniform(-1.0, 1.0, len(self.act_low))
+            else:
+                a = self.agent.act(obs, xi)
+            next_obs, env_reward, term, trunc, info = env.step(self._scale_action(a))
+            if info.get("diverged"):
+                diverged = True
+                break
+            nphi = self._phi(info["features"])
+            stored = self.rewarder.step_reward(nphi) if pwil else env_reward
+            if self.absorbing and term:
+                # DAC: the terminal state leads into an absorbing state that loops on itself.
+                absorb = self._phi(info["features"], absorbing=True)
+                self.replay.add(obs, a, next_obs, xi, False, stored, phi, nphi)
+                absorb_stored = self.rewarder.step_reward(absorb) if pwil else 0.0
+                self.replay.add(next_obs, np.zeros_like(a), next_obs, xi, False, absorb_stored,
+                                absorb, absorb, absorbing=True, next_absorbing=True)
+            else:
+                self.replay.add(obs, a, next_obs, xi, term, stored, phi, nphi)
+            positions.append(info["features"][self.phi_idx][self.pos_cols])
+            obs, phi = next_obs, nphi
+            ep_return += env_reward
+            length += 1
+            st.steps += 1
+            done = term or trunc
+            self._learn()
+            if self._bar is not None:
+                self._bar.update(1)
+        self.optimizer.set_env_steps(st.steps)
+        return {"positions": np.asarray(positions), "return": ep_return, "length": length,
+                "diverged": diverged}
+
+    def _learn(self) -> None:
+        """Rewarder step(s), then one SAC update with rewards from the updated rewarder."""
+        cfg, st = self.config, self.state
+        batch_size = cfg.sac.batch_size
+        if len(self.replay) < max(batch_size, cfg.rewarder.batch_size):
+            return
+        sac_on = st.steps >= cfg.schedule.rewarder_warmup_steps
+        rewarder_on = self.rewarder.rewards_at_sampling_time
+        if not (sac_on or rewarder_on):
+            return
+        batch = self.replay.sample(batch_size, device=self.agent.device)
+        losses: dict[str, float] = {}
+        if rewarder_on:
+            rb = cfg.rewarder.batch_size
+            for _ in range(cfg.rewarder.updates_per_step):
+                idx = torch.randint(0, len(self.demo_feat), (rb,), device=self.demo_feat.device)
+                losses = self.rewarder.update(self.demo_feat[idx], self.demo_next[idx],
+                                              batch["feat"][:rb], batch["next_feat"][:rb])
+            aux = self.rewarder.update_auxiliary(batch)
+            losses.update(aux)
+        if not sac_on:
+            self._last_losses = {f"rewarder/{k}": v for k, v in losses.items()}
+            return
+        if rewarder_on:
+            batch["reward"] = self.rewarder.reward(batch["feat"], batch["next_feat"]).reshape(-1)
+        else:
+            batch["reward"] = batch["env_reward"]
+        info = self.agent.update(batch, actor_extra_loss=self.rewarder.actor_extra_loss())
+        if st.steps % 100 == 0:  # reading losses syncs devices: do it sparingly
+            self._last_losses = {**{f"rewarder/{k}": v for k, v in losses.items()},
+                                 **{f"sac/{k}": v for k, v in dict(info).items()},
+                                 "sac/reward_mean": float(batch["reward"].mean())}
+
+    # ------------------------------------------------------------------ morphology
+    def _next_morphology(self) -> np.ndarray:
+        st, sched = self.state, self.config.schedule
+        history = [(np.asarray(x), float(y)) for x, y in st.history]
+        if not self.method.adapts_morphology:
+            return self.space.default
+        if st.steps < sched.morphology_warmup_steps:
+            return self.space.sample(self.rng)
+        if self.method.optimizer == "qfunction" and st.initial_states:
+            self.optimizer.set_initial_states(np.asarray(st.initial_states))
+        return self.optimizer.propose(history)
+
+    def best_morphology(self) -> np.ndarray:
+        history = [(np.asarray(x), float(y)) for x, y in self.state.history]
+        if not history or not self.method.adapts_morphology:
+            return self.space.default
+        if self.method.optimizer == "qfunction" and self.state.initial_states:
+            self.optimizer.set_initial_states(np.asarray(self.state.initial_states))
+        return self.optimizer.best(history)
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, xi: np.ndarray, episodes: int, seed: int = 2_000_003) -> dict[str, Any]:
+        """Deterministic episodes on ``xi``: distance of each, and of all frames stacked."""
+        env = self.eval_env
+        env.unwrapped.set_morphology(xi)
+        runs, returns = [], []
+        for i in range(episodes):
+            obs, info = env.reset(seed=seed + i)
+            frames = [info["features"][self.phi_idx][self.pos_cols]]
+            done, ret = False, 0.0
+            while not done:
+                a = self.agent.act(obs, xi, deterministic=True)
+                obs, r, term, trunc, info = env.step(self._scale_action(a))
+                if info.get("diverged"):
+                    break
+                frames.append(info["features"][self.phi_idx][self.pos_cols])
+                ret += r
+                done = term or trunc
+            runs.append(np.asarray(frames))
+            returns.append(ret)
+        ground = self.config.metric.ground
+        per_episode = episode_distances(runs, self.demo_positions, ground)
+        stacked = wasserstein(np.concatenate(runs), np.concatenate(self.demo_positions), ground)
+        return {"distance_mean": float(per_episode.mean()),
+                "distance_std": float(per_episode.std()), "distance_stacked": float(stacked),
+                "return_mean": float(np.mean(returns)),
+                "length_mean": float(np.mean([len(r) - 1 for r in runs]))}
+
+    # ------------------------------------------------------------------ the loop
+    def run(self, resume: bool = False) -> dict[str, Any]:
+        cfg, sched = self.config, self.config.schedule
+        self.dir.mkdir(parents=True, exist_ok=True)
+        if resume:
+            self.load_checkpoint()
+        else:
+            if (self.dir / "checkpoint").exists():
+                raise FileExistsError(f"{self.dir} already holds a run; use --resume to continue "
+                                      "it or choose another --out")
+            cfg.save(self.dir / "config.json")
+            self.pretrain()
+        st = self.state  # bound after a resume replaced it
+        self.logger = RunLogger(self.dir, purge_step=st.steps if resume else None)
+        self.logger.truncate_after(st.episodes)
+        self._bar = tqdm(total=sched.total_steps, initial=st.steps, unit="step",
+                         desc=f"{cfg.method} {cfg.task}", disable=not self.progress,
+                         smoothing=0.05, dynamic_ncols=True)
+        started = time.perf_counter() - st.wall_s
+        try:
+            while st.steps < sched.total_steps:
+                xi = np.asarray(st.xi)
+                t0 = time.perf_counter()
+                result = self._run_episode(xi)
+                st.episodes += 1
+                distance = float("nan")
+                if result["diverged"] or len(result["positions"]) < 2:
+                    st.diverged_episodes += 1
+                else:
+                    distance = float(episode_distances([result["positions"]],
+                                                       self.demo_positions,
+                                                       cfg.metric.ground)[0])
+                    st.block_distances.append(distance)
+                elapsed = time.perf_counter() - t0
+                self.logger.row("episodes", episode=st.episodes, steps=st.steps,
+                                morphology=len(st.history), distance=distance,
+                                env_return=result["return"], length=result["length"],
+                                diverged=int(result["diverged"]),
+                                steps_per_s=result["length"] / max(elapsed, 1e-9),
+                                **{f"xi_{n}": v for n, v in zip(self.space.names, xi,
+                                                                strict=True)})
+                self.logger.scalars(st.steps, "episode", {"distance": distance,
+                                                          "env_return": result["return"],
+                                                          "steps_per_s": result["length"] /
+                                                          max(elapsed, 1e-9)})
+                if any(k.startswith("sac/") for k in self._last_losses):
+                    self.logger.row("losses", lenient=True, episode=st.episodes, steps=st.steps,
+                                    **{k.replace("/", "_"): v
+                                       for k, v in sorted(self._last_losses.items())})
+                    self.logger.scalars(st.steps, "train", self._last_losses)
+                n_block = sched.episodes_per_morphology
+                if len(st.block_distances) >= n_block or (
+                        st.episodes % n_block == 0 and st.block_distances):
+                    y = float(np.mean(st.block_distances))
+                    st.history.append([list(map(float, xi)), y])
+                    self.logger.row("morphologies", episode=st.episodes, steps=st.steps,
+                                    index=len(st.history), y=y,
+                                    **{f"xi_{n}": v for n, v in zip(self.space.names, xi,
+                                                                    strict=True)})
+                    self.logger.scalars(st.steps, "morphology", {"y": y, **dict(zip(
+                        self.space.names, map(float, xi), strict=True))})
+                    st.block_distances = []
+                    st.xi = list(map(float, self._next_morphology()))
+                if st.episodes % sched.eval_every_episodes == 0:
+                    self._evaluate_and_log()
+                self._bar.set_postfix_str(
+                    f"ep {st.episodes} ξ[{' '.join(f'{v:.2g}' for v in st.xi)}] "
+                    f"dist {distance:.3f}", refresh=False)
+                st.wall_s = time.perf_counter() - started
+                if st.episodes % sched.checkpoint_every_episodes == 0 \
+                        or st.steps >= sched.total_steps:
+                    self.save_checkpoint()
+        finally:
+            self._bar.close()
+            self.logger.close()
+        return self.finish()
+
+    def _evaluate_and_log(self) -> dict[str, Any]:
+        st, sched = self.state, self.config.schedule
+        xi_best = self.best_morphology()
+        ev = self.evaluate(xi_best, sched.eval_episodes)
+        st.best_eval = ev["distance_stacked"] if st.best_eval is None else min(
+            st.best_eval, ev["distance_stacked"])
+        self.logger.row("evaluations", episode=st.episodes, steps=st.steps, **ev,
+                        baseline=self.baseline,
+                        **{f"xi_{n}": v for n, v in zip(self.space.names, xi_best, strict=True)})
+        self.logger.scalars(st.steps, "eval", {**ev, "baseline": self.baseline})
+        return ev
+
+    def finish(self) -> dict[str, Any]:
+        st = self.state
+        xi_best = self.best_morphology()
+        self.agent.save(self.dir / "policy.pt")
+        evals = []
+        path = self.logger.path("evaluations")
+        if path.exists():
+            from coil.experiment.logger import read_table
+
+            evals = read_table(path)
+        final = float(evals[-1]["distance_stacked"]) if evals else None
+        summary = {
+            "task": self.config.task, "method": self.config.method, "seed": self.config.seed,
+            "steps": st.steps, "episodes": st.episodes, "morphologies": len(st.history),
+            "diverged_episodes": st.diverged_episodes,
+            "best_morphology": dict(zip(self.space.names, map(float, xi_best), strict=True)),
+            "final_distance": final, "best_distance": st.best_eval,
+            "demonstrations_baseline": self.baseline, "ground": self.config.metric.ground,
+            "position_features": self.config.metric.positions,
+            "wall_s": round(st.wall_s, 1), "tool_version": coil.__version__,
+        }
+        (self.dir / "final_morphology.json").write_text(json.dumps(
+            summary["best_morphology"], indent=1))
+        (self.dir / "summary.json").write_text(json.dumps(summary, indent=1))
+        return summary
+
+    # ------------------------------------------------------------------ checkpoints
+    def save_checkpoint(self) -> None:
+        """Write ``checkpoint/`` atomically: build ``checkpoint.tmp`` then swap it in."""
+        tmp, final, old = (self.dir / "checkpoint.tmp", self.dir / "checkpoint",
+                           self.dir / "checkpoint.old")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        self.agent.save(tmp / "agent.pt")
+        torch.save(self.rewarder.state_dict(), tmp / "rewarder.pt")
+        self.replay.save(str(tmp / "replay.npz"))
+        rng = {"loop": self.rng.bit_generator.state,
+               "torch": torch.get_rng_state().tolist()}
+        state = {"loop": self.state.__dict__, "optimizer": self.optimizer.state_dict(),
+                 "rng": rng, "env_np_random": None}
+        (tmp / "state.json").write_text(json.dumps(_encode(state)))
+        if final.exists():
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(final, old)
+        os.replace(tmp, final)
+        shutil.rmtree(old, ignore_errors=True)
+
+    def load_checkpoint(self) -> None:
+        final, old = self.dir / "checkpoint", self.dir / "checkpoint.old"
+        source = final if (final / "state.json").exists() else old
+        if not (source / "state.json").exists():
+            raise FileNotFoundError(f"{self.dir} has no checkpoint to resume from")
+        state = _decode(json.loads((source / "state.json").read_text()))
+        self.agent.load_state_dict(torch.load(source / "agent.pt", weights_only=True,
+                                              map_location=self.agent.device))
+        self.rewarder.load_state_dict(torch.load(source / "rewarder.pt", weights_only=True,
+                                                 map_location=self.config.device))
+        self.replay.load(str(source / "replay.npz"))
+        self.state = LoopState(**state["loop"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.rng.bit_generator.state = state["rng"]["loop"]
+        torch.set_rng_state(torch.tensor(state["rng"]["torch"], dtype=torch.uint8))
+
+
+def load_run_config(run_dir: str | os.PathLike) -> RunConfig:
+    path = Path(run_dir) / "config.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{run_dir} is not a run directory (no config.json)")
+    return RunConfig.load(path)
+
+
+def is_finite(x: float | None) -> bool:
+    return x is not None and math.isfinite(x)

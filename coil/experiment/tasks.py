@@ -1,0 +1,132 @@
+"""The paper's tasks and methods, by name.
+
+A *task* says which body imitates whom: the imitator's environment, where the demonstrations come
+from and which features φ the two share. A *method* says how behaviour and body are learnt: an
+imitation rewarder and a morphology optimiser.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from coil.demos.format import Demonstrations
+from coil.markers import FeatureSelection
+
+SHIPPED_DEMOS = Path(__file__).resolve().parents[1] / "data" / "demos"
+
+
+@dataclass(frozen=True)
+class Task:
+    """One imitation problem.
+
+    Attributes:
+        env_id: the imitator's Gymnasium id.
+        demonstrator: what produced the demonstrations (a body name or ``cmu-human``).
+        markers: the markers both bodies share, per limb (``None``: all of the imitator's).
+        torso_velocity: include the torso's absolute velocity in φ (the humanoid tasks).
+        absorbing: DAC absorbing states (terminating tasks).
+        demos: loads the demonstration set.
+    """
+
+    name: str
+    env_id: str
+    demonstrator: str
+    markers: tuple[str, ...] | None
+    torso_velocity: bool
+    absorbing: bool
+    demos: Callable[[], Demonstrations]
+
+    def selection(self, positions: str = "norm", velocities: str | None = "rel"
+                  ) -> FeatureSelection:
+        return FeatureSelection(markers=self.markers, positions=positions, velocities=velocities,
+                                torso_velocity=self.torso_velocity)
+
+
+def _shipped(body: str) -> Callable[[], Demonstrations]:
+    def load() -> Demonstrations:
+        path = SHIPPED_DEMOS / f"{body}_expert.npz"
+        if not path.exists():
+            raise FileNotFoundError(
+                f"shipped demonstrations {path} are missing; regenerate them with "
+                f"`coil expert train --body {body} --out runs/experts/{body}` then "
+                f"`coil expert record --body {body} --policy runs/experts/{body}/agent.pt "
+                f"-o {path}` (see README)")
+        return Demonstrations.load(path)
+
+    return load
+
+
+def _mocap(preset: str) -> Callable[[], Demonstrations]:
+    def load() -> Demonstrations:
+        directory = os.environ.get("COIL_CMU_DIR")
+        if not directory:
+            raise FileNotFoundError(
+                f"the humanoid-{preset} task needs the CMU motion-capture files: set COIL_CMU_DIR "
+                "to the directory holding the .asf/.amc files (see README, 'Human demonstrations')")
+        from coil.demos.mocap.presets import build_preset
+
+        return build_preset(preset, directory)
+
+    return load
+
+
+TASKS: dict[str, Task] = {
+    t.name: t
+    for t in (
+        Task("cheetah-2to3", "coil/Cheetah3-v0", "cheetah2", ("knee", "tip"), False, False,
+             _shipped("cheetah2")),
+        Task("cheetah-3to2", "coil/Cheetah2-v0", "cheetah3", ("knee", "tip"), False, False,
+             _shipped("cheetah3")),
+        Task("humanoid-walk", "coil/Humanoid-v0", "cmu-human", None, True, True, _mocap("walk")),
+        Task("humanoid-jog", "coil/Humanoid-v0", "cmu-human", None, True, True, _mocap("jog")),
+        Task("humanoid-soccer", "coil/Humanoid-v0", "cmu-human", None, True, True,
+             _mocap("soccer")),
+    )
+}
+
+
+@dataclass(frozen=True)
+class Method:
+    """An imitation rewarder paired with a morphology optimiser."""
+
+    name: str
+    rewarder: str
+    optimizer: str
+    description: str
+
+    @property
+    def adapts_morphology(self) -> bool:
+        return self.optimizer != "fixed"
+
+
+METHODS: dict[str, Method] = {
+    m.name: m
+    for m in (
+        Method("coil", "sail", "bo", "SAIL + Bayesian optimisation (the paper's method)"),
+        Method("coil-gail", "gail", "bo", "GAIL (AIRL reward) + Bayesian optimisation"),
+        Method("coil-pwil", "pwil", "bo", "PWIL + Bayesian optimisation"),
+        Method("coil-rs", "sail", "random", "SAIL + random search"),
+        Method("coil-cmaes", "sail", "cmaes", "SAIL + CMA-ES"),
+        Method("qfunc", "sail", "qfunction", "SAIL + Q-function/PSO (Luck et al. 2020)"),
+        Method("sail", "sail", "fixed", "SAIL, default morphology (no adaptation)"),
+        Method("gail", "gail", "fixed", "GAIL, default morphology (no adaptation)"),
+        Method("pwil", "pwil", "fixed", "PWIL, default morphology (no adaptation)"),
+    )
+}
+
+
+def get_task(name: str) -> Task:
+    try:
+        return TASKS[name]
+    except KeyError:
+        raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(TASKS)}") from None
+
+
+def get_method(name: str) -> Method:
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise ValueError(f"unknown method {name!r}; valid methods: {', '.join(METHODS)}") from None
