@@ -17,16 +17,20 @@ import numpy as np
 
 import coil  # noqa: F401
 
-PAIRS = [("coil/Cheetah3-v0", "HalfCheetah-v5"), ("coil/Cheetah2-v0", "HalfCheetah-v5"),
-         ("coil/Humanoid-v0", "Humanoid-v5")]
+PAIRS = [
+    ("coil/Cheetah3-v0", "HalfCheetah-v5"),
+    ("coil/Cheetah2-v0", "HalfCheetah-v5"),
+    ("coil/Humanoid-v0", "Humanoid-v5"),
+]
 
 
 def steps_per_second(env_id: str, steps: int, seed: int = 0) -> float:
     env = gym.make(env_id)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    actions = rng.uniform(env.action_space.low, env.action_space.high,
-                          size=(steps, *env.action_space.shape))
+    actions = rng.uniform(
+        env.action_space.low, env.action_space.high, size=(steps, *env.action_space.shape)
+    )
     start = time.perf_counter()
     for a in actions:
         _, _, term, trunc, _ = env.step(a)
@@ -54,8 +58,10 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
     figures: dict[str, float] = {"bench": "env_step"}
-    print(f"{'env':20s} {'steps/s':>9s} {'reference':>16s} {'ref steps/s':>11s} {'ratio':>6s} "
-          f"{'morph ms':>8s}")
+    print(
+        f"{'env':20s} {'steps/s':>9s} {'reference':>16s} {'ref steps/s':>11s} {'ratio':>6s} "
+        f"{'morph ms':>8s}"
+    )
     for ours, ref in PAIRS:
         if ours not in gym.registry:
             continue
@@ -73,9 +79,14 @@ def main() -> None:
         ratio = ours_sps / ref_sps
         print(f"{ours:20s} {ours_sps:9.0f} {ref:>16s} {ref_sps:11.0f} {ratio:6.2f} {ms:8.2f}")
         key = ours.split("/")[1].split("-")[0].lower()
-        figures.update({f"{key}_steps_per_s": round(ours_sps, 1),
-                        f"{key}_reference_steps_per_s": round(ref_sps, 1),
-                        f"{key}_ratio": round(ratio, 3), f"{key}_morphology_change_ms": round(ms, 3)})
+        figures.update(
+            {
+                f"{key}_steps_per_s": round(ours_sps, 1),
+                f"{key}_reference_steps_per_s": round(ref_sps, 1),
+                f"{key}_ratio": round(ratio, 3),
+                f"{key}_morphology_change_ms": round(ms, 3),
+            }
+        )
     print(json.dumps(figures))
 
 

@@ -16,8 +16,8 @@ def _add_rollout_parser(subparsers) -> None:
         "rollout",
         help="build a robot at a morphology, roll out a random policy, print its markers",
         description="Build each robot (or one) at a random morphology, roll out random actions "
-                    "and print the marker feature table: a quick check that bodies, physics and "
-                    "markers work.",
+        "and print the marker feature table: a quick check that bodies, physics and "
+        "markers work.",
     )
     p.add_argument("--robot", choices=["cheetah3", "cheetah2", "humanoid", "all"], default="all")
     p.add_argument("--steps", type=int, default=200, help="environment steps per robot")
@@ -61,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="coil",
         description="Co-imitation: learn a robot's morphology and behaviour together from "
-                    "demonstrations of a differently-bodied demonstrator.",
+        "demonstrations of a differently-bodied demonstrator.",
     )
     parser.add_argument("--version", action="version", version=f"coil {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")

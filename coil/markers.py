@@ -80,11 +80,14 @@ class FeatureSelection:
 
     def __post_init__(self) -> None:
         if self.positions is not None and self.positions not in POSITION_FLAVOURS:
-            raise ValueError(f"positions flavour {self.positions!r} is not one of "
-                             f"{POSITION_FLAVOURS} (or None)")
+            raise ValueError(
+                f"positions flavour {self.positions!r} is not one of {POSITION_FLAVOURS} (or None)"
+            )
         if self.velocities is not None and self.velocities not in VELOCITY_FLAVOURS:
-            raise ValueError(f"velocities flavour {self.velocities!r} is not one of "
-                             f"{VELOCITY_FLAVOURS} (or None)")
+            raise ValueError(
+                f"velocities flavour {self.velocities!r} is not one of "
+                f"{VELOCITY_FLAVOURS} (or None)"
+            )
 
     def names(self, layout: MarkerLayout) -> tuple[str, ...]:
         """The selected feature names for a body with ``layout``, in table order."""
@@ -105,8 +108,10 @@ class FeatureSelection:
             markers = limb.markers[1:] if self.markers is None else self.markers
             for marker in markers:
                 if marker not in limb.markers[1:]:
-                    raise ValueError(f"marker {marker!r} is not on limb {limb.name!r} "
-                                     f"(its markers: {limb.markers[1:]})")
+                    raise ValueError(
+                        f"marker {marker!r} is not on limb {limb.name!r} "
+                        f"(its markers: {limb.markers[1:]})"
+                    )
                 for quantity in quantities:
                     names.extend(f"{limb.name}/{marker}/{quantity}/{a}" for a in AXES)
         if self.torso_velocity:
@@ -119,10 +124,14 @@ class FeatureSelection:
         return tuple(n for n in table if n in set(names))
 
     def to_json(self) -> dict:
-        return {"markers": None if self.markers is None else list(self.markers),
-                "limbs": None if self.limbs is None else list(self.limbs),
-                "positions": self.positions, "velocities": self.velocities,
-                "torso_velocity": self.torso_velocity, "head": self.head}
+        return {
+            "markers": None if self.markers is None else list(self.markers),
+            "limbs": None if self.limbs is None else list(self.limbs),
+            "positions": self.positions,
+            "velocities": self.velocities,
+            "torso_velocity": self.torso_velocity,
+            "head": self.head,
+        }
 
 
 def column_indices(table: Sequence[str], wanted: Sequence[str]) -> np.ndarray:
@@ -130,8 +139,10 @@ def column_indices(table: Sequence[str], wanted: Sequence[str]) -> np.ndarray:
     index = {name: i for i, name in enumerate(table)}
     missing = [name for name in wanted if name not in index]
     if missing:
-        raise KeyError(f"features {missing[:5]}{' ...' if len(missing) > 5 else ''} are not in "
-                       f"the feature table ({len(table)} names)")
+        raise KeyError(
+            f"features {missing[:5]}{' ...' if len(missing) > 5 else ''} are not in "
+            f"the feature table ({len(table)} names)"
+        )
     return np.array([index[name] for name in wanted], dtype=np.int64)
 
 
@@ -162,8 +173,12 @@ class MarkerReader:
         self._bases = np.array(base_sites)
         self._root = site_id(layout.root_site)
         self._head = None if layout.head_site is None else site_id(layout.head_site)
-        sites = np.unique(np.concatenate([self._markers, self._bases, [self._root]]
-                                         + ([[self._head]] if self._head is not None else [])))
+        sites = np.unique(
+            np.concatenate(
+                [self._markers, self._bases, [self._root]]
+                + ([[self._head]] if self._head is not None else [])
+            )
+        )
         self._sites = sites
         self._bodies = model.site_bodyid[sites]
         self._roots = model.body_rootid[self._bodies]
@@ -186,8 +201,10 @@ class MarkerReader:
         mujoco.mj_kinematics(model, data)
         lengths = []
         for limb in self.layout.limbs:
-            ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, limb.site(m))
-                   for m in limb.markers]
+            ids = [
+                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, limb.site(m))
+                for m in limb.markers
+            ]
             pos = data.site_xpos[ids]
             cumulative = np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))
             lengths.extend(cumulative)
@@ -215,7 +232,7 @@ class MarkerReader:
         pm[:, 3] = gathered[:m]
         np.subtract(gathered[:m], gathered[m:], out=pm[:, 4])
         out = self._out
-        out[self._n_marker_features:self._n_marker_features + 3] = vel[self._root_slot]
+        out[self._n_marker_features : self._n_marker_features + 3] = vel[self._root_slot]
         if self._head_slot is not None:
             out[-3:] = pos[self._head_slot] - pos[self._root_slot]
         return out.copy()

@@ -10,9 +10,23 @@ import coil  # noqa: F401  (registers the environments)
 from coil.robots import get_robot
 from coil.robots.cheetah import DEFAULT_HALF_LENGTHS, TOTAL_MASS
 
-MODEL_FIELDS = ["body_mass", "body_inertia", "body_pos", "body_quat", "body_ipos", "geom_size",
-                "geom_pos", "geom_quat", "jnt_range", "jnt_stiffness", "dof_damping",
-                "dof_armature", "actuator_gear", "actuator_ctrlrange", "dof_invweight0"]
+MODEL_FIELDS = [
+    "body_mass",
+    "body_inertia",
+    "body_pos",
+    "body_quat",
+    "body_ipos",
+    "geom_size",
+    "geom_pos",
+    "geom_quat",
+    "jnt_range",
+    "jnt_stiffness",
+    "dof_damping",
+    "dof_armature",
+    "actuator_gear",
+    "actuator_ctrlrange",
+    "dof_invweight0",
+]
 
 
 def _names(model, kind, count):
@@ -27,8 +41,9 @@ def test_cheetah3_default_is_half_cheetah_v5():
     assert _names(ours, obj.mjOBJ_JOINT, ours.njnt) == _names(ref, obj.mjOBJ_JOINT, ref.njnt)
     assert _names(ours, obj.mjOBJ_ACTUATOR, ours.nu) == _names(ref, obj.mjOBJ_ACTUATOR, ref.nu)
     for field in MODEL_FIELDS:
-        np.testing.assert_allclose(getattr(ours, field), getattr(ref, field), atol=1e-6,
-                                   err_msg=field)
+        np.testing.assert_allclose(
+            getattr(ours, field), getattr(ref, field), atol=1e-6, err_msg=field
+        )
 
 
 def test_cheetah3_trajectory_matches_half_cheetah_v5():
@@ -51,7 +66,11 @@ def test_cheetah2_structure():
     bodies = _names(model, mujoco.mjtObj.mjOBJ_BODY, model.nbody)
     assert bodies == ["world", "torso", "bthigh", "bfoot", "fthigh", "ffoot"]
     assert _names(model, mujoco.mjtObj.mjOBJ_ACTUATOR, model.nu) == [
-        "bthigh", "bfoot", "fthigh", "ffoot"]
+        "bthigh",
+        "bfoot",
+        "fthigh",
+        "ffoot",
+    ]
     np.testing.assert_allclose(model.actuator_gear[:, 0], [120, 60, 120, 30])
     assert model.body_mass.sum() == pytest.approx(TOTAL_MASS)
     ref = get_robot("cheetah3").build()

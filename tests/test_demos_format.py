@@ -16,8 +16,9 @@ NAMES = ("leg/knee/pos_rel/x", "leg/knee/pos_rel/z", "leg/knee/vel_rel/x")
 
 def _demo(n=3, t=10):
     rng = np.random.default_rng(0)
-    return Demonstrations([rng.normal(size=(t + i, 3)) for i in range(n)], NAMES, 0.05,
-                          {"source": "test", "seed": 0})
+    return Demonstrations(
+        [rng.normal(size=(t + i, 3)) for i in range(n)], NAMES, 0.05, {"source": "test", "seed": 0}
+    )
 
 
 def test_round_trip(tmp_path):
@@ -44,8 +45,10 @@ def test_positions_and_select():
 
 
 def test_invalid_objects():
-    with pytest.raises(DemonstrationFormatError, match="episode_001 has a non-finite value at "
-                                                       "frame 2, feature 'leg/knee/pos_rel/z'"):
+    with pytest.raises(
+        DemonstrationFormatError,
+        match="episode_001 has a non-finite value at frame 2, feature 'leg/knee/pos_rel/z'",
+    ):
         eps = _demo().episodes
         eps[1][2, 1] = np.nan
         Demonstrations(eps, NAMES, 0.05)
@@ -77,8 +80,9 @@ def test_bad_files_name_file_and_field(tmp_path):
         Demonstrations.load(bad)
 
     _rewrite(good, bad, meta_edit=lambda m: m["episode_lengths"].__setitem__(0, 50))
-    with pytest.raises(DemonstrationFormatError, match="'episode_000' has 10 frames, metadata "
-                                                       "says 50"):
+    with pytest.raises(
+        DemonstrationFormatError, match="'episode_000' has 10 frames, metadata says 50"
+    ):
         Demonstrations.load(bad)
 
     _rewrite(good, bad, meta_edit=lambda m: m["feature_names"].pop())

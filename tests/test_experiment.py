@@ -20,20 +20,36 @@ from coil.experiment.config import RunConfig, apply_overrides, parse_set_argumen
 from coil.experiment.tasks import METHODS
 
 EPISODE = 40
-RUN_FILES = ["config.json", "summary.json", "episodes.csv", "morphologies.csv",
-             "evaluations.csv", "losses.csv", "policy.pt", "final_morphology.json"]
+RUN_FILES = [
+    "config.json",
+    "summary.json",
+    "episodes.csv",
+    "morphologies.csv",
+    "evaluations.csv",
+    "losses.csv",
+    "policy.pt",
+    "final_morphology.json",
+]
 
 
 def tiny_config(method: str, steps: int = 6 * EPISODE) -> RunConfig:
     config = RunConfig(task="cheetah-2to3", method=method, seed=3)
     overrides = {
-        "schedule.total_steps": steps, "schedule.max_episode_steps": EPISODE,
-        "schedule.random_action_steps": EPISODE, "schedule.rewarder_warmup_steps": 2 * EPISODE,
-        "schedule.morphology_warmup_steps": 3 * EPISODE, "schedule.episodes_per_morphology": 1,
-        "schedule.eval_every_episodes": 3, "schedule.eval_episodes": 1,
-        "schedule.checkpoint_every_episodes": 1, "sac.batch_size": 32,
-        "sac.hidden_sizes": "16,16", "rewarder.batch_size": 32, "prior.pretrain_steps": 80,
-        "prior.vae_epochs": 2, "prior.inverse_epochs": 1,
+        "schedule.total_steps": steps,
+        "schedule.max_episode_steps": EPISODE,
+        "schedule.random_action_steps": EPISODE,
+        "schedule.rewarder_warmup_steps": 2 * EPISODE,
+        "schedule.morphology_warmup_steps": 3 * EPISODE,
+        "schedule.episodes_per_morphology": 1,
+        "schedule.eval_every_episodes": 3,
+        "schedule.eval_episodes": 1,
+        "schedule.checkpoint_every_episodes": 1,
+        "sac.batch_size": 32,
+        "sac.hidden_sizes": "16,16",
+        "rewarder.batch_size": 32,
+        "prior.pretrain_steps": 80,
+        "prior.vae_epochs": 2,
+        "prior.inverse_epochs": 1,
         "rewarder.extra.hidden": "[16, 16]",
     }
     if METHODS[method].optimizer == "bo":
@@ -72,8 +88,9 @@ def _rows(path: Path) -> list[dict]:
 def test_every_method_completes_with_finite_metrics(method, demo_file, tmp_path):
     from coil.demos.format import Demonstrations
 
-    run = CoImitation(tiny_config(method), tmp_path / method, Demonstrations.load(demo_file),
-                      progress=False)
+    run = CoImitation(
+        tiny_config(method), tmp_path / method, Demonstrations.load(demo_file), progress=False
+    )
     summary = run.run()
     for name in RUN_FILES:
         assert (tmp_path / method / name).exists(), name
@@ -100,8 +117,21 @@ def _train_cmd(demo_file: Path, config_file: Path, out: Path, resume: bool = Fal
     cmd = [sys.executable, "-m", "coil.cli", "train", "--no-progress"]
     if resume:
         return [*cmd, "--resume", str(out), "--demos", str(demo_file)]
-    return [*cmd, "--config", str(config_file), "--task", "cheetah-2to3", "--method", "coil",
-            "--seed", "3", "--demos", str(demo_file), "--out", str(out)]
+    return [
+        *cmd,
+        "--config",
+        str(config_file),
+        "--task",
+        "cheetah-2to3",
+        "--method",
+        "coil",
+        "--seed",
+        "3",
+        "--demos",
+        str(demo_file),
+        "--out",
+        str(out),
+    ]
 
 
 @pytest.mark.slow
@@ -112,12 +142,17 @@ def test_sigkill_and_resume_reproduce_the_uninterrupted_run(demo_file, tmp_path)
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
     full = tmp_path / "full"
-    subprocess.run(_train_cmd(demo_file, config_file, full), check=True, env=env,
-                   capture_output=True)
+    subprocess.run(
+        _train_cmd(demo_file, config_file, full), check=True, env=env, capture_output=True
+    )
 
     cut = tmp_path / "cut"
-    proc = subprocess.Popen(_train_cmd(demo_file, config_file, cut), env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        _train_cmd(demo_file, config_file, cut),
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 300
     while time.time() < deadline:  # kill once a mid-run checkpoint exists
         state = cut / "checkpoint" / "state.json"
@@ -132,8 +167,12 @@ def test_sigkill_and_resume_reproduce_the_uninterrupted_run(demo_file, tmp_path)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (cut / "summary.json").exists(), "the run finished before it was killed"
-    subprocess.run(_train_cmd(demo_file, config_file, cut, resume=True), check=True, env=env,
-                   capture_output=True)
+    subprocess.run(
+        _train_cmd(demo_file, config_file, cut, resume=True),
+        check=True,
+        env=env,
+        capture_output=True,
+    )
 
     a, b = _rows(full / "episodes.csv"), _rows(cut / "episodes.csv")
     assert [int(r["episode"]) for r in b] == list(range(1, 9)), "lost or duplicated episodes"
@@ -168,8 +207,9 @@ def test_diverging_simulation_ends_the_episode_not_the_run(demo_file, tmp_path):
 
 
 def test_configuration_errors_name_the_valid_choices():
-    with pytest.raises(ValueError, match="unknown configuration key 'sac.batchsize'.*"
-                                         "sac.batch_size"):
+    with pytest.raises(
+        ValueError, match="unknown configuration key 'sac.batchsize'.*sac.batch_size"
+    ):
         apply_overrides(RunConfig(), {"sac.batchsize": "3"})
     with pytest.raises(ValueError, match="schedule.total_steps: expected int"):
         apply_overrides(RunConfig(), {"schedule.total_steps": "many"})
@@ -177,18 +217,27 @@ def test_configuration_errors_name_the_valid_choices():
         apply_overrides(RunConfig(), {"rewarder.use_transitions": "maybe"})
     with pytest.raises(ValueError, match="key=value"):
         parse_set_arguments(["sac.batch_size"])
-    config = apply_overrides(RunConfig(), {"sac.hidden_sizes": "64,64", "schedule.total_steps":
-                                           "1e5", "rewarder.use_transitions": "true"})
+    config = apply_overrides(
+        RunConfig(),
+        {
+            "sac.hidden_sizes": "64,64",
+            "schedule.total_steps": "1e5",
+            "rewarder.use_transitions": "true",
+        },
+    )
     assert config.sac.hidden_sizes == (64, 64) and config.schedule.total_steps == 100_000
     assert config.rewarder.use_transitions is True
     assert RunConfig.from_dict(config.to_dict()).to_dict() == config.to_dict()
 
 
-@pytest.mark.parametrize(("argv", "fragment"), [
-    (["train", "--task", "cheetah-9to1"], "valid tasks: cheetah-2to3"),
-    (["train", "--method", "magic"], "valid methods: coil"),
-    (["train", "--set", "nope=1"], "unknown configuration key 'nope'"),
-])
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["train", "--task", "cheetah-9to1"], "valid tasks: cheetah-2to3"),
+        (["train", "--method", "magic"], "valid methods: coil"),
+        (["train", "--set", "nope=1"], "unknown configuration key 'nope'"),
+    ],
+)
 def test_cli_errors(argv, fragment, capsys):
     from coil.cli import main
 

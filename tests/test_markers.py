@@ -32,8 +32,9 @@ def test_tip_is_sum_of_segment_vectors(name, seed):
     model, _, f = _features_at_zero(robot, xi)
     for leg, segments in (("back", ("bshin", "bfoot")), ("front", ("fshin", "ffoot"))):
         last = segments[-1]
-        children = [s for s in segments if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, s)
-                    >= 0]
+        children = [
+            s for s in segments if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, s) >= 0
+        ]
         # hip -> child bodies (segment vectors of thigh[, shin]) -> tip offset in the foot.
         total = sum(model.body(c).pos for c in children)
         total = total + model.site(f"{leg}/tip").pos

@@ -61,20 +61,23 @@ class Demonstrations:
         if len(self.terminated) != len(self.episodes):
             raise DemonstrationFormatError(
                 f"{where}: terminated has {len(self.terminated)} entries for "
-                f"{len(self.episodes)} episodes")
+                f"{len(self.episodes)} episodes"
+            )
         width = len(self.feature_names)
         for i, ep in enumerate(self.episodes):
             name = f"{where}: episode_{i:03d}"
             if ep.ndim != 2 or ep.shape[1] != width:
                 raise DemonstrationFormatError(
-                    f"{name} has shape {ep.shape}, expected (T, {width}) for {width} features")
+                    f"{name} has shape {ep.shape}, expected (T, {width}) for {width} features"
+                )
             if ep.shape[0] < 2:
                 raise DemonstrationFormatError(f"{name} has {ep.shape[0]} frames, expected ≥ 2")
             if not np.all(np.isfinite(ep)):
                 row, col = np.argwhere(~np.isfinite(ep))[0]
                 raise DemonstrationFormatError(
                     f"{name} has a non-finite value at frame {row}, feature "
-                    f"{self.feature_names[col]!r}")
+                    f"{self.feature_names[col]!r}"
+                )
 
     # ----- views --------------------------------------------------------------------------
     @property
@@ -87,8 +90,13 @@ class Demonstrations:
     def select(self, names: Sequence[str]) -> Demonstrations:
         """The same episodes restricted to ``names`` (in that order)."""
         idx = column_indices(self.feature_names, names)
-        return Demonstrations([e[:, idx] for e in self.episodes], tuple(names), self.dt,
-                              dict(self.provenance), list(self.terminated))
+        return Demonstrations(
+            [e[:, idx] for e in self.episodes],
+            tuple(names),
+            self.dt,
+            dict(self.provenance),
+            list(self.terminated),
+        )
 
     def positions(self) -> Demonstrations:
         """Only the position features (what the morphology distance compares)."""
@@ -100,8 +108,10 @@ class Demonstrations:
 
     def transitions(self) -> tuple[np.ndarray, np.ndarray]:
         """``(φ(s), φ(s'))`` pairs of all episodes, each ``(sum (T_i - 1), F)``."""
-        return (np.concatenate([e[:-1] for e in self.episodes]),
-                np.concatenate([e[1:] for e in self.episodes]))
+        return (
+            np.concatenate([e[:-1] for e in self.episodes]),
+            np.concatenate([e[1:] for e in self.episodes]),
+        )
 
     def content_hash(self) -> str:
         """SHA-256 of names, dt and every value: the key for caches built on this set."""
@@ -146,16 +156,19 @@ class Demonstrations:
             try:
                 meta = json.loads(str(archive["metadata"][()]))
             except (ValueError, TypeError) as exc:
-                raise DemonstrationFormatError(f"{path}: field 'metadata' is not JSON ({exc})"
-                                               ) from exc
+                raise DemonstrationFormatError(
+                    f"{path}: field 'metadata' is not JSON ({exc})"
+                ) from exc
             if meta.get("format") != FORMAT:
                 raise DemonstrationFormatError(
-                    f"{path}: metadata.format is {meta.get('format')!r}, expected {FORMAT!r}")
+                    f"{path}: metadata.format is {meta.get('format')!r}, expected {FORMAT!r}"
+                )
             version = meta.get("format_version")
             if version != FORMAT_VERSION:
                 raise DemonstrationFormatError(
                     f"{path}: metadata.format_version is {version!r}; this coil reads version "
-                    f"{FORMAT_VERSION}")
+                    f"{FORMAT_VERSION}"
+                )
             for key in ("feature_names", "dt", "episode_lengths"):
                 if key not in meta:
                     raise DemonstrationFormatError(f"{path}: metadata has no field {key!r}")
@@ -165,16 +178,23 @@ class Demonstrations:
                 key = f"episode_{i:03d}"
                 if key not in archive.files:
                     raise DemonstrationFormatError(
-                        f"{path}: field {key!r} is missing ({len(lengths)} episodes listed)")
+                        f"{path}: field {key!r} is missing ({len(lengths)} episodes listed)"
+                    )
                 ep = archive[key]
                 if ep.shape[0] != length:
                     raise DemonstrationFormatError(
                         f"{path}: field {key!r} has {ep.shape[0]} frames, metadata says {length}"
-                        " (truncated file?)")
+                        " (truncated file?)"
+                    )
                 episodes.append(ep)
         try:
-            return cls(episodes, tuple(meta["feature_names"]), float(meta["dt"]),
-                       meta.get("provenance", {}), meta.get("terminated"))
+            return cls(
+                episodes,
+                tuple(meta["feature_names"]),
+                float(meta["dt"]),
+                meta.get("provenance", {}),
+                meta.get("terminated"),
+            )
         except DemonstrationFormatError as exc:
             raise DemonstrationFormatError(f"{path}: {exc}") from None
 

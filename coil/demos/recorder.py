@@ -15,9 +15,15 @@ from coil.demos.format import Demonstrations
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
-def record(env: gym.Env, policy: Policy, episodes: int, seed: int = 0,
-           source: str = "policy", extra: dict[str, Any] | None = None,
-           progress: bool = False) -> Demonstrations:
+def record(
+    env: gym.Env,
+    policy: Policy,
+    episodes: int,
+    seed: int = 0,
+    source: str = "policy",
+    extra: dict[str, Any] | None = None,
+    progress: bool = False,
+) -> Demonstrations:
     """Roll ``policy`` (observation → action) out for ``episodes`` episodes.
 
     Episode ``i`` is reset with seed ``seed + i``, so a recording is reproducible. Every visited

@@ -19,9 +19,11 @@ import numpy as np
 from coil.markers import MarkerReader, refresh_kinematics
 from coil.robots.base import Robot
 
-_INSTABILITY_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQPOS),
-                         int(mujoco.mjtWarning.mjWARN_BADQVEL),
-                         int(mujoco.mjtWarning.mjWARN_BADQACC))
+_INSTABILITY_WARNINGS = (
+    int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    int(mujoco.mjtWarning.mjWARN_BADQACC),
+)
 DEFAULT_CAMERA = {"distance": 4.0, "elevation": -10.0, "azimuth": 90.0}
 
 
@@ -40,11 +42,21 @@ class MorphologyEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-    def __init__(self, robot: Robot, morphology=None, render_mode: str | None = None,
-                 reset_noise_scale: float = 0.1, width: int = 480, height: int = 480) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        morphology=None,
+        render_mode: str | None = None,
+        reset_noise_scale: float = 0.1,
+        width: int = 480,
+        height: int = 480,
+    ) -> None:
         self.robot = robot
-        self._morphology = (robot.space.default if morphology is None
-                            else robot.space.validate(morphology, f"{robot.name} morphology"))
+        self._morphology = (
+            robot.space.default
+            if morphology is None
+            else robot.space.validate(morphology, f"{robot.name} morphology")
+        )
         self._pending: np.ndarray | None = None
         self.render_mode = render_mode
         self.reset_noise_scale = reset_noise_scale
@@ -58,8 +70,7 @@ class MorphologyEnv(gym.Env):
             dtype=np.float32,
         )
         obs = self._get_obs()
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=obs.shape,
-                                                dtype=np.float64)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=obs.shape, dtype=np.float64)
         self._last_obs = obs
 
     # ----- morphology ---------------------------------------------------------------------
@@ -96,8 +107,9 @@ class MorphologyEnv(gym.Env):
     def _get_obs(self) -> np.ndarray: ...
 
     @abstractmethod
-    def _reward(self, state_before: dict[str, Any], action: np.ndarray
-                ) -> tuple[float, dict[str, float]]:
+    def _reward(
+        self, state_before: dict[str, Any], action: np.ndarray
+    ) -> tuple[float, dict[str, float]]:
         """Reward of the step just taken and its terms for ``info``."""
 
     def _terminated(self) -> bool:
@@ -143,8 +155,10 @@ class MorphologyEnv(gym.Env):
     def step(self, action):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
-            raise ValueError(f"action has shape {action.shape}, expected "
-                             f"{self.action_space.shape} for {self.robot.name}")
+            raise ValueError(
+                f"action has shape {action.shape}, expected "
+                f"{self.action_space.shape} for {self.robot.name}"
+            )
         if not math.isfinite(action.sum()):
             raise ValueError(f"action contains non-finite values: {action}")
         before = self._state_summary()
@@ -153,7 +167,8 @@ class MorphologyEnv(gym.Env):
         # A sum is finite only if every term is: one cheap check for the whole state. MuJoCo
         # itself resets a simulation whose state went bad and counts a warning: that counts too.
         if not math.isfinite(self.data.qpos.sum() + self.data.qvel.sum()) or any(
-                self.data.warning[w].number for w in _INSTABILITY_WARNINGS):
+            self.data.warning[w].number for w in _INSTABILITY_WARNINGS
+        ):
             return self._last_obs, 0.0, False, True, {"diverged": True, "features": None}
         self._after_step()
         obs = self._get_obs()

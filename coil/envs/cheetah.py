@@ -13,8 +13,14 @@ from coil.robots.cheetah import Cheetah2, Cheetah3
 
 
 class CheetahEnv(MorphologyEnv):
-    def __init__(self, body: str = "cheetah3", morphology=None, forward_reward_weight: float = 1.0,
-                 ctrl_cost_weight: float = 0.1, **kwargs) -> None:
+    def __init__(
+        self,
+        body: str = "cheetah3",
+        morphology=None,
+        forward_reward_weight: float = 1.0,
+        ctrl_cost_weight: float = 0.1,
+        **kwargs,
+    ) -> None:
         robots = {"cheetah3": Cheetah3, "cheetah2": Cheetah2}
         if body not in robots:
             raise ValueError(f"unknown cheetah body {body!r}; expected one of {sorted(robots)}")
@@ -30,8 +36,12 @@ class CheetahEnv(MorphologyEnv):
         x_velocity = (x_after - state_before["x"]) / self.dt
         forward = self.forward_reward_weight * x_velocity
         ctrl_cost = self.ctrl_cost_weight * float(action @ action)
-        return forward - ctrl_cost, {"x_position": x_after, "x_velocity": x_velocity,
-                                     "reward_forward": forward, "reward_ctrl": -ctrl_cost}
+        return forward - ctrl_cost, {
+            "x_position": x_after,
+            "x_velocity": x_velocity,
+            "reward_forward": forward,
+            "reward_ctrl": -ctrl_cost,
+        }
 
 
 class Cheetah3Env(CheetahEnv):

@@ -9,8 +9,11 @@ import numpy as np
 
 import coil  # noqa: F401  (registers the environments)
 
-ENV_IDS = {"cheetah3": "coil/Cheetah3-v0", "cheetah2": "coil/Cheetah2-v0",
-           "humanoid": "coil/Humanoid-v0"}
+ENV_IDS = {
+    "cheetah3": "coil/Cheetah3-v0",
+    "cheetah2": "coil/Cheetah2-v0",
+    "humanoid": "coil/Humanoid-v0",
+}
 
 
 def random_rollout_report(robot: str, steps: int = 200, seed: int = 0) -> str:
@@ -36,13 +39,17 @@ def random_rollout_report(robot: str, steps: int = 200, seed: int = 0) -> str:
     elapsed = time.perf_counter() - start
     table = np.array(frames)
     names = base.feature_names
-    lines = [f"== {robot}: {base.robot.space.describe(xi)}",
-             f"   {steps} random steps in {episodes} episode(s), {steps / elapsed:.0f} steps/s, "
-             f"dt {base.dt:.3f} s",
-             f"   {'feature':34s} {'mean':>9s} {'std':>9s} {'min':>9s} {'max':>9s}"]
+    lines = [
+        f"== {robot}: {base.robot.space.describe(xi)}",
+        f"   {steps} random steps in {episodes} episode(s), {steps / elapsed:.0f} steps/s, "
+        f"dt {base.dt:.3f} s",
+        f"   {'feature':34s} {'mean':>9s} {'std':>9s} {'min':>9s} {'max':>9s}",
+    ]
     for i, name in enumerate(names):
         if "/pos_rel/" in name or ("/vel_abs/" in name and name.startswith("torso")):
             col = table[:, i]
-            lines.append(f"   {name:34s} {col.mean():9.3f} {col.std():9.3f} {col.min():9.3f} "
-                         f"{col.max():9.3f}")
+            lines.append(
+                f"   {name:34s} {col.mean():9.3f} {col.std():9.3f} {col.min():9.3f} "
+                f"{col.max():9.3f}"
+            )
     return "\n".join(lines)

@@ -20,13 +20,25 @@ from coil.experiment.tasks import METHODS, TASKS
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", default="cheetah-2to3", help=f"one of: {', '.join(TASKS)}")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=None, help="total environment steps "
-                   "(default: the paper's 1.5 M)")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="total environment steps (default: the paper's 1.5 M)",
+    )
     p.add_argument("--out", default=None, help="run directory (default runs/TASK/METHOD/sSEED)")
-    p.add_argument("--config", default=None, help="JSON file of settings (see config.json of "
-                   "any run for the keys)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
-                   help="override a setting, e.g. --set sac.batch_size=256 (repeatable)")
+    p.add_argument(
+        "--config",
+        default=None,
+        help="JSON file of settings (see config.json of any run for the keys)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        default=[],
+        help="override a setting, e.g. --set sac.batch_size=256 (repeatable)",
+    )
     p.add_argument("--demos", default=None, help="demonstrations .npz (default: the task's)")
     p.add_argument("--device", default=None, help="cpu or cuda")
     p.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
@@ -39,8 +51,9 @@ def add_experiment_parsers(subparsers) -> None:
     t.add_argument("--method", default="coil", help=f"one of: {', '.join(METHODS)}")
     t.set_defaults(func=_train)
 
-    i = subparsers.add_parser("imitate", help="imitation only, default morphology (no "
-                              "adaptation baseline)")
+    i = subparsers.add_parser(
+        "imitate", help="imitation only, default morphology (no adaptation baseline)"
+    )
     _common(i)
     i.add_argument("--rewarder", default="sail", choices=["sail", "gail", "pwil"])
     i.set_defaults(func=_imitate)
@@ -51,8 +64,10 @@ def add_experiment_parsers(subparsers) -> None:
     e.add_argument("--seed", type=int, default=2_000_003)
     e.set_defaults(func=_evaluate)
 
-    d = subparsers.add_parser("demo", help="the main job: a short co-imitation on cheetah-2to3 "
-                              "(about 10 minutes on 2 CPU cores)")
+    d = subparsers.add_parser(
+        "demo",
+        help="the main job: a short co-imitation on cheetah-2to3 (about 10 minutes on 2 CPU cores)",
+    )
     d.add_argument("--out", default="runs/demo")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--steps", type=int, default=None)
@@ -96,13 +111,17 @@ def _run(config: RunConfig, args: argparse.Namespace) -> int:
 def _report(summary: dict, out: str, wall: float) -> None:
     morph = " ".join(f"{k}={v:.3g}" for k, v in summary["best_morphology"].items())
     final = summary["final_distance"]
-    print(f"\nrun finished in {wall / 60:.1f} min: {summary['steps']} steps, "
-          f"{summary['episodes']} episodes, {summary['morphologies']} morphologies")
+    print(
+        f"\nrun finished in {wall / 60:.1f} min: {summary['steps']} steps, "
+        f"{summary['episodes']} episodes, {summary['morphologies']} morphologies"
+    )
     print(f"best morphology: {morph}")
     if final is not None:
-        print(f"distance to the demonstrations (W, {summary['ground']}, positions "
-              f"'{summary['position_features']}'): {final:.4f}  (demonstrations baseline "
-              f"{summary['demonstrations_baseline']:.4f})")
+        print(
+            f"distance to the demonstrations (W, {summary['ground']}, positions "
+            f"'{summary['position_features']}'): {final:.4f}  (demonstrations baseline "
+            f"{summary['demonstrations_baseline']:.4f})"
+        )
     print(f"results: {out}/summary.json, metrics: {out}/*.csv, TensorBoard: {out}/tensorboard")
 
 
@@ -172,10 +191,15 @@ def _evaluate(args: argparse.Namespace) -> int:
     ev = run.evaluate(xi, args.episodes, seed=args.seed)
     per = ev["distance_mean"], ev["distance_std"]
     print(f"{run_dir}: best morphology {run.space.describe(xi)}")
-    print(f"  {args.episodes} deterministic episodes: distance per episode {per[0]:.4f} ± "
-          f"{per[1]:.4f}; all frames stacked {ev['distance_stacked']:.4f}; demonstrations "
-          f"baseline {run.baseline:.4f} (W, {config.metric.ground}); return "
-          f"{ev['return_mean']:.1f}")
-    print(json.dumps({"run": str(run_dir), **ev, "baseline": run.baseline,
-                      "xi": np.asarray(xi).tolist()}))
+    print(
+        f"  {args.episodes} deterministic episodes: distance per episode {per[0]:.4f} ± "
+        f"{per[1]:.4f}; all frames stacked {ev['distance_stacked']:.4f}; demonstrations "
+        f"baseline {run.baseline:.4f} (W, {config.metric.ground}); return "
+        f"{ev['return_mean']:.1f}"
+    )
+    print(
+        json.dumps(
+            {"run": str(run_dir), **ev, "baseline": run.baseline, "xi": np.asarray(xi).tolist()}
+        )
+    )
     return 0

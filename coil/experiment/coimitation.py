@@ -90,16 +90,22 @@ class LoopState:
 class CoImitation:
     """One run of a method on a task, in a run directory."""
 
-    def __init__(self, config: RunConfig, run_dir: str | os.PathLike,
-                 demos: Demonstrations | None = None, progress: bool = True) -> None:
+    def __init__(
+        self,
+        config: RunConfig,
+        run_dir: str | os.PathLike,
+        demos: Demonstrations | None = None,
+        progress: bool = True,
+    ) -> None:
         self.config = config
         self.dir = Path(run_dir)
         self.progress = progress
         self.task: Task = get_task(config.task)
         self.method: Method = get_method(config.method)
         if config.metric.ground not in ("euclidean", "sqeuclidean"):
-            raise ValueError(f"metric.ground is {config.metric.ground!r}; expected 'euclidean' "
-                             "or 'sqeuclidean'")
+            raise ValueError(
+                f"metric.ground is {config.metric.ground!r}; expected 'euclidean' or 'sqeuclidean'"
+            )
         if config.threads and config.device == "cpu":
             torch.set_num_threads(config.threads)
         torch.manual_seed(config.seed)
@@ -132,13 +138,22 @@ class CoImitation:
         config.sac.device = config.device
         config.sac.seed = config.seed
         self.agent = SAC(obs_dim, act_dim, self.space.dim, config.sac)
-        self.replay = ReplayBuffer(min(config.replay_capacity, sched.total_steps + 10_000),
-                                   obs_dim, act_dim, self.space.dim, feat_dim, seed=config.seed)
-        rkw: dict[str, Any] = {"device": config.device, "use_transitions":
-                               config.rewarder.use_transitions,
-                               "normalize_features": config.rewarder.normalize_features,
-                               "reward_scale": config.rewarder.reward_scale,
-                               "seed": config.seed, **config.rewarder.extra}
+        self.replay = ReplayBuffer(
+            min(config.replay_capacity, sched.total_steps + 10_000),
+            obs_dim,
+            act_dim,
+            self.space.dim,
+            feat_dim,
+            seed=config.seed,
+        )
+        rkw: dict[str, Any] = {
+            "device": config.device,
+            "use_transitions": config.rewarder.use_transitions,
+            "normalize_features": config.rewarder.normalize_features,
+            "reward_scale": config.rewarder.reward_scale,
+            "seed": config.seed,
+            **config.rewarder.extra,
+        }
         if self.method.rewarder == "sail":
             rkw.update(act_dim=act_dim, xi_dim=self.space.dim, vae_scaler=config.prior.vae_scaler)
         if self.method.rewarder != "gail" or "batch_size" not in config.rewarder.extra:
@@ -150,13 +165,15 @@ class CoImitation:
         okw = dict(config.optimizer)
         if self.method.optimizer == "qfunction":
             okw.setdefault("device", config.device)
-        self.optimizer = make_optimizer(self.method.optimizer, self.space, seed=config.seed,
-                                        **okw)
+        self.optimizer = make_optimizer(self.method.optimizer, self.space, seed=config.seed, **okw)
         if self.method.optimizer == "qfunction":
             self.optimizer.set_q_function(lambda obs, xi: self.agent.q_value(obs, xi))
         self.state = LoopState(xi=self.space.default.tolist())
-        self.baseline = demonstrations_baseline(self.demo_positions, config.metric.ground) \
-            if len(self.demo_positions) > 1 else float("nan")
+        self.baseline = (
+            demonstrations_baseline(self.demo_positions, config.metric.ground)
+            if len(self.demo_positions) > 1
+            else float("nan")
+        )
         self._last_losses: dict[str, float] = {}
 
     # ------------------------------------------------------------------ features
@@ -191,14 +208,24 @@ class CoImitation:
             return
         prior = self.config.prior
         cache = str(self.dir.parent / ".cache")  # shared by the runs beside this one
-        demos = Demonstrations([e for e in self.demos.episodes], self.demos.feature_names,
-                               self.demos.dt, self.demos.provenance, self.demos.terminated)
+        demos = Demonstrations(
+            [e for e in self.demos.episodes],
+            self.demos.feature_names,
+            self.demos.dt,
+            self.demos.provenance,
+            self.demos.terminated,
+        )
         if self.absorbing:
             demo_pair = self._demo_transitions()
             self.rewarder.pretrain_vae(demo_pair, epochs=prior.vae_epochs, seed=self.config.seed)
         else:
-            self.rewarder.pretrain_vae(demos, epochs=prior.vae_epochs, seed=self.config.seed,
-                                       cache_dir=cache, body=self.env.unwrapped.robot.name)
+            self.rewarder.pretrain_vae(
+                demos,
+                epochs=prior.vae_epochs,
+                seed=self.config.seed,
+                cache_dir=cache,
+                body=self.env.unwrapped.robot.name,
+            )
         if prior.pretrain_steps <= 0:
             return
         feats, nexts, xis, actions = [], [], [], []
@@ -225,8 +252,9 @@ class CoImitation:
                 phi = nxt
                 done = term or trunc
         arrays = [np.asarray(v, dtype=np.float32) for v in (feats, nexts, xis, actions)]
-        self.rewarder.pretrain_inverse_dynamics(*arrays, epochs=prior.inverse_epochs,
-                                                seed=self.config.seed)
+        self.rewarder.pretrain_inverse_dynamics(
+            *arrays, epochs=prior.inverse_epochs, seed=self.config.seed
+        )
 
     # ------------------------------------------------------------------ acting
     def _scale_action(self, a: np.ndarray) -> np.ndarray:
@@ -262,8 +290,18 @@ class CoImitation:
                 absorb = self._phi(info["features"], absorbing=True)
                 self.replay.add(obs, a, next_obs, xi, False, stored, phi, nphi)
                 absorb_stored = self.rewarder.step_reward(absorb) if pwil else 0.0
-                self.replay.add(next_obs, np.zeros_like(a), next_obs, xi, False, absorb_stored,
-                                absorb, absorb, absorbing=True, next_absorbing=True)
+                self.replay.add(
+                    next_obs,
+                    np.zeros_like(a),
+                    next_obs,
+                    xi,
+                    False,
+                    absorb_stored,
+                    absorb,
+                    absorb,
+                    absorbing=True,
+                    next_absorbing=True,
+                )
             else:
                 self.replay.add(obs, a, next_obs, xi, term, stored, phi, nphi)
             positions.append(info["features"][self.phi_idx][self.pos_cols])
@@ -276,8 +314,12 @@ class CoImitation:
             if self._bar is not None:
                 self._bar.update(1)
         self.optimizer.set_env_steps(st.steps)
-        return {"positions": np.asarray(positions), "return": ep_return, "length": length,
-                "diverged": diverged}
+        return {
+            "positions": np.asarray(positions),
+            "return": ep_return,
+            "length": length,
+            "diverged": diverged,
+        }
 
     def _learn(self) -> None:
         """Rewarder step(s), then one SAC update with rewards from the updated rewarder."""
@@ -295,8 +337,12 @@ class CoImitation:
             rb = cfg.rewarder.batch_size
             for _ in range(cfg.rewarder.updates_per_step):
                 idx = torch.randint(0, len(self.demo_feat), (rb,), device=self.demo_feat.device)
-                losses = self.rewarder.update(self.demo_feat[idx], self.demo_next[idx],
-                                              batch["feat"][:rb], batch["next_feat"][:rb])
+                losses = self.rewarder.update(
+                    self.demo_feat[idx],
+                    self.demo_next[idx],
+                    batch["feat"][:rb],
+                    batch["next_feat"][:rb],
+                )
             aux = self.rewarder.update_auxiliary(batch)
             losses.update(aux)
         if not sac_on:
@@ -308,9 +354,11 @@ class CoImitation:
             batch["reward"] = batch["env_reward"]
         info = self.agent.update(batch, actor_extra_loss=self.rewarder.actor_extra_loss())
         if st.steps % 100 == 0:  # reading losses syncs devices: do it sparingly
-            self._last_losses = {**{f"rewarder/{k}": v for k, v in losses.items()},
-                                 **{f"sac/{k}": v for k, v in dict(info).items()},
-                                 "sac/reward_mean": float(batch["reward"].mean())}
+            self._last_losses = {
+                **{f"rewarder/{k}": v for k, v in losses.items()},
+                **{f"sac/{k}": v for k, v in dict(info).items()},
+                "sac/reward_mean": float(batch["reward"].mean()),
+            }
 
     # ------------------------------------------------------------------ morphology
     def _next_morphology(self) -> np.ndarray:
@@ -355,10 +403,13 @@ class CoImitation:
         ground = self.config.metric.ground
         per_episode = episode_distances(runs, self.demo_positions, ground)
         stacked = wasserstein(np.concatenate(runs), np.concatenate(self.demo_positions), ground)
-        return {"distance_mean": float(per_episode.mean()),
-                "distance_std": float(per_episode.std()), "distance_stacked": float(stacked),
-                "return_mean": float(np.mean(returns)),
-                "length_mean": float(np.mean([len(r) - 1 for r in runs]))}
+        return {
+            "distance_mean": float(per_episode.mean()),
+            "distance_std": float(per_episode.std()),
+            "distance_stacked": float(stacked),
+            "return_mean": float(np.mean(returns)),
+            "length_mean": float(np.mean([len(r) - 1 for r in runs])),
+        }
 
     # ------------------------------------------------------------------ the loop
     def run(self, resume: bool = False) -> dict[str, Any]:
@@ -368,16 +419,24 @@ class CoImitation:
             self.load_checkpoint()
         else:
             if (self.dir / "checkpoint").exists():
-                raise FileExistsError(f"{self.dir} already holds a run; use --resume to continue "
-                                      "it or choose another --out")
+                raise FileExistsError(
+                    f"{self.dir} already holds a run; use --resume to continue "
+                    "it or choose another --out"
+                )
             cfg.save(self.dir / "config.json")
             self.pretrain()
         st = self.state  # bound after a resume replaced it
         self.logger = RunLogger(self.dir, purge_step=st.steps if resume else None)
         self.logger.truncate_after(st.episodes)
-        self._bar = tqdm(total=sched.total_steps, initial=st.steps, unit="step",
-                         desc=f"{cfg.method} {cfg.task}", disable=not self.progress,
-                         smoothing=0.05, dynamic_ncols=True)
+        self._bar = tqdm(
+            total=sched.total_steps,
+            initial=st.steps,
+            unit="step",
+            desc=f"{cfg.method} {cfg.task}",
+            disable=not self.progress,
+            smoothing=0.05,
+            dynamic_ncols=True,
+        )
         started = time.perf_counter() - st.wall_s
         try:
             while st.steps < sched.total_steps:
@@ -389,48 +448,76 @@ class CoImitation:
                 if result["diverged"] or len(result["positions"]) < 2:
                     st.diverged_episodes += 1
                 else:
-                    distance = float(episode_distances([result["positions"]],
-                                                       self.demo_positions,
-                                                       cfg.metric.ground)[0])
+                    distance = float(
+                        episode_distances(
+                            [result["positions"]], self.demo_positions, cfg.metric.ground
+                        )[0]
+                    )
                     st.block_distances.append(distance)
                 elapsed = time.perf_counter() - t0
-                self.logger.row("episodes", episode=st.episodes, steps=st.steps,
-                                morphology=len(st.history), distance=distance,
-                                env_return=result["return"], length=result["length"],
-                                diverged=int(result["diverged"]),
-                                steps_per_s=result["length"] / max(elapsed, 1e-9),
-                                **{f"xi_{n}": v for n, v in zip(self.space.names, xi,
-                                                                strict=True)})
-                self.logger.scalars(st.steps, "episode", {"distance": distance,
-                                                          "env_return": result["return"],
-                                                          "steps_per_s": result["length"] /
-                                                          max(elapsed, 1e-9)})
+                self.logger.row(
+                    "episodes",
+                    episode=st.episodes,
+                    steps=st.steps,
+                    morphology=len(st.history),
+                    distance=distance,
+                    env_return=result["return"],
+                    length=result["length"],
+                    diverged=int(result["diverged"]),
+                    steps_per_s=result["length"] / max(elapsed, 1e-9),
+                    **{f"xi_{n}": v for n, v in zip(self.space.names, xi, strict=True)},
+                )
+                self.logger.scalars(
+                    st.steps,
+                    "episode",
+                    {
+                        "distance": distance,
+                        "env_return": result["return"],
+                        "steps_per_s": result["length"] / max(elapsed, 1e-9),
+                    },
+                )
                 if any(k.startswith("sac/") for k in self._last_losses):
-                    self.logger.row("losses", lenient=True, episode=st.episodes, steps=st.steps,
-                                    **{k.replace("/", "_"): v
-                                       for k, v in sorted(self._last_losses.items())})
+                    self.logger.row(
+                        "losses",
+                        lenient=True,
+                        episode=st.episodes,
+                        steps=st.steps,
+                        **{k.replace("/", "_"): v for k, v in sorted(self._last_losses.items())},
+                    )
                     self.logger.scalars(st.steps, "train", self._last_losses)
                 n_block = sched.episodes_per_morphology
                 if len(st.block_distances) >= n_block or (
-                        st.episodes % n_block == 0 and st.block_distances):
+                    st.episodes % n_block == 0 and st.block_distances
+                ):
                     y = float(np.mean(st.block_distances))
                     st.history.append([list(map(float, xi)), y])
-                    self.logger.row("morphologies", episode=st.episodes, steps=st.steps,
-                                    index=len(st.history), y=y,
-                                    **{f"xi_{n}": v for n, v in zip(self.space.names, xi,
-                                                                    strict=True)})
-                    self.logger.scalars(st.steps, "morphology", {"y": y, **dict(zip(
-                        self.space.names, map(float, xi), strict=True))})
+                    self.logger.row(
+                        "morphologies",
+                        episode=st.episodes,
+                        steps=st.steps,
+                        index=len(st.history),
+                        y=y,
+                        **{f"xi_{n}": v for n, v in zip(self.space.names, xi, strict=True)},
+                    )
+                    self.logger.scalars(
+                        st.steps,
+                        "morphology",
+                        {"y": y, **dict(zip(self.space.names, map(float, xi), strict=True))},
+                    )
                     st.block_distances = []
                     st.xi = list(map(float, self._next_morphology()))
                 if st.episodes % sched.eval_every_episodes == 0:
                     self._evaluate_and_log()
                 self._bar.set_postfix_str(
                     f"ep {st.episodes} ξ[{' '.join(f'{v:.2g}' for v in st.xi)}] "
-                    f"dist {distance:.3f}", refresh=False)
+                    f"dist {distance:.3f}",
+                    refresh=False,
+                )
                 st.wall_s = time.perf_counter() - started
-                if st.episodes % sched.checkpoint_every_episodes == 0 \
-                        or st.steps >= sched.total_steps:
+                if (
+                    st.episodes % sched.checkpoint_every_episodes == 0
+                    or st.steps >= sched.total_steps
+                ):
                     self.save_checkpoint()
         finally:
             self._bar.close()
@@ -441,11 +528,19 @@ class CoImitation:
         st, sched = self.state, self.config.schedule
         xi_best = self.best_morphology()
         ev = self.evaluate(xi_best, sched.eval_episodes)
-        st.best_eval = ev["distance_stacked"] if st.best_eval is None else min(
-            st.best_eval, ev["distance_stacked"])
-        self.logger.row("evaluations", episode=st.episodes, steps=st.steps, **ev,
-                        baseline=self.baseline,
-                        **{f"xi_{n}": v for n, v in zip(self.space.names, xi_best, strict=True)})
+        st.best_eval = (
+            ev["distance_stacked"]
+            if st.best_eval is None
+            else min(st.best_eval, ev["distance_stacked"])
+        )
+        self.logger.row(
+            "evaluations",
+            episode=st.episodes,
+            steps=st.steps,
+            **ev,
+            baseline=self.baseline,
+            **{f"xi_{n}": v for n, v in zip(self.space.names, xi_best, strict=True)},
+        )
         self.logger.scalars(st.steps, "eval", {**ev, "baseline": self.baseline})
         return ev
 
@@ -461,34 +556,48 @@ class CoImitation:
             evals = read_table(path)
         final = float(evals[-1]["distance_stacked"]) if evals else None
         summary = {
-            "task": self.config.task, "method": self.config.method, "seed": self.config.seed,
-            "steps": st.steps, "episodes": st.episodes, "morphologies": len(st.history),
+            "task": self.config.task,
+            "method": self.config.method,
+            "seed": self.config.seed,
+            "steps": st.steps,
+            "episodes": st.episodes,
+            "morphologies": len(st.history),
             "diverged_episodes": st.diverged_episodes,
             "best_morphology": dict(zip(self.space.names, map(float, xi_best), strict=True)),
-            "final_distance": final, "best_distance": st.best_eval,
-            "demonstrations_baseline": self.baseline, "ground": self.config.metric.ground,
+            "final_distance": final,
+            "best_distance": st.best_eval,
+            "demonstrations_baseline": self.baseline,
+            "ground": self.config.metric.ground,
             "position_features": self.config.metric.positions,
-            "wall_s": round(st.wall_s, 1), "tool_version": coil.__version__,
+            "wall_s": round(st.wall_s, 1),
+            "tool_version": coil.__version__,
         }
-        (self.dir / "final_morphology.json").write_text(json.dumps(
-            summary["best_morphology"], indent=1))
+        (self.dir / "final_morphology.json").write_text(
+            json.dumps(summary["best_morphology"], indent=1)
+        )
         (self.dir / "summary.json").write_text(json.dumps(summary, indent=1))
         return summary
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
         """Write ``checkpoint/`` atomically: build ``checkpoint.tmp`` then swap it in."""
-        tmp, final, old = (self.dir / "checkpoint.tmp", self.dir / "checkpoint",
-                           self.dir / "checkpoint.old")
+        tmp, final, old = (
+            self.dir / "checkpoint.tmp",
+            self.dir / "checkpoint",
+            self.dir / "checkpoint.old",
+        )
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
         self.agent.save(tmp / "agent.pt")
         torch.save(self.rewarder.state_dict(), tmp / "rewarder.pt")
         self.replay.save(str(tmp / "replay.npz"))
-        rng = {"loop": self.rng.bit_generator.state,
-               "torch": torch.get_rng_state().tolist()}
-        state = {"loop": self.state.__dict__, "optimizer": self.optimizer.state_dict(),
-                 "rng": rng, "env_np_random": None}
+        rng = {"loop": self.rng.bit_generator.state, "torch": torch.get_rng_state().tolist()}
+        state = {
+            "loop": self.state.__dict__,
+            "optimizer": self.optimizer.state_dict(),
+            "rng": rng,
+            "env_np_random": None,
+        }
         (tmp / "state.json").write_text(json.dumps(_encode(state)))
         if final.exists():
             shutil.rmtree(old, ignore_errors=True)
@@ -502,10 +611,12 @@ class CoImitation:
         if not (source / "state.json").exists():
             raise FileNotFoundError(f"{self.dir} has no checkpoint to resume from")
         state = _decode(json.loads((source / "state.json").read_text()))
-        self.agent.load_state_dict(torch.load(source / "agent.pt", weights_only=True,
-                                              map_location=self.agent.device))
-        self.rewarder.load_state_dict(torch.load(source / "rewarder.pt", weights_only=True,
-                                                 map_location=self.config.device))
+        self.agent.load_state_dict(
+            torch.load(source / "agent.pt", weights_only=True, map_location=self.agent.device)
+        )
+        self.rewarder.load_state_dict(
+            torch.load(source / "rewarder.pt", weights_only=True, map_location=self.config.device)
+        )
         self.replay.load(str(source / "replay.npz"))
         self.state = LoopState(**state["loop"])
         self.optimizer.load_state_dict(state["optimizer"])

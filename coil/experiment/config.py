@@ -179,10 +179,15 @@ def apply_overrides(config: RunConfig, overrides: dict[str, Any]) -> RunConfig:
     keys = valid_keys(config)
     for key, value in overrides.items():
         head, _, rest = key.partition(".")
-        if key not in keys and not (head in ("optimizer",) and rest) and not (
-                key.startswith("rewarder.extra.") and len(key.split(".")) == 3):
-            raise ValueError(f"unknown configuration key {key!r}; valid keys: {', '.join(keys)} "
-                             "(and optimizer.<name>, rewarder.extra.<name>)")
+        if (
+            key not in keys
+            and not (head in ("optimizer",) and rest)
+            and not (key.startswith("rewarder.extra.") and len(key.split(".")) == 3)
+        ):
+            raise ValueError(
+                f"unknown configuration key {key!r}; valid keys: {', '.join(keys)} "
+                "(and optimizer.<name>, rewarder.extra.<name>)"
+            )
         target: Any = config
         parts = key.split(".")
         for part in parts[:-1]:

@@ -14,8 +14,9 @@ TABLES = ("episodes", "morphologies", "evaluations", "losses")
 
 
 class RunLogger:
-    def __init__(self, run_dir: Path, tensorboard: bool = True, purge_step: int | None = None
-                 ) -> None:
+    def __init__(
+        self, run_dir: Path, tensorboard: bool = True, purge_step: int | None = None
+    ) -> None:
         self.dir = Path(run_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
         self._columns: dict[str, list[str]] = {}

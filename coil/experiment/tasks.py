@@ -39,10 +39,15 @@ class Task:
     absorbing: bool
     demos: Callable[[], Demonstrations]
 
-    def selection(self, positions: str = "norm", velocities: str | None = "rel"
-                  ) -> FeatureSelection:
-        return FeatureSelection(markers=self.markers, positions=positions, velocities=velocities,
-                                torso_velocity=self.torso_velocity)
+    def selection(
+        self, positions: str = "norm", velocities: str | None = "rel"
+    ) -> FeatureSelection:
+        return FeatureSelection(
+            markers=self.markers,
+            positions=positions,
+            velocities=velocities,
+            torso_velocity=self.torso_velocity,
+        )
 
 
 def _shipped(body: str) -> Callable[[], Demonstrations]:
@@ -53,7 +58,8 @@ def _shipped(body: str) -> Callable[[], Demonstrations]:
                 f"shipped demonstrations {path} are missing; regenerate them with "
                 f"`coil expert train --body {body} --out runs/experts/{body}` then "
                 f"`coil expert record --body {body} --policy runs/experts/{body}/agent.pt "
-                f"-o {path}` (see README)")
+                f"-o {path}` (see README)"
+            )
         return Demonstrations.load(path)
 
     return load
@@ -65,7 +71,8 @@ def _mocap(preset: str) -> Callable[[], Demonstrations]:
         if not directory:
             raise FileNotFoundError(
                 f"the humanoid-{preset} task needs the CMU motion-capture files: set COIL_CMU_DIR "
-                "to the directory holding the .asf/.amc files (see README, 'Human demonstrations')")
+                "to the directory holding the .asf/.amc files (see README, 'Human demonstrations')"
+            )
         from coil.demos.mocap.presets import build_preset
 
         return build_preset(preset, directory)
@@ -76,14 +83,29 @@ def _mocap(preset: str) -> Callable[[], Demonstrations]:
 TASKS: dict[str, Task] = {
     t.name: t
     for t in (
-        Task("cheetah-2to3", "coil/Cheetah3-v0", "cheetah2", ("knee", "tip"), False, False,
-             _shipped("cheetah2")),
-        Task("cheetah-3to2", "coil/Cheetah2-v0", "cheetah3", ("knee", "tip"), False, False,
-             _shipped("cheetah3")),
+        Task(
+            "cheetah-2to3",
+            "coil/Cheetah3-v0",
+            "cheetah2",
+            ("knee", "tip"),
+            False,
+            False,
+            _shipped("cheetah2"),
+        ),
+        Task(
+            "cheetah-3to2",
+            "coil/Cheetah2-v0",
+            "cheetah3",
+            ("knee", "tip"),
+            False,
+            False,
+            _shipped("cheetah3"),
+        ),
         Task("humanoid-walk", "coil/Humanoid-v0", "cmu-human", None, True, True, _mocap("walk")),
         Task("humanoid-jog", "coil/Humanoid-v0", "cmu-human", None, True, True, _mocap("jog")),
-        Task("humanoid-soccer", "coil/Humanoid-v0", "cmu-human", None, True, True,
-             _mocap("soccer")),
+        Task(
+            "humanoid-soccer", "coil/Humanoid-v0", "cmu-human", None, True, True, _mocap("soccer")
+        ),
     )
 }
 

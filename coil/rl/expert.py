@@ -32,8 +32,15 @@ EXPERT_ENVS = {"cheetah3": "coil/Cheetah3-v0", "cheetah2": "coil/Cheetah2-v0"}
 def expert_sac_config(device: str = "cpu", seed: int = 0) -> SACConfig:
     """Settings for the demonstrators: the common HalfCheetah SAC recipe, not the paper's
     imitation settings (γ 0.99, batch 256, 2 × 256 units), which learn a running gait fastest."""
-    return SACConfig(batch_size=256, gamma=0.99, hidden_sizes=(256, 256), lr=3e-4,
-                     critic_weight_decay=0.0, device=device, seed=seed)
+    return SACConfig(
+        batch_size=256,
+        gamma=0.99,
+        hidden_sizes=(256, 256),
+        lr=3e-4,
+        critic_weight_decay=0.0,
+        device=device,
+        seed=seed,
+    )
 
 
 @dataclass
@@ -62,8 +69,9 @@ def _atomic_json(path: Path, payload: dict) -> None:
     os.replace(tmp, path)
 
 
-def _checkpoint(out: Path, run: ExpertRun, agent: SAC, buffer: ReplayBuffer,
-                rng: np.random.Generator) -> None:
+def _checkpoint(
+    out: Path, run: ExpertRun, agent: SAC, buffer: ReplayBuffer, rng: np.random.Generator
+) -> None:
     """Write agent, replay and counters; ``state.json`` last, so it only names complete files."""
     agent.save(out / "agent.tmp.pt")
     os.replace(out / "agent.tmp.pt", out / "agent.pt")
@@ -72,10 +80,18 @@ def _checkpoint(out: Path, run: ExpertRun, agent: SAC, buffer: ReplayBuffer,
     _atomic_json(out / "state.json", {**run.__dict__, "rng": rng.bit_generator.state})
 
 
-def train_expert(body: str, out: str | os.PathLike, total_steps: int = 300_000, seed: int = 0,
-                 device: str = "cpu", resume: bool = False, checkpoint_every: int = 10,
-                 start_steps: int = 10_000, config: SACConfig | None = None,
-                 progress: bool = True) -> ExpertRun:
+def train_expert(
+    body: str,
+    out: str | os.PathLike,
+    total_steps: int = 300_000,
+    seed: int = 0,
+    device: str = "cpu",
+    resume: bool = False,
+    checkpoint_every: int = 10,
+    start_steps: int = 10_000,
+    config: SACConfig | None = None,
+    progress: bool = True,
+) -> ExpertRun:
     """Train SAC on ``body``'s running reward; returns the run's counters.
 
     ``checkpoint_every`` is in episodes. With ``resume`` the run continues from ``out``.
@@ -107,18 +123,31 @@ def train_expert(body: str, out: str | os.PathLike, total_steps: int = 300_000, 
         buffer = ReplayBuffer(total_steps, obs_dim, act_dim, seed=seed)
         rng = np.random.default_rng(seed)
         run = ExpertRun(body, total_steps, seed, sac=config.to_dict(), start_steps=start_steps)
-        _atomic_json(out / "config.json", {"body": body, "total_steps": total_steps,
-                                           "seed": seed, "start_steps": start_steps,
-                                           "sac": config.to_dict(),
-                                           "tool_version": coil.__version__})
+        _atomic_json(
+            out / "config.json",
+            {
+                "body": body,
+                "total_steps": total_steps,
+                "seed": seed,
+                "start_steps": start_steps,
+                "sac": config.to_dict(),
+                "tool_version": coil.__version__,
+            },
+        )
     log_path = out / "episodes.csv"
     new_log = not log_path.exists() or not resume
     log = log_path.open("w" if new_log else "a", newline="")
     writer = csv.writer(log)
     if new_log:
         writer.writerow(["episode", "steps", "return", "length", "wall_s"])
-    bar = tqdm(total=run.total_steps, initial=run.steps, desc=f"expert {body}", unit="step",
-               disable=not progress, smoothing=0.05)
+    bar = tqdm(
+        total=run.total_steps,
+        initial=run.steps,
+        desc=f"expert {body}",
+        unit="step",
+        disable=not progress,
+        smoothing=0.05,
+    )
     started = time.perf_counter()
     try:
         while run.steps < run.total_steps:
@@ -142,12 +171,18 @@ def train_expert(body: str, out: str | os.PathLike, total_steps: int = 300_000, 
                     agent.update(buffer.sample(config.batch_size, device=agent.device))
             run.episodes += 1
             run.returns.append(float(episode_return))
-            writer.writerow([run.episodes, run.steps, f"{episode_return:.2f}", length,
-                             f"{time.perf_counter() - started:.1f}"])
+            writer.writerow(
+                [
+                    run.episodes,
+                    run.steps,
+                    f"{episode_return:.2f}",
+                    length,
+                    f"{time.perf_counter() - started:.1f}",
+                ]
+            )
             log.flush()
             bar.update(length)
-            bar.set_postfix(ret=f"{episode_return:.0f}",
-                            best=f"{max(run.returns):.0f}")
+            bar.set_postfix(ret=f"{episode_return:.0f}", best=f"{max(run.returns):.0f}")
             if run.episodes % checkpoint_every == 0 or run.steps >= run.total_steps:
                 _checkpoint(out, run, agent, buffer, rng)
     finally:
@@ -157,16 +192,26 @@ def train_expert(body: str, out: str | os.PathLike, total_steps: int = 300_000, 
     return run
 
 
-def record_expert(body: str, policy_path: str | os.PathLike, episodes: int = 10, seed: int = 0,
-                  device: str = "cpu", progress: bool = True) -> Demonstrations:
+def record_expert(
+    body: str,
+    policy_path: str | os.PathLike,
+    episodes: int = 10,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: bool = True,
+) -> Demonstrations:
     """Roll the expert out deterministically at its body's default morphology."""
     env = _env_for(body)
     agent = SAC.load(policy_path, device=device)
-    if agent.obs_dim != env.observation_space.shape[0] or agent.act_dim != env.action_space.shape[0]:
+    if (
+        agent.obs_dim != env.observation_space.shape[0]
+        or agent.act_dim != env.action_space.shape[0]
+    ):
         raise ValueError(
             f"{policy_path} is a policy for obs_dim={agent.obs_dim}, act_dim={agent.act_dim}; "
             f"{body} has obs_dim={env.observation_space.shape[0]}, "
-            f"act_dim={env.action_space.shape[0]}")
+            f"act_dim={env.action_space.shape[0]}"
+        )
 
     def policy(obs: np.ndarray) -> np.ndarray:
         return agent.act(obs, deterministic=True)
@@ -183,8 +228,14 @@ def record_expert(body: str, policy_path: str | os.PathLike, episodes: int = 10,
             returns[-1] += out[1]
             return out
 
-    demo = record(_ReturnTracker(env), policy, episodes, seed=seed, source="sac-expert",
-                  extra={"policy_file": os.path.basename(os.fspath(policy_path))},
-                  progress=progress)
+    demo = record(
+        _ReturnTracker(env),
+        policy,
+        episodes,
+        seed=seed,
+        source="sac-expert",
+        extra={"policy_file": os.path.basename(os.fspath(policy_path))},
+        progress=progress,
+    )
     demo.provenance["episode_returns"] = [round(r, 2) for r in returns]
     return demo

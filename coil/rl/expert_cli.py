@@ -39,25 +39,36 @@ def _train(args: argparse.Namespace) -> int:
 
     if args.threads:
         torch.set_num_threads(args.threads)
-    run = train_expert(args.body, args.out, total_steps=args.steps, seed=args.seed,
-                       device=args.device, resume=args.resume,
-                       checkpoint_every=args.checkpoint_every)
+    run = train_expert(
+        args.body,
+        args.out,
+        total_steps=args.steps,
+        seed=args.seed,
+        device=args.device,
+        resume=args.resume,
+        checkpoint_every=args.checkpoint_every,
+    )
     last = run.returns[-10:]
-    print(f"trained {run.body} for {run.steps} steps ({run.episodes} episodes); mean return of "
-          f"the last {len(last)} episodes {np.mean(last):.1f}; policy: "
-          f"{args.out}/expert_{run.body}.pt")
+    print(
+        f"trained {run.body} for {run.steps} steps ({run.episodes} episodes); mean return of "
+        f"the last {len(last)} episodes {np.mean(last):.1f}; policy: "
+        f"{args.out}/expert_{run.body}.pt"
+    )
     return 0
 
 
 def _record(args: argparse.Namespace) -> int:
     from coil.rl.expert import record_expert
 
-    demo = record_expert(args.body, args.policy, episodes=args.episodes, seed=args.seed,
-                         device=args.device)
+    demo = record_expert(
+        args.body, args.policy, episodes=args.episodes, seed=args.seed, device=args.device
+    )
     demo.save(args.output)
     returns = demo.provenance["episode_returns"]
     col = demo.feature_names.index("torso/root/vel_abs/x")
     speed = float(np.mean([ep[1:, col].mean() for ep in demo.episodes]))
-    print(f"wrote {args.output}: {len(demo)} episodes × {len(demo.episodes[0]) - 1} steps; "
-          f"return {np.mean(returns):.1f} ± {np.std(returns):.1f}; forward speed {speed:.2f} m/s")
+    print(
+        f"wrote {args.output}: {len(demo)} episodes × {len(demo.episodes[0]) - 1} steps; "
+        f"return {np.mean(returns):.1f} ± {np.std(returns):.1f}; forward speed {speed:.2f} m/s"
+    )
     return 0

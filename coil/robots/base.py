@@ -72,7 +72,9 @@ class Robot(ABC):
 
     def build(self, xi: np.ndarray | None = None) -> mujoco.MjModel:
         """Compile the body at ``xi`` (default morphology when ``None``)."""
-        xi = self.space.default if xi is None else self.space.validate(xi, f"{self.name} morphology")
+        xi = (
+            self.space.default if xi is None else self.space.validate(xi, f"{self.name} morphology")
+        )
         model = self.spec(xi).compile()
         self.finalize(model, xi)
         return model

@@ -49,11 +49,42 @@ DEFAULT_HALF_LENGTHS = {
 }
 LEGS = {"back": ("bthigh", "bshin", "bfoot"), "front": ("fthigh", "fshin", "ffoot")}
 
-_JOINT_ATTRS = ("type", "axis", "pos", "range", "limited", "stiffness", "damping", "armature",
-                "solref_limit", "solimp_limit", "frictionloss", "margin", "springref", "ref")
-_GEOM_ATTRS = ("type", "size", "pos", "quat", "rgba", "friction", "solimp", "solref", "contype",
-               "conaffinity", "condim", "density", "margin", "gap", "priority", "solmix",
-               "material", "group")
+_JOINT_ATTRS = (
+    "type",
+    "axis",
+    "pos",
+    "range",
+    "limited",
+    "stiffness",
+    "damping",
+    "armature",
+    "solref_limit",
+    "solimp_limit",
+    "frictionloss",
+    "margin",
+    "springref",
+    "ref",
+)
+_GEOM_ATTRS = (
+    "type",
+    "size",
+    "pos",
+    "quat",
+    "rgba",
+    "friction",
+    "solimp",
+    "solref",
+    "contype",
+    "conaffinity",
+    "condim",
+    "density",
+    "margin",
+    "gap",
+    "priority",
+    "solmix",
+    "material",
+    "group",
+)
 
 
 def half_cheetah_xml_path() -> str:
@@ -88,8 +119,7 @@ def _length_space(segments: tuple[str, ...]) -> MorphologySpace:
     )
 
 
-def _scale_segment(spec: mujoco.MjSpec, segment: str, length: float,
-                   child: str | None) -> None:
+def _scale_segment(spec: mujoco.MjSpec, segment: str, length: float, child: str | None) -> None:
     """Set a segment's half-length, moving its capsule centre and its child body with it."""
     ratio = length / DEFAULT_HALF_LENGTHS[segment]
     geom = spec.geom(segment)
@@ -132,8 +162,11 @@ class _Cheetah(Robot):
     def __init__(self) -> None:
         kept = tuple(LEGS[leg][i] for leg in LEGS for i in self.segments_per_leg)
         self.space = _length_space(kept)
-        marker_names = ("hip", "knee", "ankle", "tip") if len(self.segments_per_leg) == 3 else (
-            "hip", "knee", "tip")
+        marker_names = (
+            ("hip", "knee", "ankle", "tip")
+            if len(self.segments_per_leg) == 3
+            else ("hip", "knee", "tip")
+        )
         self.layout = MarkerLayout(
             limbs=tuple(Limb(leg, marker_names) for leg in LEGS), root_site="torso/root"
         )
@@ -144,15 +177,24 @@ class _Cheetah(Robot):
     def spec(self, xi: np.ndarray) -> mujoco.MjSpec:
         spec = half_cheetah_spec()
         if len(self.segments_per_leg) == 2:
-            motors = [(m.name, m.gear.copy(), m.ctrlrange.copy()) for m in spec.actuators
-                      if m.name in self.space.names]
+            motors = [
+                (m.name, m.gear.copy(), m.ctrlrange.copy())
+                for m in spec.actuators
+                if m.name in self.space.names
+            ]
             for motor in list(spec.actuators):
                 spec.delete(motor)
             for thigh, shin, foot in LEGS.values():
                 _drop_shin(spec, thigh, shin, foot)
             for name, gear, ctrlrange in motors:  # same order and settings as HalfCheetah-v5
-                spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                                  gear=gear, ctrlrange=ctrlrange, ctrllimited=True)
+                spec.add_actuator(
+                    name=name,
+                    target=name,
+                    trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                    gear=gear,
+                    ctrlrange=ctrlrange,
+                    ctrllimited=True,
+                )
         lengths = dict(zip(self.space.names, xi, strict=True))
         spec.body("torso").add_site(name="torso/root", pos=[0, 0, 0])
         for leg in LEGS:

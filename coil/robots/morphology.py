@@ -33,8 +33,10 @@ class MorphologySpace:
         n = len(self.names)
         for field in ("defaults", "lower", "upper", "units"):
             if len(getattr(self, field)) != n:
-                raise ValueError(f"MorphologySpace.{field} has {len(getattr(self, field))} "
-                                 f"entries, expected {n} (one per name)")
+                raise ValueError(
+                    f"MorphologySpace.{field} has {len(getattr(self, field))} "
+                    f"entries, expected {n} (one per name)"
+                )
         if len(set(self.names)) != n:
             raise ValueError(f"MorphologySpace names must be unique, got {self.names}")
         for name, lo, hi, d in zip(self.names, self.lower, self.upper, self.defaults, strict=True):
@@ -63,11 +65,14 @@ class MorphologySpace:
             )
         for name, value, lo, hi in zip(self.names, arr, self.lower, self.upper, strict=True):
             if not np.isfinite(value):
-                raise ValueError(f"{what}: parameter {name!r} is {value}, expected a finite number "
-                                 f"in [{lo}, {hi}]")
+                raise ValueError(
+                    f"{what}: parameter {name!r} is {value}, expected a finite number "
+                    f"in [{lo}, {hi}]"
+                )
             if not lo <= value <= hi:
-                raise ValueError(f"{what}: parameter {name!r} = {value} is outside its bounds "
-                                 f"[{lo}, {hi}]")
+                raise ValueError(
+                    f"{what}: parameter {name!r} = {value} is outside its bounds [{lo}, {hi}]"
+                )
         return arr
 
     def sample(self, rng: np.random.Generator) -> np.ndarray:
@@ -89,9 +94,15 @@ class MorphologySpace:
     def describe(self, xi: np.ndarray | None = None) -> str:
         """A one-line human-readable rendering, e.g. ``bthigh=0.145m shin=0.150m``."""
         xi = self.default if xi is None else np.asarray(xi)
-        return " ".join(f"{n}={v:.3g}{u}" for n, v, u in zip(self.names, xi, self.units,
-                                                              strict=True))
+        return " ".join(
+            f"{n}={v:.3g}{u}" for n, v, u in zip(self.names, xi, self.units, strict=True)
+        )
 
     def to_json(self) -> dict:
-        return {"names": list(self.names), "defaults": list(self.defaults),
-                "lower": list(self.lower), "upper": list(self.upper), "units": list(self.units)}
+        return {
+            "names": list(self.names),
+            "defaults": list(self.defaults),
+            "lower": list(self.lower),
+            "upper": list(self.upper),
+            "units": list(self.units),
+        }
