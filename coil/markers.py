@@ -185,15 +185,43 @@ class MarkerReader:
         slot = {int(s): i for i, s in enumerate(sites)}
         self._marker_slots = np.array([slot[int(s)] for s in self._markers])
         self._base_slots = np.array([slot[int(s)] for s in self._bases])
-        self._pair_slots = np.concatenate([self._marker_slots, self._base_slots])
         self._root_slot = slot[self._root]
         self._head_slot = None if self._head is None else slot[self._head]
         self._cum_length = self._reference_lengths(model)
-        self._inv_length = (1.0 / self._cum_length)[:, None]
-        self._out = np.zeros(len(self.names))
-        self._n_marker_features = 15 * len(self._markers)
-        # A view into ``_out``: markers × quantities × xyz, filled in place by ``read``.
-        self._per_marker = self._out[: self._n_marker_features].reshape(len(self._markers), 5, 3)
+        self._map = self._linear_map()
+
+    def _linear_map(self) -> np.ndarray:
+        """The matrix taking ``[site positions, site velocities]`` (flattened) to the table.
+
+        Every feature is a fixed linear combination of site positions and velocities (a
+        difference, scaled by a constant length for ``pos_norm``), so one matrix-vector product
+        computes the whole table.
+        """
+        n_sites = len(self._sites)
+        rows: list[np.ndarray] = []
+
+        def unit(slot: int, axis: int, block: int) -> np.ndarray:
+            v = np.zeros(6 * n_sites)
+            v[block * 3 * n_sites + 3 * slot + axis] = 1.0
+            return v
+
+        for i, (m, b) in enumerate(zip(self._marker_slots, self._base_slots, strict=True)):
+            inv = 1.0 / self._cum_length[i]
+            for quantity in QUANTITIES:
+                for axis in range(3):
+                    block = 0 if quantity.startswith("pos") else 1
+                    row = unit(m, axis, block)
+                    if quantity.endswith(("rel", "norm")):
+                        row = row - unit(b, axis, block)
+                    if quantity == "pos_norm":
+                        row = row * inv
+                    rows.append(row)
+        rows.extend(unit(self._root_slot, axis, 1) for axis in range(3))
+        if self._head_slot is not None:
+            rows.extend(
+                unit(self._head_slot, axis, 0) - unit(self._root_slot, axis, 0) for axis in range(3)
+            )
+        return np.array(rows)
 
     def _reference_lengths(self, model: mujoco.MjModel) -> np.ndarray:
         """Cumulative segment length from the base to each marker, at the reference pose."""
@@ -213,8 +241,8 @@ class MarkerReader:
     def read(self, data: mujoco.MjData) -> np.ndarray:
         """The full feature vector (float64, ordered as :attr:`names`).
 
-        Written with whole-array slices: on bodies this small, per-call overhead of NumPy
-        (not arithmetic) is the cost, and this runs every environment step.
+        On bodies this small NumPy's per-call overhead, not arithmetic, is the cost of this
+        per-step function, hence few calls: gathers, one cross product, one matrix product.
         """
         pos = data.site_xpos[self._sites]
         cvel = data.cvel[self._bodies]
@@ -222,20 +250,7 @@ class MarkerReader:
         # Linear velocity of each site: v + ω × offset (what mj_objectVelocity computes).
         w = cvel[:, :3]
         vel = cvel[:, 3:] + w[:, _P1] * off[:, _P2] - w[:, _P2] * off[:, _P1]
-        m = len(self._marker_slots)
-        pm = self._per_marker
-        gathered = pos[self._pair_slots]  # markers then their bases
-        pm[:, 0] = gathered[:m]
-        np.subtract(gathered[:m], gathered[m:], out=pm[:, 1])
-        np.multiply(pm[:, 1], self._inv_length, out=pm[:, 2])
-        gathered = vel[self._pair_slots]
-        pm[:, 3] = gathered[:m]
-        np.subtract(gathered[:m], gathered[m:], out=pm[:, 4])
-        out = self._out
-        out[self._n_marker_features : self._n_marker_features + 3] = vel[self._root_slot]
-        if self._head_slot is not None:
-            out[-3:] = pos[self._head_slot] - pos[self._root_slot]
-        return out.copy()
+        return self._map @ np.concatenate((pos.ravel(), vel.ravel()))
 
 
 def refresh_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:
