@@ -519,6 +519,8 @@ class CoImitation:
                     or st.steps >= sched.total_steps
                 ):
                     self.save_checkpoint()
+            if st.episodes % sched.eval_every_episodes != 0:
+                self._evaluate_and_log()  # every run ends with an evaluation of its best ξ
         finally:
             self._bar.close()
             self.logger.close()
