@@ -68,6 +68,13 @@ def _show(args: argparse.Namespace) -> int:
 
     demos = Demonstrations.load(args.file)
     output = args.output or str(Path(args.file).with_suffix(".png"))
+    if args.seconds is not None:  # a short window shows a fast gait's strides
+        if not 0 <= args.episode < len(demos):
+            raise ValueError(f"--episode {args.episode}: the file has {len(demos)} episodes")
+        frames = max(2, int(round(args.seconds / demos.dt)) + 1)
+        episode = demos.episodes[args.episode][:frames]
+        demos = Demonstrations([episode], demos.feature_names, demos.dt, demos.provenance)
+        args.episode = 0
     show(demos, output, episode=args.episode, every=args.every)
     print(f"wrote {output}")
     return 0
@@ -142,6 +149,9 @@ def add_demos_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     show.add_argument("--episode", type=int, default=0, help="episode to draw (default 0)")
     show.add_argument(
         "--every", type=int, default=None, help="draw every k-th frame (default: about 12 figures)"
+    )
+    show.add_argument(
+        "--seconds", type=float, default=None, help="draw only the first S seconds (default: all)"
     )
     show.set_defaults(func=_show)
 
