@@ -249,3 +249,21 @@ def test_humanoid_task_without_mocap_names_the_variable(monkeypatch, tmp_path):
     monkeypatch.delenv("COIL_CMU_DIR", raising=False)
     with pytest.raises(FileNotFoundError, match="COIL_CMU_DIR"):
         CoImitation(RunConfig(task="humanoid-walk", method="sail"), tmp_path, progress=False)
+
+
+def test_evaluate_command_reports_mean_and_spread(demo_file, tmp_path, capsys):
+    from coil.cli import main
+    from coil.demos.format import Demonstrations
+
+    run = CoImitation(
+        tiny_config("sail", steps=2 * EPISODE),
+        tmp_path / "ev",
+        Demonstrations.load(demo_file),
+        progress=False,
+    )
+    run.run()
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "ev"), "--episodes", "2"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert np.isfinite(report["distance_mean"]) and report["distance_std"] >= 0
+    assert report["xi"] == pytest.approx(list(run.space.defaults))
