@@ -41,7 +41,12 @@ def _common(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--demos", default=None, help="demonstrations .npz (default: the task's)")
     p.add_argument("--device", default=None, help="cpu or cuda")
-    p.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR")
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="DIR",
+        help="continue the run in DIR (with --steps: up to that new budget)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -80,7 +85,10 @@ def build_config(args: argparse.Namespace, method: str) -> RunConfig:
     if args.resume:
         from coil.experiment.coimitation import load_run_config
 
-        return load_run_config(args.resume)
+        config = load_run_config(args.resume)
+        if args.steps is not None:  # continue to a new budget (longer, or stop early)
+            config.schedule.total_steps = args.steps
+        return config
     config = RunConfig.load(args.config) if args.config else RunConfig()
     if args.task not in TASKS:
         raise ValueError(f"unknown task {args.task!r}; valid tasks: {', '.join(TASKS)}")
