@@ -1,0 +1,359 @@
+"""Shared pieces of the SAC, imitation and co-imitation benchmarks (one place for each).
+
+- :func:`set_threads`: one compute thread for torch, BLAS (threadpoolctl) and XLA.
+- :class:`Sections`: named wall-clock accumulators; :meth:`Sections.wrap` times a method of an
+  object from the outside (instance attribute), so coil itself is never edited.
+- :func:`matmul_rate`: the machine's float32 (or bfloat16) ``torch.mm`` rate on given shapes.
+- :func:`sac_update_flops`: the FLOPs of one coil SAC update (count documented there).
+- :func:`sb3_sac` / :func:`sbx_sac`: Stable-Baselines3 / SBX SAC peers on a Gymnasium env,
+  configured like coil's SAC, timed over a fixed window of env steps after a warm-up.
+- :func:`profile_top`: cProfile of a callable, top entries by own time;
+  :func:`torch_op_profile`: ``torch.profiler`` operator table of a callable.
+
+Peers are benchmark-only: nothing under ``coil/`` imports them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import cProfile
+import io
+import os
+import pstats
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+PAPER_HIDDEN = (200, 200, 200)
+
+
+# --------------------------------------------------------------------------------- threads
+def set_threads(threads: int) -> None:
+    """Pin torch, BLAS/OpenMP pools and (if imported later) XLA to ``threads`` threads."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[var] = str(threads)
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "intra_op_parallelism_threads" not in flags:
+        os.environ["XLA_FLAGS"] = (
+            f"{flags} --xla_cpu_multi_thread_eigen={'true' if threads > 1 else 'false'} "
+            f"intra_op_parallelism_threads={threads}"
+        ).strip()
+    torch.set_num_threads(threads)
+    with contextlib.suppress(RuntimeError):  # only allowed before the first parallel op
+        torch.set_num_interop_threads(threads)
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=threads)
+    except ImportError:
+        pass
+
+
+# --------------------------------------------------------------------------------- timing
+class Sections:
+    """Named wall-clock totals and call counts."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+        self.enabled = True
+
+    @contextmanager
+    def __call__(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            if self.enabled:
+                self.add(name, time.perf_counter() - t0)
+
+    def add(self, name: str, seconds: float) -> None:
+        self.seconds[name] = self.seconds.get(name, 0.0) + seconds
+        self.calls[name] = self.calls.get(name, 0) + 1
+
+    def wrap(self, obj: Any, attr: str, name: str | None = None) -> None:
+        """Replace ``obj.attr`` (a method) by a timed call of the original, on the instance."""
+        original = getattr(obj, attr)
+        label = name or attr
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                if self.enabled:
+                    self.add(label, time.perf_counter() - t0)
+
+        setattr(obj, attr, timed)
+
+    def reset(self) -> None:
+        self.seconds.clear()
+        self.calls.clear()
+
+    def table(self, total: float, names: Sequence[str] | None = None, indent: str = "  ") -> str:
+        """Lines ``name  seconds  share-of-total  calls  ms/call``."""
+        names = list(names) if names is not None else list(self.seconds)
+        lines = [f"{indent}{'section':34s} {'s':>8s} {'share':>6s} {'calls':>7s} {'ms/call':>8s}"]
+        for n in names:
+            s, c = self.seconds.get(n, 0.0), self.calls.get(n, 0)
+            share = s / total if total > 0 else float("nan")
+            per = 1000 * s / c if c else float("nan")
+            lines.append(f"{indent}{n:34s} {s:8.2f} {share:6.1%} {c:7d} {per:8.3f}")
+        return "\n".join(lines)
+
+
+def best_time(fn: Callable[[], Any], repeats: int = 3) -> float:
+    """Smallest wall time of ``repeats`` calls of ``fn``."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+# --------------------------------------------------------------------------------- FLOPs
+def mlp_macs(dims: Sequence[int]) -> int:
+    """Multiply-adds per sample of a dense MLP with layer widths ``dims`` (in, h..., out)."""
+    return sum(a * b for a, b in zip(dims[:-1], dims[1:], strict=True))
+
+
+def sac_update_flops(
+    obs_dim: int, act_dim: int, morph_dim: int, hidden: Sequence[int], batch: int, n_critics: int
+) -> dict[str, float]:
+    """FLOPs of one :meth:`coil.rl.sac.SAC.update` (matrix products only; 1 MAC = 2 FLOPs).
+
+    With ``F_a`` one actor forward (``[obs, ξ] → 2·act``) and ``F_q`` one critic member forward
+    (``[obs, ξ, a] → 1``), per sample:
+
+    - target: actor forward on s' (``F_a``) and the target critics (``n_critics · F_q``);
+    - critic loss: forward + backward of the trained critics, backward ≈ 2 forwards
+      (weight and input gradients): ``3 · n_critics · F_q``;
+    - actor loss: actor forward + backward (``3 F_a``), plus the critics on π(s) with detached
+      weights: forward + input-gradient backward only (``2 · n_critics · F_q``).
+
+    Total ``4 F_a + 6 · n_critics · F_q`` per sample (the issue's rule "≈ 3× forward for each
+    trained net, 1× for the target" gives ``4 F_a + 4 · n_critics · F_q``; the extra
+    ``2 · n_critics · F_q`` is the critic evaluation inside the actor loss). Element-wise work
+    (activations, log-probabilities, Adam) is not counted.
+    """
+    in_dim = obs_dim + morph_dim
+    f_a = 2 * mlp_macs([in_dim, *hidden, 2 * act_dim])
+    f_q = 2 * mlp_macs([in_dim + act_dim, *hidden, 1])
+    per_sample = 4 * f_a + 6 * n_critics * f_q
+    return {
+        "actor_forward": f_a,
+        "critic_forward": f_q,
+        "per_sample": per_sample,
+        "per_update": float(per_sample * batch),
+    }
+
+
+def sac_matmul_shapes(
+    in_dim: int, act_dim: int, hidden: Sequence[int], batch: int
+) -> list[tuple[int, int, int]]:
+    """``(m, k, n)`` of the forward, weight-gradient and input-gradient products of the SAC
+    networks' layers at ``batch`` (actor and one critic member)."""
+    shapes = []
+    for dims in ([in_dim, *hidden, 2 * act_dim], [in_dim + act_dim, *hidden, 1]):
+        for k, n in zip(dims[:-1], dims[1:], strict=True):
+            shapes += [(batch, k, n), (k, batch, n), (batch, n, k)]
+    return shapes
+
+
+def matmul_rate(
+    shapes: Sequence[tuple[int, int, int]],
+    dtype: torch.dtype = torch.float32,
+    min_seconds: float = 0.3,
+    repeats: int = 3,
+) -> float:
+    """GFLOP/s of ``torch.mm`` cycling through ``shapes`` (best of ``repeats`` timed rounds)."""
+    gen = torch.Generator().manual_seed(0)
+    mats = [
+        (
+            torch.randn(m, k, generator=gen).to(dtype),
+            torch.randn(k, n, generator=gen).to(dtype),
+            torch.empty(m, n, dtype=dtype),
+        )
+        for m, k, n in shapes
+    ]
+    flops = sum(2.0 * m * k * n for m, k, n in shapes)
+
+    def one_round() -> None:
+        for a, b, out in mats:
+            torch.mm(a, b, out=out)
+
+    one_round()
+    t0 = time.perf_counter()
+    rounds = 0
+    while time.perf_counter() - t0 < min_seconds / 4 or rounds < 3:
+        one_round()
+        rounds += 1
+    per_round = (time.perf_counter() - t0) / rounds
+    n = max(1, int(min_seconds / repeats / per_round))
+
+    def timed() -> None:
+        for _ in range(n):
+            one_round()
+
+    return n * flops / best_time(timed, repeats) / 1e9
+
+
+# --------------------------------------------------------------------------------- peers
+@dataclass
+class PeerSettings:
+    """How a peer SAC is configured and timed (the same settings as coil's runs)."""
+
+    batch_size: int
+    learning_starts: int = 1000
+    warmup: int = 200  # update steps after learning_starts, not timed (JIT, allocator)
+    steps: int = 1500  # timed env steps, one update each
+    hidden: tuple[int, ...] = PAPER_HIDDEN
+    gamma: float = 0.97
+    lr: float = 3e-4
+    tau: float = 0.005
+    seed: int = 0
+
+    @property
+    def total(self) -> int:
+        return self.learning_starts + self.warmup + self.steps
+
+
+@dataclass
+class PeerResult:
+    name: str
+    steps_per_s: float | None
+    seconds: float = 0.0
+    note: str = ""
+
+
+def _window_callback(start: int, end: int) -> Any:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Window(BaseCallback):
+        """Wall time between the env steps ``start`` and ``end`` (both after the step)."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.t0 = self.t1 = None
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps == start:
+                self.t0 = time.perf_counter()
+            elif self.num_timesteps == end:
+                self.t1 = time.perf_counter()
+            return True
+
+    return Window()
+
+
+def _run_peer(cls: Any, name: str, env_id: str, s: PeerSettings, **extra: Any) -> PeerResult:
+    import gymnasium as gym
+
+    model = cls(
+        "MlpPolicy",
+        gym.make(env_id),
+        learning_rate=s.lr,
+        buffer_size=s.total + 10,
+        learning_starts=s.learning_starts,
+        batch_size=s.batch_size,
+        tau=s.tau,
+        gamma=s.gamma,
+        train_freq=1,
+        gradient_steps=1,
+        ent_coef="auto",
+        policy_kwargs={"net_arch": list(s.hidden)},
+        seed=s.seed,
+        device="cpu",
+        verbose=0,
+        **extra,
+    )
+    start = s.learning_starts + s.warmup
+    window = _window_callback(start, s.total)
+    model.learn(total_timesteps=s.total, callback=window, progress_bar=False)
+    seconds = window.t1 - window.t0
+    return PeerResult(name, s.steps / seconds, seconds)
+
+
+def sb3_sac(s: PeerSettings, env_id: str = "HalfCheetah-v5") -> PeerResult:
+    """Stable-Baselines3 SAC (torch): 3×200 ReLU actor and twin critics, one update per step."""
+    from stable_baselines3 import SAC
+
+    return _run_peer(SAC, "SB3 SAC", env_id, s)
+
+
+def sbx_available() -> str | None:
+    """None if SBX imports, else why not."""
+    try:
+        import sbx  # noqa: F401
+    except Exception as exc:  # ImportError, or jaxlib failing to load
+        return f"sbx not importable ({type(exc).__name__}: {exc}); pip install sbx-rl"
+    return None
+
+
+def sbx_sac(s: PeerSettings, env_id: str = "HalfCheetah-v5") -> PeerResult:
+    """SBX SAC (JAX, jitted update): same networks, Adam, one update per step."""
+    why = sbx_available()
+    if why is not None:
+        return PeerResult("SBX SAC", None, note=why)
+    from sbx import SAC
+
+    return _run_peer(SAC, "SBX SAC", env_id, s)
+
+
+# --------------------------------------------------------------------------------- profiling
+def profile_top(fn: Callable[[], Any], top: int = 15) -> tuple[str, list[list]]:
+    """Run ``fn`` under cProfile; the top entries by own time as text and as JSON-able rows."""
+    prof = cProfile.Profile()
+    prof.enable()
+    try:
+        fn()
+    finally:
+        prof.disable()
+    buf = io.StringIO()
+    stats = pstats.Stats(prof, stream=buf).sort_stats("tottime")
+    stats.print_stats(top)
+    rows = []
+    for (path, line, func), (_, ncalls, tottime, cumtime, _) in sorted(
+        stats.stats.items(), key=lambda kv: -kv[1][2]
+    )[:top]:
+        where = f"{os.path.basename(path)}:{line}({func})" if path != "~" else func
+        rows.append([where, ncalls, round(tottime, 3), round(cumtime, 3)])
+    lines = [f"  {'tottime s':>9s} {'cumtime s':>9s} {'calls':>8s}  function"]
+    lines += [f"  {t:9.3f} {c:9.3f} {n:8d}  {w}" for w, n, t, c in rows]
+    return "\n".join(lines), rows
+
+
+def torch_op_profile(fn: Callable[[], Any], top: int = 15) -> tuple[str, list[list]]:
+    """Run ``fn`` under ``torch.profiler`` (CPU); the top operators by self CPU time."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        fn()
+    events = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)
+    total = sum(e.self_cpu_time_total for e in events) or 1.0
+    rows = [
+        [
+            e.key,
+            e.count,
+            round(e.self_cpu_time_total / 1e3, 2),
+            round(e.self_cpu_time_total / total, 4),
+        ]
+        for e in events[:top]
+    ]
+    lines = [f"  {'self ms':>9s} {'share':>6s} {'calls':>7s}  operator"]
+    lines += [f"  {ms:9.2f} {sh:6.1%} {n:7d}  {k}" for k, n, ms, sh in rows]
+    return "\n".join(lines), rows
+
+
+def ratio(a: float | None, b: float | None) -> float | None:
+    return None if a is None or b is None or b == 0 else a / b
+
+
+def fmt(x: float | None, spec: str = ".1f") -> str:
+    return "n/a" if x is None or (isinstance(x, float) and np.isnan(x)) else format(x, spec)

@@ -1,0 +1,308 @@
+"""SAC gradient updates per second and SAC training throughput, beside SB3 and SBX, same run.
+
+1. Updates/s of :meth:`coil.rl.sac.SAC.update` with the paper's networks (3 × 200 ReLU actor and
+   twin critics; obs 17 + ξ 6, act 6) at each batch size, hidden layers in float32 and in
+   bfloat16 (``hidden_dtype``): the update alone on pre-sampled batches, and replay sampling +
+   update (:func:`coil.rl.loop.sac_update`). Its FLOP rate (count: ``_common.sac_update_flops``)
+   is compared with the machine's ``torch.mm`` rate on the same layer shapes and on 1024³.
+2. Training throughput: env steps/s with one update per step, :func:`coil.rl.loop.train_sac` on
+   ``coil/Cheetah3-v0`` (ξ appended), beside Stable-Baselines3's SAC and SBX's SAC on Gymnasium's
+   ``HalfCheetah-v5`` configured the same (3 × 200 ReLU, batch, γ 0.97, lr 3e-4, τ 0.005,
+   ``train_freq=1, gradient_steps=1``, same ``learning_starts``, automatic entropy). Each runs
+   ``--learning-starts`` random steps, ``--warmup`` untimed update steps, then ``--steps`` timed
+   steps.
+
+Target (issue 8): at every batch size, coil's steps/s ≥ 1.0 × SBX's (and so ≥ 1.3 × SB3's).
+
+    python benchmarks/sac_update.py [--batch 256 1024] [--steps 1500] [--quick]
+
+Prints tables, then one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch
+from _common import (
+    PAPER_HIDDEN,
+    PeerResult,
+    PeerSettings,
+    best_time,
+    fmt,
+    matmul_rate,
+    ratio,
+    sac_matmul_shapes,
+    sac_update_flops,
+    sb3_sac,
+    sbx_sac,
+    set_threads,
+    torch_op_profile,
+)
+
+import coil  # noqa: F401  (registers the environments)
+from coil.rl.loop import sac_update, train_sac
+from coil.rl.replay import ReplayBuffer
+from coil.rl.sac import SAC, SACConfig
+
+OBS, ACT, XI = 17, 6, 6
+ENV_ID = "coil/Cheetah3-v0"
+PEER_ENV_ID = "HalfCheetah-v5"
+DTYPES = ("float32", "bfloat16")
+
+
+def _no_features(obs: np.ndarray, info: dict) -> np.ndarray:
+    del obs, info
+    return np.zeros(0, np.float32)
+
+
+def _random_replay(size: int, seed: int) -> ReplayBuffer:
+    rng = np.random.default_rng(seed)
+    buf = ReplayBuffer(size, OBS, ACT, XI, 0, seed=seed)
+    buf.add_batch(
+        obs=rng.normal(size=(size, OBS)),
+        action=rng.uniform(-1, 1, (size, ACT)),
+        next_obs=rng.normal(size=(size, OBS)),
+        xi=rng.uniform(0.05, 0.2, (size, XI)),
+        done=np.zeros(size),
+        env_reward=rng.normal(size=size),
+    )
+    return buf
+
+
+def update_rates(batch: int, dtype: str, seconds: float, seed: int) -> dict[str, float]:
+    """Updates/s of ``SAC.update`` alone (pre-sampled batches) and of sampling + update."""
+    agent = SAC(OBS, ACT, XI, SACConfig(batch_size=batch, hidden_dtype=dtype, seed=seed))
+    buf = _random_replay(100_000, seed)
+    batches = [buf.sample(batch) for _ in range(8)]
+    for b in batches * 3:  # warm-up: allocator, Adam state, oneDNN kernels
+        agent.update(b)
+    t0 = time.perf_counter()
+    for b in batches:
+        agent.update(b)
+    per = (time.perf_counter() - t0) / len(batches)
+    n = max(len(batches), int(seconds / 3 / per) // len(batches) * len(batches))
+
+    def updates() -> None:
+        for i in range(n):
+            agent.update(batches[i % len(batches)])
+
+    def sampled_updates() -> None:
+        for _ in range(n):
+            sac_update(agent, buf)
+
+    return {
+        "update_per_s": n / best_time(updates, 2),
+        "sample_update_per_s": n / best_time(sampled_updates, 1),
+    }
+
+
+def counted_flops(batch: int) -> float:
+    """FLOPs of one update by ``torch.utils.flop_counter`` (a check on the analytic count)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    agent = SAC(OBS, ACT, XI, SACConfig(batch_size=batch))
+    b = _random_replay(batch, 0).sample(batch)
+    agent.update(b)
+    with FlopCounterMode(display=False) as counter:
+        agent.update(b)
+    return float(counter.get_total_flops())
+
+
+def profile_updates(batch: int, dtype: str) -> tuple[str, list[list]]:
+    """``torch.profiler`` operator table of 48 updates (after 12 untimed)."""
+    agent = SAC(OBS, ACT, XI, SACConfig(batch_size=batch, hidden_dtype=dtype))
+    batches = [_random_replay(4 * batch, 0).sample(batch) for _ in range(4)]
+    for b in batches * 3:
+        agent.update(b)
+    return torch_op_profile(lambda: [agent.update(b) for b in batches * 12])
+
+
+def coil_training(
+    s: PeerSettings, dtype: str, env_id: str = ENV_ID
+) -> tuple[PeerResult, dict[str, float]]:
+    """``train_sac``: random steps + untimed warm-up updates, then the timed window."""
+    env = gym.make(env_id)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    xi_dim = len(np.atleast_1d(getattr(env.unwrapped, "morphology", [])))
+    cfg = SACConfig(
+        batch_size=s.batch_size,
+        hidden_sizes=s.hidden,
+        gamma=s.gamma,
+        lr=s.lr,
+        tau=s.tau,
+        hidden_dtype=dtype,
+        seed=s.seed,
+    )
+    agent = SAC(obs_dim, act_dim, xi_dim, cfg)
+    buf = ReplayBuffer(s.total + 10, obs_dim, act_dim, xi_dim, 0, seed=s.seed)
+    kw = {"feature_fn": _no_features, "progress": False}
+    train_sac(
+        env,
+        agent,
+        buf,
+        s.learning_starts + s.warmup,
+        start_steps=s.learning_starts,
+        update_after=s.learning_starts,
+        rng=s.seed,
+        **kw,
+    )
+    stats = train_sac(env, agent, buf, s.steps, start_steps=0, update_after=0, rng=s.seed + 1, **kw)
+    name = f"coil SAC {'bf16' if dtype == 'bfloat16' else 'fp32'}"
+    extra = {"mean_return": stats.mean_return(), "updates": stats.updates}
+    return PeerResult(name, stats.steps_per_second, stats.wall_time_s), extra
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--batch", type=int, nargs="+", default=[256, 1024])
+    parser.add_argument("--steps", type=int, default=1500, help="timed env steps per runner")
+    parser.add_argument("--learning-starts", type=int, default=1000)
+    parser.add_argument("--warmup", type=int, default=200, help="untimed update steps")
+    parser.add_argument(
+        "--update-seconds", type=float, default=3.0, help="time spent per updates/s measurement"
+    )
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-peers", action="store_true", help="skip SB3 and SBX")
+    parser.add_argument("--no-train", action="store_true", help="update rates only")
+    parser.add_argument(
+        "--profile",
+        action="store_true",
+        help="torch.profiler operator table of 50 fp32 and bf16 updates per batch",
+    )
+    parser.add_argument("--quick", action="store_true", help="seconds: a smoke test")
+    args = parser.parse_args()
+    if args.quick:
+        args.steps, args.learning_starts, args.warmup, args.update_seconds = 60, 300, 10, 0.3
+        args.batch = args.batch[:1] if len(args.batch) > 1 else args.batch
+    set_threads(args.threads)
+    figures: dict = {
+        "bench": "sac_update",
+        "threads": args.threads,
+        "quick": args.quick,
+        "hidden": list(PAPER_HIDDEN),
+        "obs": OBS,
+        "xi": XI,
+        "act": ACT,
+    }
+
+    # ---------------------------------------------------------------- updates/s and FLOP rate
+    peak = matmul_rate([(1024, 1024, 1024)], min_seconds=0.5 if not args.quick else 0.1)
+    figures["mm_peak_gflops_fp32"] = round(peak, 1)
+    print(
+        f"SAC update, obs {OBS} + ξ {XI}, act {ACT}, {len(PAPER_HIDDEN)}×{PAPER_HIDDEN[0]} ReLU,"
+        f" twin critics, {args.threads} thread(s); torch.mm 1024³ fp32: {peak:.1f} GFLOP/s"
+    )
+    head = (
+        f"{'batch':>5s} {'hidden':>8s} {'upd/s':>7s} {'smp+upd/s':>9s} {'ms/upd':>7s} "
+        f"{'GFLOP/upd':>9s} {'GFLOP/s':>8s} {'mm GFLOP/s':>10s} {'of mm':>6s} "
+        f"{'of peak':>7s}"
+    )
+    print(head)
+    for batch in args.batch:
+        flops = sac_update_flops(OBS, ACT, XI, PAPER_HIDDEN, batch, 2)["per_update"]
+        shapes = sac_matmul_shapes(OBS + XI, ACT, PAPER_HIDDEN, batch)
+        mm = {
+            d: matmul_rate(
+                shapes,
+                torch.float32 if d == "float32" else torch.bfloat16,
+                min_seconds=0.6 if not args.quick else 0.1,
+            )
+            for d in DTYPES
+        }
+        figures[f"mm_layer_gflops_fp32_b{batch}"] = round(mm["float32"], 1)
+        figures[f"mm_layer_gflops_bf16_b{batch}"] = round(mm["bfloat16"], 1)
+        figures[f"update_gflop_b{batch}"] = round(flops / 1e9, 4)
+        figures[f"update_gflop_torch_counter_b{batch}"] = round(counted_flops(batch) / 1e9, 4)
+        for dtype in DTYPES:
+            r = update_rates(batch, dtype, args.update_seconds, args.seed)
+            rate = r["update_per_s"] * flops / 1e9
+            frac = rate / mm["float32"]
+            short = "fp32" if dtype == "float32" else "bf16"
+            print(
+                f"{batch:5d} {short:>8s} {r['update_per_s']:7.1f} {r['sample_update_per_s']:9.1f} "
+                f"{1000 / r['update_per_s']:7.2f} {flops / 1e9:9.3f} {rate:8.1f} "
+                f"{mm['float32']:10.1f} {frac:6.1%} {rate / peak:7.1%}"
+            )
+            key = f"{short}_b{batch}"
+            figures[f"updates_per_s_{key}"] = round(r["update_per_s"], 1)
+            figures[f"sample_updates_per_s_{key}"] = round(r["sample_update_per_s"], 1)
+            figures[f"update_gflops_{key}"] = round(rate, 1)
+            figures[f"mm_fraction_{key}"] = round(frac, 3)
+    print(
+        "  GFLOP/upd: analytic count (_common.sac_update_flops); torch.utils.flop_counter says "
+        + ", ".join(f"b{b} {figures[f'update_gflop_torch_counter_b{b}']:.3f}" for b in args.batch)
+    )
+    print(
+        "  'of mm': achieved / fp32 torch.mm rate on the update's layer shapes (forward, "
+        "weight- and input-gradient products); bf16 mm on those shapes: "
+        + ", ".join(f"b{b} {figures[f'mm_layer_gflops_bf16_b{b}']:.0f}" for b in args.batch)
+        + " GFLOP/s"
+    )
+
+    if args.profile:
+        for batch in args.batch:
+            for dtype in DTYPES:
+                text, rows = profile_updates(batch, dtype)
+                print(f"\ntorch.profiler, 48 updates, batch {batch}, hidden {dtype}:\n{text}")
+                figures[f"profile_top_{dtype}_b{batch}"] = rows[:8]
+
+    if args.no_train:
+        print(json.dumps(figures))
+        return
+
+    # ---------------------------------------------------------------- training throughput
+    print(
+        f"\nTraining: env steps/s, one update per step, {args.learning_starts} random steps + "
+        f"{args.warmup} untimed update steps, then {args.steps} timed steps"
+    )
+    print(
+        f"{'batch':>5s} {'runner':14s} {'env':18s} {'steps/s':>8s} {'s':>6s} "
+        f"{'/ SBX':>6s} {'/ SB3':>6s}  note"
+    )
+    met = True
+    for batch in args.batch:
+        s = PeerSettings(batch, args.learning_starts, args.warmup, args.steps, seed=args.seed)
+        results: list[tuple[PeerResult, str]] = []
+        for dtype in DTYPES:
+            res, _ = coil_training(s, dtype)
+            results.append((res, ENV_ID))
+        if not args.no_peers:
+            results.append((sb3_sac(s, PEER_ENV_ID), PEER_ENV_ID))
+            results.append((sbx_sac(s, PEER_ENV_ID), PEER_ENV_ID))
+        by = {r.name: r.steps_per_s for r, _ in results}
+        sbx, sb3 = by.get("SBX SAC"), by.get("SB3 SAC")
+        for r, env_id in results:
+            print(
+                f"{batch:5d} {r.name:14s} {env_id:18s} {fmt(r.steps_per_s):>8s} "
+                f"{r.seconds:6.1f} {fmt(ratio(r.steps_per_s, sbx), '.2f'):>6s} "
+                f"{fmt(ratio(r.steps_per_s, sb3), '.2f'):>6s}  {r.note}"
+            )
+            key = r.name.lower().replace(" sac", "").replace(" ", "_")
+            figures[f"train_steps_per_s_{key}_b{batch}"] = (
+                None if r.steps_per_s is None else round(r.steps_per_s, 1)
+            )
+        ours = by["coil SAC fp32"]
+        for peer, value, need in (("sbx", sbx, 1.0), ("sb3", sb3, 1.3)):
+            q = ratio(ours, value)
+            figures[f"ratio_{peer}_fp32_b{batch}"] = None if q is None else round(q, 3)
+            figures[f"ratio_{peer}_bf16_b{batch}"] = (
+                None if value is None else round(by["coil SAC bf16"] / value, 3)
+            )
+            if q is not None:
+                met = met and q >= need
+        if sbx is None and not args.no_peers:
+            figures["sbx_note"] = results[-1][0].note
+    figures["target"] = "coil fp32 steps/s >= 1.0 x SBX and >= 1.3 x SB3 at every batch"
+    figures["target_met"] = met if not args.no_peers else None
+    print(f"target (fp32, every batch: ≥ 1.0 × SBX, ≥ 1.3 × SB3): {'met' if met else 'NOT met'}")
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
