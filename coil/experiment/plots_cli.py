@@ -1,0 +1,215 @@
+"""``coil plot``, ``coil video``, ``coil sweep``: figures, videos and sweeps of runs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from coil.experiment.tasks import METHODS, TASKS
+
+
+def add_plot_parsers(subparsers) -> None:
+    p = subparsers.add_parser(
+        "plot",
+        help="figures of runs: distance vs steps (mean ± std over seeds), morphology",
+        description="Draw the Wasserstein distance to the demonstrations against environment "
+        "steps (mean ± std over seeds, one line per method, the demonstrations "
+        "baseline dashed) and the morphology parameters against steps (one line "
+        "per seed), as PNG and PDF. Give run directories or folders holding them "
+        "(a sweep's OUT/TASK); all runs must be of one task.",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR")
+    p.add_argument(
+        "-o",
+        "--out",
+        default=None,
+        metavar="OUT_PREFIX",
+        help="writes OUT_PREFIX_distance.{png,pdf} and OUT_PREFIX_morphology.{png,pdf} "
+        "(default: beside the runs, named by task)",
+    )
+    p.add_argument(
+        "--metric",
+        default="distance_stacked",
+        choices=["distance_stacked", "distance_mean"],
+        help="all evaluation frames stacked (default), or the mean over episodes",
+    )
+    p.set_defaults(func=_plot)
+
+    v = subparsers.add_parser(
+        "video",
+        help="MP4 + GIF of a run's imitator at its best morphology beside the demonstrator",
+        description="Render the run's policy at its best morphology (MuJoCo, offscreen) beside "
+        "a stick figure of the demonstrator drawn from the demonstrations' markers; "
+        "matched markers share a colour. Writes OUT.mp4 and OUT.gif.",
+    )
+    v.add_argument("run_dir", metavar="RUN_DIR")
+    v.add_argument(
+        "-o", "--out", default=None, help="output path without extension (default RUN_DIR/video)"
+    )
+    v.add_argument("--episodes", type=int, default=1)
+    v.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        metavar="N",
+        help="stop after N frames (default: whole episodes)",
+    )
+    v.add_argument(
+        "--demos",
+        default=None,
+        help="the demonstrations .npz the run imitated, if not the task's own",
+    )
+    v.add_argument("--size", type=int, default=320, help="panel height in pixels (multiple of 16)")
+    v.add_argument("--formats", nargs="+", default=["mp4", "gif"], choices=["mp4", "gif"])
+    v.add_argument("--shadows", action="store_true", help="MuJoCo shadows (slower)")
+    v.add_argument(
+        "--demonstrator",
+        default="auto",
+        choices=["auto", "body", "markers"],
+        help="body: re-simulate the shipped expert that recorded the demonstrations (cheetah "
+        "tasks); markers: a stick figure from the file's markers (mocap); auto: body if possible",
+    )
+    v.set_defaults(func=_video)
+
+    s = subparsers.add_parser(
+        "sweep",
+        help="every task × method × seed as Ray tasks; resumable; results table",
+        description="Run every combination as a Ray task (one CPU and one thread each), on this "
+        "machine or on a cluster (--address). Re-running the same command resumes: "
+        "finished runs are skipped, checkpointed ones continue. Writes "
+        "OUT/TASK/METHOD/sSEED, OUT/results.{md,csv} and OUT/figures/.",
+    )
+    s.add_argument(
+        "--tasks", nargs="+", required=True, metavar="TASK", help=f"of: {', '.join(TASKS)}"
+    )
+    s.add_argument(
+        "--methods", nargs="+", required=True, metavar="METHOD", help=f"of: {', '.join(METHODS)}"
+    )
+    s.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    s.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="environment steps per run (default: the paper's 1.5 M)",
+    )
+    s.add_argument("--out", default="runs/sweep")
+    s.add_argument(
+        "--address",
+        default=None,
+        help="an existing Ray cluster (e.g. auto or "
+        "HOST:6379); default: a local Ray on this machine's cores",
+    )
+    s.add_argument(
+        "--num-cpus", type=int, default=None, help="local Ray: runs at once (default: all cores)"
+    )
+    s.add_argument(
+        "--gpus-per-run",
+        type=float,
+        default=0.0,
+        help="GPUs Ray reserves per run (e.g. 0.25); use with --set device=cuda",
+    )
+    s.add_argument("--config", default=None, help="JSON file of settings for every run")
+    s.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        default=[],
+        help="override a setting in every run (repeatable)",
+    )
+    s.add_argument(
+        "--demos",
+        action="append",
+        default=[],
+        metavar="[TASK=]PATH",
+        help="demonstrations for a task instead of its own (repeatable; TASK= may "
+        "be left out when the sweep has one task)",
+    )
+    s.add_argument("--dry-run", action="store_true", help="list the runs and their state only")
+    s.set_defaults(func=_sweep)
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from coil.experiment.plots import plot_runs
+
+    for path in plot_runs(args.runs, args.out, args.metric):
+        print(path)
+    return 0
+
+
+def _video(args: argparse.Namespace) -> int:
+    from coil.experiment.video import RendererUnavailable, render_video
+
+    try:
+        result = render_video(
+            args.run_dir,
+            args.out,
+            episodes=args.episodes,
+            frames=args.frames,
+            demos=args.demos,
+            size=args.size,
+            formats=args.formats,
+            shadows=args.shadows,
+            demonstrator=args.demonstrator,
+        )
+    except RendererUnavailable as exc:  # not one of the errors coil's main() reports
+        print(f"coil video: error: {exc}", file=sys.stderr)
+        return 2
+    for path in result["files"]:
+        print(path)
+    print(json.dumps(result))
+    return 0
+
+
+def parse_demos(pairs: list[str], tasks: list[str]) -> dict[str, str]:
+    """``TASK=PATH`` pairs (a bare ``PATH`` when there is one task) → task → path."""
+    out = {}
+    for pair in pairs:
+        task, sep, path = pair.partition("=")
+        if not sep:
+            if len(tasks) != 1:
+                raise ValueError(
+                    f"--demos {pair}: name the task (TASK=PATH) when the sweep has several"
+                )
+            task, path = tasks[0], pair
+        if not Path(path).exists():
+            raise FileNotFoundError(f"--demos {pair}: {path} does not exist")
+        out[task] = path
+    return out
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from coil.experiment.config import RunConfig, parse_set_arguments
+    from coil.experiment.sweep import plan, run_sweep
+
+    base = RunConfig.load(args.config) if args.config else None
+    specs = plan(
+        args.tasks,
+        args.methods,
+        args.seeds,
+        args.out,
+        steps=args.steps,
+        overrides=parse_set_arguments(args.set),
+        base=base,
+        demos=parse_demos(args.demos, args.tasks),
+    )
+    if args.dry_run:
+        for spec in specs:
+            print(f"{spec.status:7s} {spec.dir}")
+        return 0
+    try:
+        result = run_sweep(
+            specs, address=args.address, num_cpus=args.num_cpus, gpus_per_run=args.gpus_per_run
+        )
+    except KeyboardInterrupt:
+        print(
+            "\ninterrupted: run the same command again to resume (finished runs are kept, "
+            "checkpointed ones continue)"
+        )
+        return 130
+    print(Path(result["table"][1]).read_text())
+    if result["failed"]:
+        print(f"{len(result['failed'])} run(s) failed: {', '.join(result['failed'])}")
+        return 1
+    return 0

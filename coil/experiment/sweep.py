@@ -1,0 +1,397 @@
+"""Sweeps: every task × method × seed as a Ray task, resumable, summarised in a table.
+
+Each run is one ``@ray.remote(num_cpus=1)`` task writing ``OUT/TASK/METHOD/sSEED``. Runs use one
+thread each (``OMP_NUM_THREADS=1`` in the workers' environment and ``RunConfig.threads = 1``) so
+that Ray's one-CPU-per-run bookkeeping matches what a run really uses: more threads per run on a
+shared core only slow every run down.
+
+Resuming is by the run directories alone: a run with ``summary.json`` is finished and left alone;
+one with a checkpoint continues from it (``CoImitation.run(resume=True)``, with the config it was
+started with); anything else is started from scratch (a run killed before its first checkpoint
+has nothing to resume, so its partial files are removed). Re-running the same ``coil sweep``
+command after an interruption therefore repeats no finished work.
+
+On a cluster (``address``), every node needs coil installed and ``OUT`` on a filesystem they
+all see; the driver only schedules and reads the run directories.
+
+At the end the sweep writes ``OUT/results.md`` and ``OUT/results.csv`` (task × method: final
+distance mean ± std over seeds, best morphology) and the figures of :mod:`coil.experiment.plots`
+per task under ``OUT/figures/``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import math
+import os
+import shutil
+import sys
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coil.experiment.config import RunConfig, apply_overrides
+from coil.experiment.tasks import METHODS, get_method, get_task
+
+WORKER_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+}
+
+
+@dataclass
+class RunSpec:
+    """One run of the sweep: where it lives and the config it starts with."""
+
+    task: str
+    method: str
+    seed: int
+    dir: Path
+    config: dict[str, Any]
+    demos: str | None = None
+
+    @property
+    def status(self) -> str:
+        """``done`` (summary.json), ``resume`` (a checkpoint) or ``new``."""
+        return run_status(self.dir)
+
+
+def run_status(run_dir: Path) -> str:
+    if (run_dir / "summary.json").exists():
+        return "done"
+    if any((run_dir / d / "state.json").exists() for d in ("checkpoint", "checkpoint.old")):
+        return "resume"
+    return "new"
+
+
+def plan(
+    tasks: Sequence[str],
+    methods: Sequence[str],
+    seeds: Sequence[int],
+    out: str | Path,
+    steps: int | None = None,
+    overrides: dict[str, Any] | None = None,
+    base: RunConfig | None = None,
+    demos: dict[str, str] | None = None,
+) -> list[RunSpec]:
+    """The runs of a sweep, validated before anything starts (a bad task, method or key fails
+    here, not hours later on a worker)."""
+    if not tasks or not methods or not seeds:
+        raise ValueError("a sweep needs at least one task, one method and one seed")
+    for name in tasks:
+        get_task(name)
+    for name in methods:
+        get_method(name)
+    unknown = set(demos or {}) - set(tasks)
+    if unknown:
+        raise ValueError(f"demonstrations given for tasks not in the sweep: {sorted(unknown)}")
+    specs = []
+    for task in tasks:
+        for method in methods:
+            for seed in seeds:
+                config = RunConfig.from_dict(base.to_dict()) if base else RunConfig()
+                config.task, config.method, config.seed = task, method, int(seed)
+                if steps is not None:
+                    config.schedule.total_steps = int(steps)
+                apply_overrides(config, dict(overrides or {}))
+                config.threads = 1  # one Ray CPU per run: one thread per run
+                specs.append(
+                    RunSpec(
+                        task,
+                        method,
+                        int(seed),
+                        Path(out) / task / method / f"s{seed}",
+                        config.to_dict(),
+                        (demos or {}).get(task),
+                    )
+                )
+    return specs
+
+
+def execute(spec: RunSpec) -> dict[str, Any]:
+    """Run (or resume) one spec in this process; its output goes to ``RUN_DIR/sweep.log``."""
+    for key, value in WORKER_ENV.items():
+        os.environ.setdefault(key, value)
+    import torch
+
+    torch.set_num_threads(1)
+    from coil.demos.format import Demonstrations
+    from coil.experiment.coimitation import CoImitation, load_run_config
+
+    status = spec.status
+    if status == "done":
+        return json.loads((spec.dir / "summary.json").read_text())
+    if status == "new" and spec.dir.exists():
+        shutil.rmtree(spec.dir)  # killed before its first checkpoint: nothing to resume
+    spec.dir.mkdir(parents=True, exist_ok=True)
+    config = load_run_config(spec.dir) if status == "resume" else RunConfig.from_dict(spec.config)
+    config.threads = 1
+    demos = Demonstrations.load(spec.demos) if spec.demos else None
+    with (
+        (spec.dir / "sweep.log").open("a") as log,
+        contextlib.redirect_stdout(log),
+        contextlib.redirect_stderr(log),
+    ):
+        print(
+            f"[{time.strftime('%Y-%m-%d %H:%M:%S')}] {status}: {spec.task} {spec.method} "
+            f"s{spec.seed}",
+            flush=True,
+        )
+        try:
+            run = CoImitation(config, spec.dir, demos=demos, progress=False)
+            return run.run(resume=status == "resume")
+        except Exception:
+            traceback.print_exc()  # into sweep.log, where the driver's message points
+            raise
+
+
+def _remote_execute():
+    """``execute`` as a Ray task (created lazily so importing this module needs no Ray)."""
+    import ray
+
+    @ray.remote(num_cpus=1, max_retries=0)
+    def run_remote(spec: RunSpec) -> dict[str, Any]:
+        try:
+            return {"ok": True, "summary": execute(spec)}
+        except Exception:
+            return {"ok": False, "error": traceback.format_exc()}
+
+    return run_remote
+
+
+def _start_ray(address: str | None, num_cpus: int | None) -> bool:
+    """Connect to ``address`` or start a local Ray; returns whether this call started it."""
+    import ray
+
+    if ray.is_initialized():
+        return False
+    runtime_env = {"env_vars": dict(WORKER_ENV)}
+    if address:
+        ray.init(address=address, runtime_env=runtime_env, log_to_driver=False)
+    else:
+        ray.init(
+            num_cpus=num_cpus or os.cpu_count(),
+            include_dashboard=False,
+            runtime_env=runtime_env,
+            log_to_driver=False,
+        )
+    return True
+
+
+def run_sweep(
+    specs: Sequence[RunSpec],
+    address: str | None = None,
+    num_cpus: int | None = None,
+    log: Callable[[str], None] = print,
+    gpus_per_run: float = 0.0,
+) -> dict[str, Any]:
+    """Run every unfinished spec on Ray, then write the results table and figures.
+
+    ``gpus_per_run`` (e.g. 0.25: four runs share a GPU) only tells Ray's scheduler; the runs use
+    the GPU when their config says ``device=cuda``.
+
+    Returns ``{"skipped": [...], "ran": [...], "failed": {dir: traceback}, "table": path,
+    "figures": [...]}``. A failed run does not stop the others; the table covers the runs that
+    finished.
+    """
+    if not specs:
+        raise ValueError("no runs to sweep")
+    out = _sweep_root(specs)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep.json").write_text(
+        json.dumps(
+            {
+                "runs": [
+                    {
+                        "task": s.task,
+                        "method": s.method,
+                        "seed": s.seed,
+                        "dir": str(s.dir),
+                        "demos": s.demos,
+                    }
+                    for s in specs
+                ]
+            },
+            indent=1,
+        )
+    )
+    todo = [s for s in specs if s.status != "done"]
+    skipped = [str(s.dir) for s in specs if s.status == "done"]
+    for path in skipped:
+        log(f"finished already: {path}")
+    ran, failed = [], {}
+    if todo:
+        import ray
+
+        started = _start_ray(address, num_cpus)
+        try:
+            remote = _remote_execute()
+            if gpus_per_run:
+                remote = remote.options(num_gpus=gpus_per_run)
+            pending = {}
+            for spec in todo:
+                log(f"{'resuming' if spec.status == 'resume' else 'starting'}: {spec.dir}")
+                pending[remote.remote(spec)] = spec
+            t0 = time.perf_counter()
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                spec = pending.pop(done[0])
+                result = ray.get(done[0])
+                minutes = (time.perf_counter() - t0) / 60
+                if result["ok"]:
+                    ran.append(str(spec.dir))
+                    final = result["summary"].get("final_distance")
+                    log(f"done ({minutes:.1f} min): {spec.dir} final distance {final}")
+                else:
+                    failed[str(spec.dir)] = result["error"]
+                    last = result["error"].strip().splitlines()[-1]
+                    log(
+                        f"FAILED ({minutes:.1f} min): {spec.dir}: {last} (see "
+                        f"{spec.dir / 'sweep.log'})"
+                    )
+        finally:
+            if started:
+                ray.shutdown()
+    table = write_results(specs, out)
+    figures = write_figures(specs, out / "figures", log)
+    log(f"results: {table[0]} and {table[1]}")
+    return {
+        "skipped": skipped,
+        "ran": ran,
+        "failed": failed,
+        "table": [str(p) for p in table],
+        "figures": [str(p) for p in figures],
+    }
+
+
+def _sweep_root(specs: Sequence[RunSpec]) -> Path:
+    """``OUT`` of ``OUT/TASK/METHOD/sSEED``."""
+    roots = {s.dir.parent.parent.parent for s in specs}
+    if len(roots) != 1:
+        raise ValueError(f"runs of one sweep must share one output folder, got {sorted(roots)}")
+    return roots.pop()
+
+
+def _fmt(x: float | None, digits: int = 4) -> str:
+    return "" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
+
+
+def results_rows(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
+    """Per (task, method): finished seeds, final distance mean ± std (population std over
+    seeds), the demonstrations baseline, and the best morphology: that of the seed with the
+    lowest final distance (seeds can settle on different bodies, so no mean is taken)."""
+    groups: dict[tuple[str, str], list[RunSpec]] = {}
+    for s in specs:
+        groups.setdefault((s.task, s.method), []).append(s)
+    rows = []
+    for (task, method), group in groups.items():
+        summaries = []
+        for s in group:
+            path = s.dir / "summary.json"
+            if path.exists():
+                summary = json.loads(path.read_text())
+                if summary.get("final_distance") is not None:
+                    summaries.append(summary)
+        finals = np.array([float(x["final_distance"]) for x in summaries], dtype=np.float64)
+        row: dict[str, Any] = {
+            "task": task,
+            "method": method,
+            "seeds": len(summaries),
+            "seeds_planned": len(group),
+        }
+        row["final_distance_mean"] = float(finals.mean()) if len(finals) else None
+        row["final_distance_std"] = float(finals.std()) if len(finals) else None
+        baselines = [
+            x["demonstrations_baseline"]
+            for x in summaries
+            if isinstance(x.get("demonstrations_baseline"), int | float)
+        ]
+        row["baseline"] = float(np.mean(baselines)) if baselines else None
+        row["ground"] = summaries[0]["ground"] if summaries else ""
+        if len(finals):
+            best = summaries[int(np.argmin(finals))]
+            row["best_seed"] = best["seed"]
+            row["best_distance"] = float(best["final_distance"])
+            morphology = best["best_morphology"]
+            if METHODS[method].adapts_morphology:
+                row["best_morphology"] = _describe(task, morphology)
+            else:
+                row["best_morphology"] = "default body (not adapted)"
+            row.update({f"xi_{k}": v for k, v in morphology.items()})
+        rows.append(row)
+    return rows
+
+
+def _describe(task: str, morphology: dict[str, float]) -> str:
+    from coil.experiment.plots import task_space
+
+    space = task_space(task)
+    return space.describe(np.array([morphology[n] for n in space.names]))
+
+
+def write_results(specs: Sequence[RunSpec], out: Path) -> tuple[Path, Path]:
+    """``results.csv`` (every column) and ``results.md`` (the readable table)."""
+    rows = results_rows(specs)
+    columns: list[str] = []
+    for row in rows:
+        columns += [k for k in row if k not in columns]
+    csv_path, md_path = out / "results.csv", out / "results.md"
+    with csv_path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows({k: ("" if v is None else v) for k, v in row.items()} for row in rows)
+    lines = [
+        "| task | method | seeds | final distance (mean ± std) | demonstrations | "
+        "best morphology (seed) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        mean, std = r["final_distance_mean"], r["final_distance_std"]
+        dist = f"{_fmt(mean)} ± {_fmt(std, 2)}" if mean is not None else "—"
+        if "best_seed" not in r:
+            morph = "—"
+        elif METHODS[r["method"]].adapts_morphology:
+            morph = f"{r['best_morphology']} (s{r['best_seed']})"
+        else:
+            morph = r["best_morphology"]
+        lines.append(
+            f"| {r['task']} | {r['method']} | {r['seeds']}/{r['seeds_planned']} | "
+            f"{dist} | {_fmt(r['baseline'])} | {morph} |"
+        )
+    grounds = sorted({r["ground"] for r in rows if r["ground"]})
+    note = (
+        f"\nFinal distance: the last evaluation's Wasserstein distance (all evaluation frames "
+        f"stacked; ground cost {', '.join(grounds) or 'n/a'}), mean ± std over the finished "
+        "seeds. Demonstrations: the mean distance between demonstration episodes. Best "
+        "morphology: that of the seed with the lowest final distance.\n"
+    )
+    md_path.write_text("\n".join(lines) + "\n" + note)
+    return csv_path, md_path
+
+
+def write_figures(
+    specs: Sequence[RunSpec], folder: Path, log: Callable[[str], None] = print
+) -> list[Path]:
+    """Per task, the distance and morphology figures of its runs that have evaluations."""
+    from coil.experiment.plots import plot_runs
+
+    written: list[Path] = []
+    for task in dict.fromkeys(s.task for s in specs):
+        dirs = [s.dir for s in specs if s.task == task and (s.dir / "evaluations.csv").exists()]
+        if not dirs:
+            continue
+        try:
+            written += plot_runs(dirs, folder / task)
+        except Exception as exc:  # a figure must not cost the table
+            log(f"figures for {task} failed: {exc}")
+            print(traceback.format_exc(), file=sys.stderr)
+    return written

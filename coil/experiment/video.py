@@ -1,0 +1,627 @@
+"""Videos of a run: the imitator at its best morphology beside the demonstrator.
+
+Left panel: the imitator, rendered by MuJoCo offscreen (headless: ``import coil`` selects EGL),
+acting deterministically with the run's policy at the run's best morphology, its matched markers
+projected onto the image as coloured dots (they sit inside the limbs, so they are drawn over the
+render rather than in 3D). Right panel: the demonstrator. For the cheetah tasks its body: the
+shipped demonstrations were recorded from a shipped SAC expert, deterministically from known reset
+seeds, so the expert is re-simulated in the demonstrator's environment (the recorded markers are
+drawn on it; the largest difference between replay and recording is reported). For the mocap
+tasks (or any file without a replayable expert) a stick figure drawn from the file's markers
+(chains from :func:`coil.demos.plot.chains`). A marker both bodies share — the ones the task
+compares, e.g. ``back/knee`` and ``back/tip`` — has the same colour in both panels; the
+stick figure's other markers are grey.
+
+Both panels show the same simulated time (demonstration frames are picked by time, so different
+control steps line up) at the same scale (the stick panel spans what the camera sees at the
+body's distance). Frames stream to MP4 (H.264) and GIF through imageio-ffmpeg, so memory does not
+grow with the video's length.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+import coil  # noqa: F401  (registers the environments, selects EGL)
+from coil.demos.format import Demonstrations
+from coil.demos.plot import _groups, _limbs, _vector, chains
+from coil.envs.base import DEFAULT_CAMERA
+from coil.experiment.config import RunConfig
+from coil.experiment.tasks import get_task
+from coil.markers import AXES
+from coil.rl.sac import SAC
+
+EXPERTS = Path(coil.__file__).resolve().parent / "data" / "experts"  # shipped SAC experts
+GIF_MAX_FPS = 25.0  # GIF delays are in 1/100 s and browsers slow down delays under 2/100 s
+
+
+class RendererUnavailable(RuntimeError):
+    """MuJoCo could not open an offscreen OpenGL context (no EGL/OSMesa here)."""
+
+
+@dataclass
+class Imitator:
+    """A finished (or checkpointed) run's policy and best body."""
+
+    config: RunConfig
+    agent: SAC
+    xi: np.ndarray
+    names: tuple[str, ...]
+
+
+def best_morphology(
+    run_dir: Path, config: RunConfig, names: Sequence[str], demos: Demonstrations | None = None
+) -> np.ndarray:
+    """``final_morphology.json`` when the run finished, else the checkpoint's best so far."""
+    final = run_dir / "final_morphology.json"
+    if final.exists():
+        values = json.loads(final.read_text())
+        missing = [n for n in names if n not in values]
+        if missing:
+            raise ValueError(f"{final} lacks parameters {missing} of this task's body")
+        return np.array([float(values[n]) for n in names])
+    from coil.experiment.coimitation import CoImitation
+
+    run = CoImitation(config, run_dir, demos=demos, progress=False)
+    run.load_checkpoint()
+    return np.asarray(run.best_morphology(), dtype=np.float64)
+
+
+def load_imitator(
+    run_dir: str | os.PathLike, names: Sequence[str], demos: Demonstrations | None = None
+) -> Imitator:
+    """The run's policy (``policy.pt``, else the checkpoint's agent) and best morphology."""
+    run_dir = Path(run_dir)
+    config = _load_config(run_dir)
+    policy = run_dir / "policy.pt"
+    if not policy.exists():
+        policy = run_dir / "checkpoint" / "agent.pt"
+    if not policy.exists():
+        raise FileNotFoundError(f"{run_dir} has no policy.pt and no checkpoint/agent.pt yet")
+    agent = SAC.load(policy, device="cpu")
+    xi = best_morphology(run_dir, config, names, demos)
+    return Imitator(config, agent, xi, tuple(names))
+
+
+def shared_markers(
+    imitator_names: Sequence[str], demo_names: Sequence[str], markers: Sequence[str] | None = None
+) -> list[str]:
+    """``limb/marker`` keys present in both feature tables (only ``markers`` if given): the
+    correspondences the task's distance compares."""
+    mine = {f"{limb}/{m}" for limb, ms in _limbs(imitator_names).items() for m in ms}
+    keys = [f"{limb}/{m}" for limb, ms in _limbs(demo_names).items() for m in ms]
+    return [k for k in keys if k in mine and (markers is None or k.split("/")[1] in markers)]
+
+
+def marker_colours(keys: Sequence[str]) -> dict[str, tuple[float, float, float, float]]:
+    """One distinct colour per matched marker (tab10, tab20 past ten)."""
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10" if len(keys) <= 10 else "tab20"]
+    return {k: tuple(float(c) for c in cmap(i % cmap.N)) for i, k in enumerate(keys)}
+
+
+class StickPanel:
+    """Draws demonstration frames as a stick figure into an axes, reusing its artists.
+
+    Coordinates are taken relative to the figure's torso (x) so the axes limits never change:
+    the figure can be blitted over a static background. Ticks on the ground line move with the
+    demonstrator, showing its forward motion as the imitator's tracking camera does.
+    """
+
+    TICK = 0.5  # m between ground ticks
+
+    def __init__(
+        self, ax, demos: Demonstrations, colours: dict[str, tuple], width_m: float
+    ) -> None:
+        self.ax, self.demos, self.colours, self.width = ax, demos, colours, width_m
+        self.limbs = _limbs(demos.feature_names)
+        self._cache: dict[int, tuple[dict[str, np.ndarray], str, np.ndarray | None, float]] = {}
+        line = ax.plot
+        self.ground = line([], [], color="0.55", lw=1.0)[0]
+        self.ticks = line([], [], color="0.55", lw=1.0)[0]
+        self.torso = line([], [], color="0.3", lw=3, solid_capstyle="round")[0]
+        self.bones = {limb: line([], [], color="0.45", lw=2)[0] for limb in self.limbs}
+        self.dots = {}
+        for limb, markers in self.limbs.items():
+            for m in markers:
+                key = f"{limb}/{m}"
+                matched = key in colours
+                self.dots[key] = line(
+                    [],
+                    [],
+                    "o",
+                    color=colours.get(key, "0.6"),
+                    ms=7 if matched else 4,
+                    mec="k" if matched else "none",
+                    mew=0.6,
+                    label=key if matched else None,
+                    zorder=3,
+                )[0]
+        self.neck = line([], [], color="0.3", lw=1.5)[0]
+        self.head = line([], [], "o", color="0.3", ms=11, mfc="white")[0]
+        half = 0.5 * width_m
+        ax.set_xlim(-half, half)
+        ax.set_ylim(-half, half)
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_xticks([])
+        ax.set_yticks([])
+
+    @property
+    def artists(self) -> list:
+        return [
+            self.ground,
+            self.ticks,
+            self.torso,
+            *self.bones.values(),
+            *self.dots.values(),
+            self.neck,
+            self.head,
+        ]
+
+    def _episode(self, episode: int) -> tuple[dict[str, np.ndarray], str, np.ndarray | None, float]:
+        if episode not in self._cache:
+            limb_chains, flavour = chains(self.demos, episode)
+            head = _vector(self.demos, episode, "torso/head/pos_rel")
+            bases_z = np.mean([c[:, 0, 2] for c in limb_chains.values()], axis=0)
+            self._cache[episode] = (limb_chains, flavour, head, float(np.median(bases_z)))
+        return self._cache[episode]
+
+    def draw(self, episode: int, t: int) -> None:
+        """Put frame ``t`` of demonstration ``episode`` into the artists (not yet drawn)."""
+        limb_chains, flavour, head, z_mid = self._episode(episode)
+        bases = np.stack([c[t, 0] for c in limb_chains.values()])
+        origin = np.array([bases[:, 0].mean(), 0.0, z_mid])
+        centroids = [
+            np.mean([limb_chains[m][t, 0] for m in members], axis=0) - origin
+            for members in _groups(list(limb_chains)).values()
+        ]
+        torso = np.stack(centroids) if len(centroids) > 1 else bases - origin
+        self.torso.set_data(torso[:, 0], torso[:, 2])
+        for limb, chain in limb_chains.items():
+            pts = chain[t] - origin
+            self.bones[limb].set_data(pts[:, 0], pts[:, 2])
+            for k, m in enumerate(self.limbs[limb], start=1):
+                self.dots[f"{limb}/{m}"].set_data([pts[k, 0]], [pts[k, 2]])
+        if head is not None:
+            top = centroids[-1] + head[t]
+            self.neck.set_data([centroids[-1][0], top[0]], [centroids[-1][2], top[2]])
+            self.head.set_data([top[0]], [top[2]])
+        half = 0.5 * self.width
+        on_ground = flavour == "pos_abs"  # world heights: the ground is z = 0
+        self.ground.set_data([-half, half], [-z_mid, -z_mid] if on_ground else [np.nan] * 2)
+        k = np.arange(
+            math.ceil((origin[0] - half) / self.TICK),
+            math.floor((origin[0] + half) / self.TICK) + 1,
+        )
+        xs = k * self.TICK - origin[0]  # world ticks at multiples of TICK, torso-relative
+        tick_x = np.repeat(xs, 3)
+        tick_z = np.tile([-z_mid, -z_mid - 0.06, np.nan], len(xs))
+        self.ticks.set_data(tick_x, tick_z if on_ground else np.full_like(tick_z, np.nan))
+
+
+def _marker_columns(names: Sequence[str], keys: Sequence[str]) -> dict[str, list[int]]:
+    index = {n: i for i, n in enumerate(names)}
+    return {k: [index[f"{k}/pos_abs/{a}"] for a in AXES] for k in keys}
+
+
+class TrackingCamera:
+    """Offscreen MuJoCo renderer with the env's tracking camera; projects markers to pixels."""
+
+    def __init__(self, model: mujoco.MjModel, size: int, shadows: bool = False) -> None:
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, size)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, size)
+        try:
+            self.renderer = mujoco.Renderer(model, height=size, width=size)
+        except Exception as exc:  # no OpenGL context can be made on this machine
+            raise RendererUnavailable(
+                f"MuJoCo cannot render offscreen here (MUJOCO_GL={os.environ.get('MUJOCO_GL')}):"
+                f" {exc}. Install EGL (Debian: libegl1 libgl1) or OSMesa and set MUJOCO_GL"
+            ) from exc
+        # Software OpenGL (EGL on llvmpipe) spends most of a frame on shadows: off by default.
+        self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(shadows)
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        self.camera.trackbodyid = 1
+        for key, value in DEFAULT_CAMERA.items():
+            setattr(self.camera, key, value)
+        # What the camera spans at the tracked body's distance: the stick panel's width.
+        self.width_m = (
+            2.0 * DEFAULT_CAMERA["distance"] * math.tan(math.radians(model.vis.global_.fovy) / 2.0)
+        )
+
+    def render(self, data: mujoco.MjData) -> np.ndarray:
+        self.renderer.update_scene(data, camera=self.camera)
+        return self.renderer.render()
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Pixel coordinates ``(N, 2)`` (column, row; pixel centres at integers, as ``imshow``
+        draws them) of world points ``(N, 3)`` in the last rendered view; NaN behind the
+        camera. Markers sit inside the limbs, so they are drawn over the image, not in 3D."""
+        # The scene holds a stereo pair (eyes ± ipd/2 apart); a mono image uses their average.
+        cam = mujoco.mjv_averageCamera(*self.renderer.scene.camera)
+        forward, up = np.asarray(cam.forward), np.asarray(cam.up)
+        right = np.cross(forward, up)
+        rel = np.atleast_2d(points) - np.asarray(cam.pos)
+        depth = rel @ forward
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = (rel @ right) * cam.frustum_near / depth
+            y = (rel @ up) * cam.frustum_near / depth
+        top, bottom = cam.frustum_top, cam.frustum_bottom
+        size = self.renderer.height
+        half_w = 0.5 * (top - bottom) * self.renderer.width / size
+        col = (x - (cam.frustum_center - half_w)) / (2 * half_w) * self.renderer.width - 0.5
+        row = (top - y) / (top - bottom) * size - 0.5
+        out = np.stack([col, row], axis=1)
+        out[depth <= 0] = np.nan
+        return out
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def _scale_action(a: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """SAC acts in [-1, 1]; the env's bounds may differ (as in the training loop)."""
+    return low + (a + 1.0) * 0.5 * (high - low)
+
+
+def rollout(
+    env: gym.Env, imitator: Imitator, episodes: int, max_frames: int | None, seed: int
+) -> Iterator[tuple[int, int, np.ndarray]]:
+    """Deterministic episodes at the imitator's body: ``(episode, step, features)`` per frame,
+    the reset state included; stops after ``max_frames`` frames."""
+    base = env.unwrapped
+    low, high = env.action_space.low, env.action_space.high
+    frames = 0
+    for ep in range(episodes):
+        base.set_morphology(imitator.xi)
+        obs, info = env.reset(seed=seed + ep)
+        step, done = 0, False
+        while True:
+            if max_frames is not None and frames >= max_frames:
+                return
+            yield ep, step, info["features"]
+            frames += 1
+            if done:
+                break
+            a = imitator.agent.act(obs, imitator.xi, deterministic=True)
+            obs, _, term, trunc, info = env.step(_scale_action(a, low, high))
+            if info.get("diverged"):
+                break
+            done = term or trunc
+            step += 1
+
+
+class _Writers:
+    """MP4 and GIF streams (imageio-ffmpeg); frames go to both, the GIF at a capped rate."""
+
+    def __init__(
+        self, out: Path, size: tuple[int, int], fps: float, formats: Sequence[str]
+    ) -> None:
+        import imageio_ffmpeg
+
+        self.paths: list[Path] = []
+        self.streams = []
+        self.gif_every = max(1, math.ceil(fps / GIF_MAX_FPS))
+        self.count = 0
+        for fmt in formats:
+            path = out.with_suffix(f".{fmt}")
+            if fmt == "mp4":
+                gen = imageio_ffmpeg.write_frames(
+                    str(path),
+                    size,
+                    fps=fps,
+                    codec="libx264",
+                    pix_fmt_out="yuv420p",
+                    quality=7,
+                    macro_block_size=16,
+                    ffmpeg_log_level="error",
+                )
+                every = 1
+            elif fmt == "gif":
+                palette = "split[a][b];[a]palettegen=stats_mode=single[p];[b][p]paletteuse=new=1"
+                gen = imageio_ffmpeg.write_frames(
+                    str(path),
+                    size,
+                    fps=fps / self.gif_every,
+                    codec="gif",
+                    pix_fmt_out="pal8",
+                    quality=None,
+                    macro_block_size=1,
+                    ffmpeg_log_level="error",
+                    output_params=["-filter_complex", palette, "-loop", "0"],
+                )
+                every = self.gif_every
+            else:
+                raise ValueError(f"unknown video format {fmt!r}; expected mp4 or gif")
+            gen.send(None)
+            self.streams.append((gen, every))
+            self.paths.append(path)
+
+    def write(self, frame: np.ndarray) -> None:
+        for gen, every in self.streams:
+            if self.count % every == 0:
+                gen.send(np.ascontiguousarray(frame))
+        self.count += 1
+
+    def close(self) -> None:
+        for gen, _ in self.streams:
+            gen.close()
+
+
+def _load_config(run_dir: Path) -> RunConfig:
+    path = run_dir / "config.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{run_dir} is not a run directory (no config.json)")
+    return RunConfig.load(path)
+
+
+class RenderPanel:
+    """A MuJoCo render in an axes with the matched markers projected on it as coloured dots."""
+
+    def __init__(
+        self, ax, camera: TrackingCamera, keys: Sequence[str], colours: dict[str, tuple], label: str
+    ) -> None:
+        size = camera.renderer.height
+        self.camera, self.keys = camera, list(keys)
+        ax.set_axis_off()
+        self.image = ax.imshow(np.zeros((size, size, 3), np.uint8), interpolation="nearest")
+        self.marks = {
+            k: ax.plot([], [], "o", color=colours[k], ms=6, mec="k", mew=0.6)[0] for k in keys
+        }
+        ax.set_xlim(-0.5, size - 0.5)
+        ax.set_ylim(size - 0.5, -0.5)
+        self.caption = ax.text(
+            0.02,
+            0.98,
+            label,
+            transform=ax.transAxes,
+            va="top",
+            fontsize=6,
+            color="white",
+            bbox={"facecolor": "black", "alpha": 0.45, "lw": 0},
+        )
+
+    @property
+    def artists(self) -> list:
+        return [self.image, *self.marks.values(), self.caption]
+
+    def show(self, data: mujoco.MjData, markers: np.ndarray | None) -> None:
+        """Render ``data``; ``markers`` ``(len(keys), 3)`` are world positions of the keys."""
+        self.image.set_data(self.camera.render(data))
+        if markers is not None and self.keys:
+            for key, (col, row) in zip(self.keys, self.camera.project(markers), strict=True):
+                self.marks[key].set_data([col], [row])
+
+
+class ExpertReplay:
+    """The demonstrator's body, re-simulated: the shipped SAC expert that recorded ``demos``,
+    rolled out again deterministically from the recording's reset seeds.
+
+    On the same CPU build this reproduces the recorded markers; ``max_error`` tracks the largest
+    difference seen, so a replay that drifted (another platform's floating point) is reported.
+    """
+
+    def __init__(self, demos: Demonstrations, policy: Path) -> None:
+        prov = demos.provenance
+        self.demos = demos
+        self.env = gym.make(prov["env_id"])
+        self.base = self.env.unwrapped
+        if tuple(self.base.feature_names) != tuple(demos.feature_names):
+            raise ValueError("the demonstrations' columns are not this body's feature table")
+        self.base.set_morphology(prov["morphology"])
+        self.agent = SAC.load(policy, device="cpu")
+        self.seed = int(prov.get("seed", 0))
+        self.episode, self.t, self.done = -1, 0, False
+        self.obs = None
+        self.max_error = 0.0
+
+    @staticmethod
+    def policy_for(demos: Demonstrations) -> Path | None:
+        """The shipped expert that recorded ``demos``, or None (mocap, other policies)."""
+        prov = demos.provenance
+        if prov.get("source") != "sac-expert" or not prov.get("policy_file"):
+            return None
+        path = EXPERTS / str(prov["policy_file"])
+        return path if path.exists() and prov.get("env_id") and prov.get("morphology") else None
+
+    def seek(self, episode: int, t: int) -> None:
+        """Advance the simulation to frame ``t`` of ``episode`` (resetting when going back)."""
+        if episode != self.episode or t < self.t:
+            self.obs, _ = self.env.reset(seed=self.seed + episode)
+            self.episode, self.t, self.done = episode, 0, False
+        while self.t < t and not self.done:
+            action = self.agent.act(self.obs, deterministic=True)
+            self.obs, _, term, trunc, info = self.env.step(action)
+            self.done = bool(term or trunc or info.get("diverged"))
+            self.t += 1
+        recorded = self.demos.episodes[episode]
+        if self.t < len(recorded):
+            now = self.base.markers.read(self.base.data)
+            self.max_error = max(self.max_error, float(np.abs(now - recorded[self.t]).max()))
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def render_video(
+    run_dir: str | os.PathLike,
+    out: str | os.PathLike | None = None,
+    episodes: int = 1,
+    frames: int | None = None,
+    demos: Demonstrations | str | os.PathLike | None = None,
+    size: int = 320,
+    formats: Sequence[str] = ("mp4", "gif"),
+    seed: int = 2_000_003,
+    demo_episode: int | None = None,
+    shadows: bool = False,
+    demonstrator: str = "auto",
+) -> dict:
+    """Render ``episodes`` deterministic episodes of the run (at most ``frames`` frames) beside
+    the demonstrator; writes ``OUT.mp4`` and ``OUT.gif`` (default ``RUN_DIR/video``).
+
+    Args:
+        demos: the demonstrations the run imitated, when not the task's own (a run does not
+            record which file it was given).
+        size: height of a panel in pixels (a multiple of 16; the frame is ``2 size × size``).
+        demo_episode: the demonstration episode to show (default: imitator episode k beside
+            demonstration episode k, cycling; a demonstration shorter than the rollout loops).
+        shadows: MuJoCo shadows (about 4× slower with software OpenGL).
+        demonstrator: ``body`` (re-simulate the shipped expert that recorded the
+            demonstrations: the cheetah tasks), ``markers`` (a stick figure from the file's
+            markers: mocap, or any file) or ``auto`` (body where possible).
+
+    Returns ``{"files", "frames", "gif_frames", "fps", "morphology", "demonstrator",
+    "replay_max_error"}``.
+    """
+    if size % 16:
+        raise ValueError(f"size is {size}; it must be a multiple of 16 (video encoders need it)")
+    if episodes < 1 or (frames is not None and frames < 1):
+        raise ValueError("episodes and frames must be at least 1")
+    if demonstrator not in ("auto", "body", "markers"):
+        raise ValueError(f"demonstrator is {demonstrator!r}; expected auto, body or markers")
+    run_dir = Path(run_dir)
+    out = Path(out) if out is not None else run_dir / "video"
+    if out.suffix in (".mp4", ".gif"):
+        out = out.with_suffix("")
+    config = _load_config(run_dir)
+    task = get_task(config.task)
+    if isinstance(demos, str | os.PathLike):
+        demos = Demonstrations.load(demos)
+    demos = demos if demos is not None else task.demos()
+    policy = ExpertReplay.policy_for(demos) if demonstrator != "markers" else None
+    if demonstrator == "body" and policy is None:
+        raise ValueError(
+            "the demonstrations were not recorded by a shipped expert policy "
+            f"(provenance: {demos.provenance.get('source')!r}); use markers"
+        )
+    max_steps = config.schedule.max_episode_steps
+    env = gym.make(task.env_id, **({"max_episode_steps": max_steps} if max_steps else {}))
+    base = env.unwrapped
+    imitator = load_imitator(run_dir, base.robot.space.names, demos)
+    keys = shared_markers(base.feature_names, demos.feature_names, task.markers)
+    colours = marker_colours(keys)
+    columns = _marker_columns(base.feature_names, keys)
+    demo_columns = _marker_columns(demos.feature_names, keys)
+    fps = 1.0 / base.dt
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    base.set_morphology(imitator.xi)
+    env.reset(seed=seed)
+    closing: list = [env]
+    try:
+        camera = TrackingCamera(base.model, size, shadows)
+        closing.append(camera)
+        replay = None
+        if policy is not None:
+            replay = ExpertReplay(demos, policy)
+            closing.append(replay)
+            replay.seek(0, 0)
+            closing.append(replay_camera := TrackingCamera(replay.base.model, size, shadows))
+        fig = Figure(figsize=(2 * size / 100, size / 100), dpi=100)
+        canvas = FigureCanvasAgg(fig)
+        left = RenderPanel(
+            fig.add_axes((0.0, 0.0, 0.5, 1.0)),
+            camera,
+            keys,
+            colours,
+            f"imitator {base.robot.name} ({config.method}, seed {config.seed}), best "
+            f"morphology\n{_wrap(base.robot.space.describe(imitator.xi))}",
+        )
+        clock = left.image.axes.text(
+            0.02, 0.02, "", transform=left.image.axes.transAxes, fontsize=7, color="white"
+        )
+        right_ax = fig.add_axes((0.5, 0.0, 0.5, 1.0))
+        who = demos.provenance.get("body") or demos.provenance.get("source", "demonstrator")
+        if replay is not None:
+            right = RenderPanel(
+                right_ax,
+                replay_camera,
+                keys,
+                colours,
+                f"demonstrator {who}: its expert policy replayed\n(dots: the recorded markers)",
+            )
+        else:
+            right = StickPanel(right_ax, demos, colours, camera.width_m)
+            right_ax.text(
+                0.5,
+                0.98,
+                f"demonstrator: {who}\n(its markers from the demonstration file)",
+                transform=right_ax.transAxes,
+                ha="center",
+                va="top",
+                fontsize=6,
+            )
+        legend = None
+        if keys:
+            legend = right_ax.legend(
+                handles=[left.marks[k] for k in keys],
+                labels=keys,
+                loc="lower center",
+                fontsize=5,
+                ncols=min(4, len(keys)),
+                title="same colour = matched marker",
+                title_fontsize=5,
+                framealpha=0.6,
+            )
+        # Drawn in this order over the static background, the legend last (on top).
+        animated = [*left.artists, clock, *right.artists, *([legend] if legend else [])]
+        for artist in animated:
+            artist.set_animated(True)
+        canvas.draw()
+        background = canvas.copy_from_bbox(fig.bbox)
+        writers = _Writers(out, (2 * size, size), fps, formats)
+        closing.append(writers)
+        written = 0
+        for ep, step, features in rollout(env, imitator, episodes, frames, seed):
+            left.show(base.data, np.stack([features[columns[k]] for k in keys]) if keys else None)
+            d_ep = (ep if demo_episode is None else demo_episode) % len(demos.episodes)
+            recorded = demos.episodes[d_ep]
+            t = int(round(step * base.dt / demos.dt)) % len(recorded)
+            if replay is not None:
+                replay.seek(d_ep, t)
+                marks = np.stack([recorded[t, demo_columns[k]] for k in keys]) if keys else None
+                right.show(replay.base.data, marks)
+            else:
+                right.draw(d_ep, t)
+            clock.set_text(f"episode {ep + 1}  t = {step * base.dt:.2f} s")
+            canvas.restore_region(background)
+            for artist in animated:
+                fig.draw_artist(artist)
+            writers.write(np.asarray(canvas.buffer_rgba())[..., :3])
+            written += 1
+    finally:
+        for thing in reversed(closing):
+            thing.close()
+    return {
+        "files": [str(p) for p in writers.paths],
+        "frames": written,
+        "gif_frames": math.ceil(written / writers.gif_every) if "gif" in formats else 0,
+        "fps": fps,
+        "morphology": dict(zip(imitator.names, map(float, imitator.xi), strict=True)),
+        "demonstrator": "body" if replay is not None else "markers",
+        "replay_max_error": replay.max_error if replay is not None else None,
+    }
+
+
+def _wrap(text: str, width: int = 48) -> str:
+    """Break a space-separated description into lines of about ``width`` characters."""
+    lines, line = [], ""
+    for word in text.split():
+        if line and len(line) + 1 + len(word) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}".strip()
+    return "\n".join([*lines, line])
