@@ -144,13 +144,13 @@ def _imitate(args: argparse.Namespace) -> int:
 def demo_config(steps: int | None = None, method: str = "coil", seed: int = 0) -> RunConfig:
     """A short but real co-imitation on cheetah-2to3 sized for ~10 minutes on 2 cores.
 
-    Smaller than the paper's in every budget (stated here, saved in config.json): 16 episodes of
-    1000 steps, 2 episodes per morphology (4 random warm-up bodies, then BO), batch 256,
+    Smaller than the paper's in every budget (stated here, saved in config.json): 12 episodes of
+    1000 steps, 2 episodes per morphology (4 random warm-up bodies, then 2 from BO), batch 256,
     2 × 128 networks, SAIL prior pre-trained on 5 000 random steps, 2 evaluation episodes.
     """
     config = RunConfig(task="cheetah-2to3", method=method, seed=seed)
     s = config.schedule
-    s.total_steps = steps or 16_000
+    s.total_steps = steps or 12_000
     s.episodes_per_morphology = 2
     s.random_action_steps = 2_000
     s.rewarder_warmup_steps = 3_000
