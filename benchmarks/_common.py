@@ -5,8 +5,10 @@
   object from the outside (instance attribute), so coil itself is never edited.
 - :func:`matmul_rate`: the machine's float32 (or bfloat16) ``torch.mm`` rate on given shapes.
 - :func:`sac_update_flops`: the FLOPs of one coil SAC update (count documented there).
-- :func:`sb3_sac` / :func:`sbx_sac`: Stable-Baselines3 / SBX SAC peers on a Gymnasium env,
-  configured like coil's SAC, timed over a fixed window of env steps after a warm-up.
+- :class:`Stepper` / :func:`time_interleaved`: runners timed over a fixed window of env steps
+  after a warm-up, advanced in turns so that a changing machine load hits all alike;
+  :func:`sb3_stepper` / :func:`sbx_stepper`: Stable-Baselines3 / SBX SAC peers on a Gymnasium
+  env configured like coil's SAC (``learn`` in chunks).
 - :func:`profile_top`: cProfile of a callable, top entries by own time;
   :func:`torch_op_profile`: ``torch.profiler`` operator table of a callable.
 
@@ -226,65 +228,103 @@ class PeerSettings:
 
 @dataclass
 class PeerResult:
+    """Timed window of one runner: env steps, wall and process CPU seconds."""
+
     name: str
-    steps_per_s: float | None
+    env_id: str = ""
+    steps: int = 0
     seconds: float = 0.0
+    cpu_seconds: float = 0.0
     note: str = ""
 
+    @property
+    def steps_per_s(self) -> float | None:
+        return self.steps / self.seconds if self.seconds > 0 else None
 
-def _window_callback(start: int, end: int) -> Any:
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class Window(BaseCallback):
-        """Wall time between the env steps ``start`` and ``end`` (both after the step)."""
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.t0 = self.t1 = None
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps == start:
-                self.t0 = time.perf_counter()
-            elif self.num_timesteps == end:
-                self.t1 = time.perf_counter()
-            return True
-
-    return Window()
+    @property
+    def cpu_per_wall(self) -> float | None:
+        """Process CPU time / wall time in the window: about 1.0 for one busy thread."""
+        return self.cpu_seconds / self.seconds if self.seconds > 0 else None
 
 
-def _run_peer(cls: Any, name: str, env_id: str, s: PeerSettings, **extra: Any) -> PeerResult:
-    import gymnasium as gym
+class Stepper:
+    """A runner that can be warmed up, then advanced by ``n`` env steps at a time."""
 
-    model = cls(
-        "MlpPolicy",
-        gym.make(env_id),
-        learning_rate=s.lr,
-        buffer_size=s.total + 10,
-        learning_starts=s.learning_starts,
-        batch_size=s.batch_size,
-        tau=s.tau,
-        gamma=s.gamma,
-        train_freq=1,
-        gradient_steps=1,
-        ent_coef="auto",
-        policy_kwargs={"net_arch": list(s.hidden)},
-        seed=s.seed,
-        device="cpu",
-        verbose=0,
-        **extra,
-    )
-    start = s.learning_starts + s.warmup
-    window = _window_callback(start, s.total)
-    model.learn(total_timesteps=s.total, callback=window, progress_bar=False)
-    seconds = window.t1 - window.t0
-    return PeerResult(name, s.steps / seconds, seconds)
+    name: str = "runner"
+    env_id: str = ""
+
+    def warm(self) -> None:
+        """Everything before the timed window (random steps, first updates, JIT)."""
+
+    def advance(self, n: int) -> int:
+        """Run about ``n`` more env steps (one update each); returns the steps taken."""
+        raise NotImplementedError
 
 
-def sb3_sac(s: PeerSettings, env_id: str = "HalfCheetah-v5") -> PeerResult:
+def time_interleaved(
+    steppers: Sequence[Stepper], steps: int, chunk: int, warm: bool = True
+) -> dict[str, PeerResult]:
+    """Warm every runner (unless ``warm=False``), then advance them in turns by ``chunk``
+    steps until each took ``steps``, rotating the order every round: a load that changes
+    while the benchmark runs (a shared machine) hits every runner alike."""
+    if warm:
+        for st in steppers:
+            st.warm()
+    results = {st.name: PeerResult(st.name, st.env_id) for st in steppers}
+    order = list(steppers)
+    while any(results[st.name].steps < steps for st in steppers):
+        for st in order:
+            r = results[st.name]
+            if r.steps >= steps:
+                continue
+            w0, c0 = time.perf_counter(), time.process_time()
+            r.steps += st.advance(min(chunk, steps - r.steps))
+            r.seconds += time.perf_counter() - w0
+            r.cpu_seconds += time.process_time() - c0
+        order = order[1:] + order[:1]
+    return results
+
+
+class SB3Stepper(Stepper):
+    """Stable-Baselines3 (or SBX, same API) SAC, configured like coil's; ``learn`` in chunks."""
+
+    def __init__(self, cls: Any, name: str, env_id: str, s: PeerSettings) -> None:
+        import gymnasium as gym
+
+        self.name, self.env_id, self.settings = name, env_id, s
+        self.model = cls(
+            "MlpPolicy",
+            gym.make(env_id),
+            learning_rate=s.lr,
+            buffer_size=s.total + 10,
+            learning_starts=s.learning_starts,
+            batch_size=s.batch_size,
+            tau=s.tau,
+            gamma=s.gamma,
+            train_freq=1,
+            gradient_steps=1,
+            ent_coef="auto",
+            policy_kwargs={"net_arch": list(s.hidden)},
+            seed=s.seed,
+            device="cpu",
+            verbose=0,
+        )
+
+    def warm(self) -> None:
+        s = self.settings
+        self.model.learn(total_timesteps=s.learning_starts + s.warmup, progress_bar=False)
+
+    def advance(self, n: int) -> int:
+        before = self.model.num_timesteps
+        self.model.learn(total_timesteps=n, reset_num_timesteps=False, progress_bar=False)
+        return self.model.num_timesteps - before
+
+
+def sb3_stepper(s: PeerSettings, env_id: str = "HalfCheetah-v5") -> SB3Stepper:
     """Stable-Baselines3 SAC (torch): 3×200 ReLU actor and twin critics, one update per step."""
     from stable_baselines3 import SAC
 
-    return _run_peer(SAC, "SB3 SAC", env_id, s)
+    return SB3Stepper(SAC, "SB3 SAC", env_id, s)
 
 
 def sbx_available() -> str | None:
@@ -296,14 +336,19 @@ def sbx_available() -> str | None:
     return None
 
 
-def sbx_sac(s: PeerSettings, env_id: str = "HalfCheetah-v5") -> PeerResult:
-    """SBX SAC (JAX, jitted update): same networks, Adam, one update per step."""
-    why = sbx_available()
-    if why is not None:
-        return PeerResult("SBX SAC", None, note=why)
+def sbx_stepper(s: PeerSettings, env_id: str = "HalfCheetah-v5") -> SB3Stepper | None:
+    """SBX SAC (JAX, jitted update): same networks, Adam, one update per step; None without
+    SBX (see :func:`sbx_available`)."""
+    if sbx_available() is not None:
+        return None
     from sbx import SAC
 
-    return _run_peer(SAC, "SBX SAC", env_id, s)
+    return SB3Stepper(SAC, "SBX SAC", env_id, s)
+
+
+def sb3_sac(s: PeerSettings, env_id: str = "HalfCheetah-v5") -> PeerResult:
+    """SB3's SAC alone: warm-up, then ``s.steps`` timed steps."""
+    return time_interleaved([sb3_stepper(s, env_id)], s.steps, s.steps)["SB3 SAC"]
 
 
 # --------------------------------------------------------------------------------- profiling

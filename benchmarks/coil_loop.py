@@ -13,11 +13,13 @@ Every piece is timed from outside by wrapping methods on the instances (and
 ``coimitation.episode_distances`` on the module) for the duration of the run; coil is not
 edited. Reported: steps/s in the window, the share of its wall time outside ``_learn`` (the
 gradient updates: replay sample, SAIL critic, ``g_inv``, rewards, SAC), and where that time
-goes. Beside it: Stable-Baselines3's plain SAC on ``HalfCheetah-v5``, same networks and batch.
+goes. Beside it: Stable-Baselines3's plain SAC on ``HalfCheetah-v5``, same networks and batch,
+timed for half its ``--peer-steps`` just before the coil run and half just after (a load that
+changes on a shared machine is bracketed).
 
 Targets (issue 6): steps/s ≥ 1.0 × SB3's plain SAC; ≤ 10 % of the wall time outside updates.
 
-    python benchmarks/coil_loop.py [--batch 256 1024] [--episodes 4] [--profile] [--quick]
+    python benchmarks/coil_loop.py [--batch 256 1024] [--episodes 3] [--profile] [--quick]
 
 Prints tables, then one JSON line.
 """
@@ -38,8 +40,9 @@ from _common import (
     fmt,
     profile_top,
     ratio,
-    sb3_sac,
+    sb3_stepper,
     set_threads,
+    time_interleaved,
 )
 
 import coil  # noqa: F401  (registers the environments)
@@ -202,7 +205,7 @@ def measure(batch: int, args: argparse.Namespace, work: Path, demos: Demonstrati
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--batch", type=int, nargs="+", default=[256, 1024])
-    parser.add_argument("--episodes", type=int, default=4)
+    parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--episode-steps", type=int, default=1000)
     parser.add_argument("--n-xi", type=int, default=1, help="episodes per morphology (N_ξ)")
     parser.add_argument(
@@ -256,11 +259,18 @@ def main() -> None:
     met_speed = met_share = True
     with tempfile.TemporaryDirectory(prefix="coil-loop-bench-") as tmp:
         for batch in args.batch:
-            r = measure(batch, args, Path(tmp), demos)
-            sb3 = None
-            if not args.no_peers:
+            peer, sb3 = None, None
+            if not args.no_peers:  # half its window before the coil run, half after
                 s = PeerSettings(batch, args.learning_starts, 200, args.peer_steps, seed=args.seed)
-                sb3 = sb3_sac(s).steps_per_s
+                peer = sb3_stepper(s)
+                peer.warm()
+                before = time_interleaved([peer], args.peer_steps // 2, args.peer_steps, warm=False)
+            r = measure(batch, args, Path(tmp), demos)
+            if peer is not None:
+                rest = args.peer_steps - args.peer_steps // 2
+                after = time_interleaved([peer], rest, args.peer_steps, warm=False)
+                b, a = before["SB3 SAC"], after["SB3 SAC"]
+                sb3 = (b.steps + a.steps) / (b.seconds + a.seconds)
             q = ratio(r["steps_per_s"], sb3)
             rows.append((batch, r, sb3, q))
             details.append(r)

@@ -10,6 +10,8 @@ times whole episodes of ``CoImitation._run_episode``: per step act, env step, st
 ``g_inv`` step, batch rewards, SAC update (SAIL: with the policy-prior loss). Beside it,
 Stable-Baselines3's plain SAC on ``HalfCheetah-v5`` with the same networks and batch
 (``train_freq=1, gradient_steps=1``), timed over the same number of steps after its warm-up.
+The runners take turns of one episode (``time_interleaved``), so a changing load on a shared
+machine hits them alike.
 
 Target (issue 5): SAC + SAIL steps/s ≥ 1.0 × SB3's plain SAC at every batch size.
 
@@ -31,11 +33,13 @@ from _common import (
     PAPER_HIDDEN,
     PeerSettings,
     Sections,
+    Stepper,
     fmt,
     profile_top,
     ratio,
-    sb3_sac,
+    sb3_stepper,
     set_threads,
+    time_interleaved,
 )
 
 import coil  # noqa: F401  (registers the environments)
@@ -112,47 +116,47 @@ def run_episodes(run: CoImitation, until_steps: int) -> None:
         run.state.episodes += 1
 
 
-def measure(method: str, batch: int, args: argparse.Namespace, work: Path, demos) -> dict:
-    warm = batch + args.warmup
-    # whole episodes: the warm-up ends on an episode boundary past `warm`
-    warm = -(-warm // args.episode_steps) * args.episode_steps
-    total = warm + args.steps + (args.profile_steps if args.profile else 0) + args.episode_steps
-    t0 = time.perf_counter()
-    run = CoImitation(
-        make_config(method, batch, args, total),
-        work / f"{method}-b{batch}",
-        demos=demos,
-        progress=False,
-    )
-    run.pretrain()
-    run._bar = None  # set by run(); _run_episode reads it
-    setup_s = time.perf_counter() - t0
-    sections = Sections()
-    names = instrument(run, sections)
-    sections.enabled = False
-    run_episodes(run, warm)
-    updates0 = run.agent.num_updates
-    sections.enabled = True
-    steps0, t0 = run.state.steps, time.perf_counter()
-    run_episodes(run, steps0 + args.steps)
-    wall = time.perf_counter() - t0
-    steps = run.state.steps - steps0
-    sections.enabled = False
-    out = {
-        "method": method,
-        "batch": batch,
-        "steps": steps,
-        "wall_s": wall,
-        "steps_per_s": steps / wall,
-        "setup_s": setup_s,
-        "sections": sections,
-        "names": names,
-        "updates": run.agent.num_updates - updates0,
-    }
-    if args.profile:
-        text, rows = profile_top(lambda: run_episodes(run, run.state.steps + args.profile_steps))
-        out["profile"], out["profile_rows"] = text, rows
-    return out
+class ImitationRun(Stepper):
+    """A ``CoImitation`` whose episodes are run one by one; pieces timed while advancing."""
+
+    def __init__(
+        self, method: str, batch: int, args: argparse.Namespace, work: Path, demos
+    ) -> None:
+        self.method, self.batch, self.args = method, batch, args
+        self.name, self.env_id = f"SAC + {method.upper()}", "coil/Cheetah3-v0"
+        # whole episodes: the warm-up ends on the first episode boundary past batch + warmup
+        self.warm_steps = -(-(batch + args.warmup) // args.episode_steps) * args.episode_steps
+        extra = args.profile_steps if args.profile else 0
+        total = self.warm_steps + args.steps + extra + 2 * args.episode_steps
+        t0 = time.perf_counter()
+        self.run = CoImitation(
+            make_config(method, batch, args, total),
+            work / f"{method}-b{batch}",
+            demos=demos,
+            progress=False,
+        )
+        self.run.pretrain()
+        self.run._bar = None  # set by run(); _run_episode reads it
+        self.setup_s = time.perf_counter() - t0
+        self.sections = Sections()
+        self.names = instrument(self.run, self.sections)
+        self.sections.enabled = False
+        self.updates0 = 0
+
+    def warm(self) -> None:
+        run_episodes(self.run, self.warm_steps)
+        self.updates0 = self.run.agent.num_updates
+
+    def advance(self, n: int) -> int:
+        steps0 = self.run.state.steps
+        self.sections.enabled = True
+        run_episodes(self.run, steps0 + n)
+        self.sections.enabled = False
+        return self.run.state.steps - steps0
+
+    def profile(self) -> tuple[str, list[list]]:
+        steps = self.run.state.steps + self.args.profile_steps
+        return profile_top(lambda: run_episodes(self.run, steps))
 
 
 def main() -> None:
@@ -199,12 +203,34 @@ def main() -> None:
     met = True
     with tempfile.TemporaryDirectory(prefix="coil-imitation-bench-") as tmp:
         for batch in args.batch:
-            res = [measure(m, batch, args, Path(tmp), demos) for m in args.methods]
+            runs = [ImitationRun(m, batch, args, Path(tmp), demos) for m in args.methods]
+            steppers: list[Stepper] = list(runs)
             sb3 = None
             if not args.no_peers:
                 s = PeerSettings(batch, args.learning_starts, 200, args.steps, seed=args.seed)
-                sb3 = sb3_sac(s).steps_per_s
+                steppers.append(sb3_stepper(s))
+            timed = time_interleaved(steppers, args.steps, args.episode_steps)
+            if not args.no_peers:
+                sb3 = timed["SB3 SAC"].steps_per_s
                 figures[f"sb3_steps_per_s_b{batch}"] = round(sb3, 1)
+            res = []
+            for run in runs:
+                t = timed[run.name]
+                r = {
+                    "method": run.method,
+                    "batch": batch,
+                    "steps": t.steps,
+                    "wall_s": t.seconds,
+                    "steps_per_s": t.steps_per_s,
+                    "cpu_per_wall": t.cpu_per_wall,
+                    "setup_s": run.setup_s,
+                    "sections": run.sections,
+                    "names": run.names,
+                    "updates": run.run.agent.num_updates - run.updates0,
+                }
+                if args.profile:
+                    r["profile"], r["profile_rows"] = run.profile()
+                res.append(r)
             for r in res:
                 q = ratio(r["steps_per_s"], sb3)
                 label = f"SAC + {r['method'].upper()}"

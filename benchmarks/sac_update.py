@@ -10,7 +10,10 @@
    ``HalfCheetah-v5`` configured the same (3 × 200 ReLU, batch, γ 0.97, lr 3e-4, τ 0.005,
    ``train_freq=1, gradient_steps=1``, same ``learning_starts``, automatic entropy). Each runs
    ``--learning-starts`` random steps, ``--warmup`` untimed update steps, then ``--steps`` timed
-   steps.
+   steps (a fifth row runs coil's SAC on ``HalfCheetah-v5`` itself, to separate the cost of the
+   env's markers); the runners take turns of ``--chunk`` steps so that a changing load on a shared
+   machine hits them alike, and each one's process CPU time / wall time is shown (≈ 1 for one
+   thread).
 
 Target (issue 8): at every batch size, coil's steps/s ≥ 1.0 × SBX's (and so ≥ 1.3 × SB3's).
 
@@ -32,15 +35,18 @@ from _common import (
     PAPER_HIDDEN,
     PeerResult,
     PeerSettings,
+    Stepper,
     best_time,
     fmt,
     matmul_rate,
     ratio,
     sac_matmul_shapes,
     sac_update_flops,
-    sb3_sac,
-    sbx_sac,
+    sb3_stepper,
+    sbx_available,
+    sbx_stepper,
     set_threads,
+    time_interleaved,
     torch_op_profile,
 )
 
@@ -122,39 +128,48 @@ def profile_updates(batch: int, dtype: str) -> tuple[str, list[list]]:
     return torch_op_profile(lambda: [agent.update(b) for b in batches * 12])
 
 
-def coil_training(
-    s: PeerSettings, dtype: str, env_id: str = ENV_ID
-) -> tuple[PeerResult, dict[str, float]]:
-    """``train_sac``: random steps + untimed warm-up updates, then the timed window."""
-    env = gym.make(env_id)
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    xi_dim = len(np.atleast_1d(getattr(env.unwrapped, "morphology", [])))
-    cfg = SACConfig(
-        batch_size=s.batch_size,
-        hidden_sizes=s.hidden,
-        gamma=s.gamma,
-        lr=s.lr,
-        tau=s.tau,
-        hidden_dtype=dtype,
-        seed=s.seed,
-    )
-    agent = SAC(obs_dim, act_dim, xi_dim, cfg)
-    buf = ReplayBuffer(s.total + 10, obs_dim, act_dim, xi_dim, 0, seed=s.seed)
-    kw = {"feature_fn": _no_features, "progress": False}
-    train_sac(
-        env,
-        agent,
-        buf,
-        s.learning_starts + s.warmup,
-        start_steps=s.learning_starts,
-        update_after=s.learning_starts,
-        rng=s.seed,
-        **kw,
-    )
-    stats = train_sac(env, agent, buf, s.steps, start_steps=0, update_after=0, rng=s.seed + 1, **kw)
-    name = f"coil SAC {'bf16' if dtype == 'bfloat16' else 'fp32'}"
-    extra = {"mean_return": stats.mean_return(), "updates": stats.updates}
-    return PeerResult(name, stats.steps_per_second, stats.wall_time_s), extra
+class CoilSAC(Stepper):
+    """coil's SAC through :func:`coil.rl.loop.train_sac` (ξ appended), advanced in chunks."""
+
+    def __init__(self, s: PeerSettings, dtype: str, env_id: str = ENV_ID) -> None:
+        self.name = f"coil SAC {'bf16' if dtype == 'bfloat16' else 'fp32'}"
+        self.env_id, self.settings = env_id, s
+        self.env = gym.make(env_id)
+        obs_dim, act_dim = self.env.observation_space.shape[0], self.env.action_space.shape[0]
+        xi_dim = len(np.atleast_1d(getattr(self.env.unwrapped, "morphology", [])))
+        cfg = SACConfig(
+            batch_size=s.batch_size,
+            hidden_sizes=s.hidden,
+            gamma=s.gamma,
+            lr=s.lr,
+            tau=s.tau,
+            hidden_dtype=dtype,
+            seed=s.seed,
+        )
+        self.agent = SAC(obs_dim, act_dim, xi_dim, cfg)
+        self.buffer = ReplayBuffer(s.total + 10, obs_dim, act_dim, xi_dim, 0, seed=s.seed)
+        self.rng = np.random.default_rng(s.seed)
+
+    def _train(self, steps: int, start_steps: int, update_after: int) -> int:
+        stats = train_sac(
+            self.env,
+            self.agent,
+            self.buffer,
+            steps,
+            start_steps=start_steps,
+            update_after=update_after,
+            feature_fn=_no_features,
+            progress=False,
+            rng=self.rng,
+        )
+        return stats.steps
+
+    def warm(self) -> None:
+        s = self.settings
+        self._train(s.learning_starts + s.warmup, s.learning_starts, s.learning_starts)
+
+    def advance(self, n: int) -> int:
+        return self._train(n, 0, 0)
 
 
 def main() -> None:
@@ -163,8 +178,15 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1500, help="timed env steps per runner")
     parser.add_argument("--learning-starts", type=int, default=1000)
     parser.add_argument("--warmup", type=int, default=200, help="untimed update steps")
+    parser.add_argument("--chunk", type=int, default=250, help="steps per turn of each runner")
     parser.add_argument(
-        "--update-seconds", type=float, default=3.0, help="time spent per updates/s measurement"
+        "--update-seconds", type=float, default=2.0, help="time spent per updates/s measurement"
+    )
+    parser.add_argument(
+        "--no-same-env",
+        dest="same_env",
+        action="store_false",
+        help="skip the extra row of coil's SAC on the peers' HalfCheetah-v5",
     )
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
@@ -179,6 +201,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.quick:
         args.steps, args.learning_starts, args.warmup, args.update_seconds = 60, 300, 10, 0.3
+        args.chunk = 30
         args.batch = args.batch[:1] if len(args.batch) > 1 else args.batch
     set_threads(args.threads)
     figures: dict = {
@@ -259,33 +282,48 @@ def main() -> None:
     # ---------------------------------------------------------------- training throughput
     print(
         f"\nTraining: env steps/s, one update per step, {args.learning_starts} random steps + "
-        f"{args.warmup} untimed update steps, then {args.steps} timed steps"
+        f"{args.warmup} untimed update steps, then {args.steps} timed steps, runners taking "
+        f"turns of {args.chunk} steps; cpu/wall: process CPU time over wall time (1 = 1 thread)"
     )
     print(
         f"{'batch':>5s} {'runner':14s} {'env':18s} {'steps/s':>8s} {'s':>6s} "
-        f"{'/ SBX':>6s} {'/ SB3':>6s}  note"
+        f"{'cpu/wall':>8s} {'/ SBX':>6s} {'/ SB3':>6s}  note"
     )
     met = True
     for batch in args.batch:
         s = PeerSettings(batch, args.learning_starts, args.warmup, args.steps, seed=args.seed)
-        results: list[tuple[PeerResult, str]] = []
-        for dtype in DTYPES:
-            res, _ = coil_training(s, dtype)
-            results.append((res, ENV_ID))
+        steppers: list[Stepper] = [CoilSAC(s, dtype) for dtype in DTYPES]
+        if args.same_env:  # coil's SAC on the peers' env: no markers, no ξ
+            same = CoilSAC(s, "float32", PEER_ENV_ID)
+            same.name = "coil SAC fp32*"
+            steppers.append(same)
+        notes = {}
         if not args.no_peers:
-            results.append((sb3_sac(s, PEER_ENV_ID), PEER_ENV_ID))
-            results.append((sbx_sac(s, PEER_ENV_ID), PEER_ENV_ID))
-        by = {r.name: r.steps_per_s for r, _ in results}
+            steppers.append(sb3_stepper(s, PEER_ENV_ID))
+            sbx = sbx_stepper(s, PEER_ENV_ID)
+            if sbx is None:
+                notes["SBX SAC"] = sbx_available()
+            else:
+                steppers.append(sbx)
+        timed = time_interleaved(steppers, args.steps, args.chunk)
+        results = list(timed.values())
+        if "SBX SAC" in notes:
+            results.append(PeerResult("SBX SAC", PEER_ENV_ID, note=notes["SBX SAC"]))
+        by = {r.name: r.steps_per_s for r in results}
         sbx, sb3 = by.get("SBX SAC"), by.get("SB3 SAC")
-        for r, env_id in results:
+        for r in results:
             print(
-                f"{batch:5d} {r.name:14s} {env_id:18s} {fmt(r.steps_per_s):>8s} "
-                f"{r.seconds:6.1f} {fmt(ratio(r.steps_per_s, sbx), '.2f'):>6s} "
+                f"{batch:5d} {r.name:14s} {r.env_id:18s} {fmt(r.steps_per_s):>8s} "
+                f"{r.seconds:6.1f} {fmt(r.cpu_per_wall, '.2f'):>8s} "
+                f"{fmt(ratio(r.steps_per_s, sbx), '.2f'):>6s} "
                 f"{fmt(ratio(r.steps_per_s, sb3), '.2f'):>6s}  {r.note}"
             )
-            key = r.name.lower().replace(" sac", "").replace(" ", "_")
+            key = r.name.lower().replace(" sac", "").replace(" ", "_").replace("*", "_same_env")
             figures[f"train_steps_per_s_{key}_b{batch}"] = (
                 None if r.steps_per_s is None else round(r.steps_per_s, 1)
+            )
+            figures[f"train_cpu_per_wall_{key}_b{batch}"] = (
+                None if r.cpu_per_wall is None else round(r.cpu_per_wall, 2)
             )
         ours = by["coil SAC fp32"]
         for peer, value, need in (("sbx", sbx, 1.0), ("sb3", sb3, 1.3)):
@@ -296,10 +334,12 @@ def main() -> None:
             )
             if q is not None:
                 met = met and q >= need
-        if sbx is None and not args.no_peers:
-            figures["sbx_note"] = results[-1][0].note
+        if "SBX SAC" in notes:
+            figures["sbx_note"] = notes["SBX SAC"]
     figures["target"] = "coil fp32 steps/s >= 1.0 x SBX and >= 1.3 x SB3 at every batch"
     figures["target_met"] = met if not args.no_peers else None
+    if args.same_env:
+        print("  coil SAC fp32*: coil's SAC on the peers' HalfCheetah-v5 (no markers, no ξ)")
     print(f"target (fp32, every batch: ≥ 1.0 × SBX, ≥ 1.3 × SB3): {'met' if met else 'NOT met'}")
     print(json.dumps(figures))
 
