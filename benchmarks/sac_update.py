@@ -36,7 +36,6 @@ from _common import (
     PeerResult,
     PeerSettings,
     Stepper,
-    best_time,
     fmt,
     matmul_rate,
     ratio,
@@ -80,31 +79,36 @@ def _random_replay(size: int, seed: int) -> ReplayBuffer:
     return buf
 
 
-def update_rates(batch: int, dtype: str, seconds: float, seed: int) -> dict[str, float]:
+class UpdateRates:
     """Updates/s of ``SAC.update`` alone (pre-sampled batches) and of sampling + update."""
-    agent = SAC(OBS, ACT, XI, SACConfig(batch_size=batch, hidden_dtype=dtype, seed=seed))
-    buf = _random_replay(100_000, seed)
-    batches = [buf.sample(batch) for _ in range(8)]
-    for b in batches * 3:  # warm-up: allocator, Adam state, oneDNN kernels
-        agent.update(b)
-    t0 = time.perf_counter()
-    for b in batches:
-        agent.update(b)
-    per = (time.perf_counter() - t0) / len(batches)
-    n = max(len(batches), int(seconds / 3 / per) // len(batches) * len(batches))
 
-    def updates() -> None:
+    def __init__(self, batch: int, dtype: str, seconds: float, seed: int) -> None:
+        cfg = SACConfig(batch_size=batch, hidden_dtype=dtype, seed=seed)
+        self.agent = SAC(OBS, ACT, XI, cfg)
+        self.buf = _random_replay(100_000, seed)
+        self.batches = [self.buf.sample(batch) for _ in range(8)]
+        for b in self.batches * 3:  # warm-up: allocator, Adam state, oneDNN kernels
+            self.agent.update(b)
+        t0 = time.perf_counter()
+        for b in self.batches:
+            self.agent.update(b)
+        per = (time.perf_counter() - t0) / len(self.batches)
+        k = len(self.batches)
+        self.n = max(k, int(seconds / 4 / per) // k * k)  # 2 rounds x (update, sampled)
+        self.best = {"update_per_s": 0.0, "sample_update_per_s": 0.0}
+
+    def round(self) -> None:
+        """One timing of each; keep the best (least disturbed by other load)."""
+        agent, n = self.agent, self.n
+        t0 = time.perf_counter()
         for i in range(n):
-            agent.update(batches[i % len(batches)])
-
-    def sampled_updates() -> None:
+            agent.update(self.batches[i % len(self.batches)])
+        t1 = time.perf_counter()
         for _ in range(n):
-            sac_update(agent, buf)
-
-    return {
-        "update_per_s": n / best_time(updates, 2),
-        "sample_update_per_s": n / best_time(sampled_updates, 1),
-    }
+            sac_update(agent, self.buf)
+        t2 = time.perf_counter()
+        self.best["update_per_s"] = max(self.best["update_per_s"], n / (t1 - t0))
+        self.best["sample_update_per_s"] = max(self.best["sample_update_per_s"], n / (t2 - t1))
 
 
 def counted_flops(batch: int) -> float:
@@ -242,8 +246,12 @@ def main() -> None:
         figures[f"mm_layer_gflops_bf16_b{batch}"] = round(mm["bfloat16"], 1)
         figures[f"update_gflop_b{batch}"] = round(flops / 1e9, 4)
         figures[f"update_gflop_torch_counter_b{batch}"] = round(counted_flops(batch) / 1e9, 4)
+        benches = {d: UpdateRates(batch, d, args.update_seconds, args.seed) for d in DTYPES}
+        for _ in range(2):  # alternate the two, best of each: load changes hit both alike
+            for bench in benches.values():
+                bench.round()
         for dtype in DTYPES:
-            r = update_rates(batch, dtype, args.update_seconds, args.seed)
+            r = benches[dtype].best
             rate = r["update_per_s"] * flops / 1e9
             frac = rate / mm["float32"]
             short = "fp32" if dtype == "float32" else "bf16"
