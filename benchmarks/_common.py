@@ -35,8 +35,14 @@ PAPER_HIDDEN = (200, 200, 200)
 
 
 # --------------------------------------------------------------------------------- threads
-def set_threads(threads: int) -> None:
-    """Pin torch, BLAS/OpenMP pools and (if imported later) XLA to ``threads`` threads."""
+def set_threads(threads: int, pin: bool = True) -> list[int] | None:
+    """Limit torch, BLAS/OpenMP pools and (if imported later) XLA to ``threads`` threads.
+
+    With ``pin`` the process is also bound to ``threads`` CPUs (``sched_setaffinity``), so no
+    runner can use more cores than that whatever threads its library starts: XLA (SBX) was
+    measured at 1.6 cores of CPU time per wall second on an idle 2-core machine despite the
+    XLA flags. Returns the CPUs bound to (None if not pinned).
+    """
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[var] = str(threads)
     flags = os.environ.get("XLA_FLAGS", "")
@@ -54,6 +60,11 @@ def set_threads(threads: int) -> None:
         threadpool_limits(limits=threads)
     except ImportError:
         pass
+    if not pin or not hasattr(os, "sched_setaffinity"):
+        return None
+    cpus = sorted(os.sched_getaffinity(0))[-threads:]
+    os.sched_setaffinity(0, cpus)
+    return cpus
 
 
 # --------------------------------------------------------------------------------- timing

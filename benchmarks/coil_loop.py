@@ -220,6 +220,12 @@ def main() -> None:
     parser.add_argument("--learning-starts", type=int, default=1000, help="SB3's")
     parser.add_argument("--demos", default=None, help="demonstrations .npz (default: shipped)")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--no-pin",
+        dest="pin",
+        action="store_false",
+        help="do not bind the process to --threads CPUs (sched_setaffinity)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-peers", action="store_true", help="skip SB3")
     parser.add_argument(
@@ -241,7 +247,7 @@ def main() -> None:
         args.prior_steps, args.prior_epochs = 200, 1
         args.peer_steps, args.learning_starts = 40, 300
         args.batch = [min(args.batch)]
-    set_threads(args.threads)
+    cpus = set_threads(args.threads, pin=args.pin)
     demos = load_demos(args.demos, args.seed)
     figures: dict = {
         "bench": "coil_loop",
@@ -255,6 +261,7 @@ def main() -> None:
         "n_xi": args.n_xi,
         "profiled": args.profile,
     }
+    figures["pinned_cpus"] = cpus
     rows, details = [], []
     met_speed = met_share = True
     with tempfile.TemporaryDirectory(prefix="coil-loop-bench-") as tmp:

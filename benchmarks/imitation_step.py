@@ -171,6 +171,12 @@ def main() -> None:
     parser.add_argument("--learning-starts", type=int, default=1000, help="SB3's")
     parser.add_argument("--demos", default=None, help="demonstrations .npz (default: shipped)")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--no-pin",
+        dest="pin",
+        action="store_false",
+        help="do not bind the process to --threads CPUs (sched_setaffinity)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-peers", action="store_true", help="skip SB3")
     parser.add_argument(
@@ -185,7 +191,7 @@ def main() -> None:
         args.steps, args.warmup, args.episode_steps, args.learning_starts = 40, 10, 20, 300
         args.prior_steps, args.prior_epochs, args.profile_steps = 200, 1, 20
         args.batch = args.batch[:1]
-    set_threads(args.threads)
+    cpus = set_threads(args.threads, pin=args.pin)
     demos = load_demos(args.demos, args.seed)
     figures: dict = {
         "bench": "imitation_step",
@@ -196,6 +202,7 @@ def main() -> None:
         "steps": args.steps,
         "episode_steps": args.episode_steps,
     }
+    figures["pinned_cpus"] = cpus
     lines = [
         f"{'batch':>5s} {'runner':18s} {'env':18s} {'steps/s':>8s} {'ms/step':>8s} {'/ SB3':>6s}"
     ]

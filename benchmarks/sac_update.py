@@ -193,6 +193,12 @@ def main() -> None:
         help="skip the extra row of coil's SAC on the peers' HalfCheetah-v5",
     )
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--no-pin",
+        dest="pin",
+        action="store_false",
+        help="do not bind the process to --threads CPUs (sched_setaffinity)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-peers", action="store_true", help="skip SB3 and SBX")
     parser.add_argument("--no-train", action="store_true", help="update rates only")
@@ -207,7 +213,7 @@ def main() -> None:
         args.steps, args.learning_starts, args.warmup, args.update_seconds = 60, 300, 10, 0.3
         args.chunk = 30
         args.batch = args.batch[:1] if len(args.batch) > 1 else args.batch
-    set_threads(args.threads)
+    cpus = set_threads(args.threads, pin=args.pin)
     figures: dict = {
         "bench": "sac_update",
         "threads": args.threads,
@@ -217,6 +223,7 @@ def main() -> None:
         "xi": XI,
         "act": ACT,
     }
+    figures["pinned_cpus"] = cpus
 
     # ---------------------------------------------------------------- updates/s and FLOP rate
     peak = matmul_rate([(1024, 1024, 1024)], min_seconds=0.5 if not args.quick else 0.1)
