@@ -14,6 +14,7 @@ pickle:
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 from collections.abc import Sequence
@@ -22,13 +23,14 @@ from typing import Any
 
 import numpy as np
 
+from coil.errors import CoilError
 from coil.markers import column_indices, is_position
 
 FORMAT = "coil-demonstrations"
 FORMAT_VERSION = 1
 
 
-class DemonstrationFormatError(ValueError):
+class DemonstrationFormatError(CoilError):
     """A demonstration file or object is malformed; the message names the file and field."""
 
 
@@ -41,6 +43,8 @@ class Demonstrations:
     dt: float
     provenance: dict[str, Any] = field(default_factory=dict)
     terminated: list[bool] | None = None
+    # Where the set was read from ({"path", "sha256"} of the file), or None (built in memory).
+    source: dict[str, str] | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         self.feature_names = tuple(self.feature_names)
@@ -96,6 +100,7 @@ class Demonstrations:
             self.dt,
             dict(self.provenance),
             list(self.terminated),
+            self.source,
         )
 
     def positions(self) -> Demonstrations:
@@ -142,53 +147,29 @@ class Demonstrations:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Demonstrations:
-        """Read and check a file written by :meth:`save`; errors name the file and field."""
+        """Read and check a file written by :meth:`save`; errors name the file and field.
+
+        Anything wrong with the file (truncated, garbled, wrong types or shapes, missing fields)
+        is a :class:`DemonstrationFormatError`; a missing file is ``FileNotFoundError``. The
+        result's ``source`` holds the file's absolute path and sha256.
+        """
         path = os.fspath(path)
+        if os.path.isdir(path):
+            raise DemonstrationFormatError(f"{path} is a directory; expected a .npz file")
+        with open(path, "rb") as f:  # FileNotFoundError passes through
+            raw = f.read()
         try:
-            archive = np.load(path, allow_pickle=False)
-        except FileNotFoundError:
-            raise
+            archive = np.load(io.BytesIO(raw), allow_pickle=False)
+            if not isinstance(archive, np.lib.npyio.NpzFile):
+                raise ValueError("a single array, not an .npz archive")
         except Exception as exc:  # zip or format corruption
-            raise DemonstrationFormatError(f"{path}: not a readable .npz file ({exc})") from exc
+            raise DemonstrationFormatError(
+                f"{path}: not a readable .npz file ({_one_line(exc)})"
+            ) from None
         with archive:
-            if "metadata" not in archive.files:
-                raise DemonstrationFormatError(f"{path}: missing field 'metadata'")
-            try:
-                meta = json.loads(str(archive["metadata"][()]))
-            except (ValueError, TypeError) as exc:
-                raise DemonstrationFormatError(
-                    f"{path}: field 'metadata' is not JSON ({exc})"
-                ) from exc
-            if meta.get("format") != FORMAT:
-                raise DemonstrationFormatError(
-                    f"{path}: metadata.format is {meta.get('format')!r}, expected {FORMAT!r}"
-                )
-            version = meta.get("format_version")
-            if version != FORMAT_VERSION:
-                raise DemonstrationFormatError(
-                    f"{path}: metadata.format_version is {version!r}; this coil reads version "
-                    f"{FORMAT_VERSION}"
-                )
-            for key in ("feature_names", "dt", "episode_lengths"):
-                if key not in meta:
-                    raise DemonstrationFormatError(f"{path}: metadata has no field {key!r}")
-            lengths = meta["episode_lengths"]
-            episodes = []
-            for i, length in enumerate(lengths):
-                key = f"episode_{i:03d}"
-                if key not in archive.files:
-                    raise DemonstrationFormatError(
-                        f"{path}: field {key!r} is missing ({len(lengths)} episodes listed)"
-                    )
-                ep = archive[key]
-                if ep.shape[0] != length:
-                    raise DemonstrationFormatError(
-                        f"{path}: field {key!r} has {ep.shape[0]} frames, metadata says {length}"
-                        " (truncated file?)"
-                    )
-                episodes.append(ep)
+            meta, episodes = _read_archive(path, archive)
         try:
-            return cls(
+            demos = cls(
                 episodes,
                 tuple(meta["feature_names"]),
                 float(meta["dt"]),
@@ -197,6 +178,114 @@ class Demonstrations:
             )
         except DemonstrationFormatError as exc:
             raise DemonstrationFormatError(f"{path}: {exc}") from None
+        demos.source = {
+            "path": os.path.abspath(path),
+            "sha256": hashlib.sha256(raw).hexdigest(),
+        }
+        return demos
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())[:200]
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _member(path: str, archive: Any, key: str) -> np.ndarray:
+    """One array of the archive; a damaged member names the field."""
+    try:
+        value = archive[key]
+    except Exception as exc:  # bad CRC, truncated stream, not an .npy, object array ...
+        raise DemonstrationFormatError(
+            f"{path}: field {key!r} is unreadable ({_one_line(exc)})"
+        ) from None
+    if not isinstance(value, np.ndarray):  # NumPy hands back a non-.npy member's raw bytes
+        raise DemonstrationFormatError(f"{path}: field {key!r} is not an array (.npy)")
+    return value
+
+
+def _read_archive(path: str, archive: Any) -> tuple[dict[str, Any], list[np.ndarray]]:
+    """The checked metadata and episode arrays of an open ``.npz``."""
+    files = list(archive.files)
+    if "metadata" not in files:
+        raise DemonstrationFormatError(f"{path}: missing field 'metadata'")
+    raw_meta = _member(path, archive, "metadata")
+    if raw_meta.shape != () or raw_meta.dtype.kind != "U":
+        raise DemonstrationFormatError(
+            f"{path}: field 'metadata' is a {raw_meta.dtype} array of shape {raw_meta.shape}, "
+            "expected one JSON string"
+        )
+    try:
+        meta = json.loads(str(raw_meta[()]))
+    except (ValueError, TypeError, RecursionError) as exc:
+        raise DemonstrationFormatError(
+            f"{path}: field 'metadata' is not JSON ({_one_line(exc)})"
+        ) from None
+    if not isinstance(meta, dict):
+        raise DemonstrationFormatError(
+            f"{path}: field 'metadata' must be a JSON object, got {type(meta).__name__}"
+        )
+    if meta.get("format") != FORMAT:
+        raise DemonstrationFormatError(
+            f"{path}: metadata.format is {meta.get('format')!r}, expected {FORMAT!r}"
+        )
+    version = meta.get("format_version")
+    if version != FORMAT_VERSION:
+        raise DemonstrationFormatError(
+            f"{path}: metadata.format_version is {version!r}; this coil reads version "
+            f"{FORMAT_VERSION}"
+        )
+    for key in ("feature_names", "dt", "episode_lengths"):
+        if key not in meta:
+            raise DemonstrationFormatError(f"{path}: metadata has no field {key!r}")
+    names = meta["feature_names"]
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise DemonstrationFormatError(f"{path}: metadata.feature_names must be a list of strings")
+    dt = meta["dt"]
+    if isinstance(dt, bool) or not isinstance(dt, int | float) or not 0 < abs(dt) < 1e6:
+        raise DemonstrationFormatError(
+            f"{path}: metadata.dt is {str(dt)[:40]}, expected a positive number of seconds"
+        )
+    lengths = meta["episode_lengths"]
+    if not isinstance(lengths, list) or not all(
+        isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in lengths
+    ):
+        raise DemonstrationFormatError(
+            f"{path}: metadata.episode_lengths must be a list of frame counts (integers ≥ 0)"
+        )
+    terminated = meta.get("terminated")
+    if terminated is not None and (
+        not isinstance(terminated, list) or not all(isinstance(t, bool) for t in terminated)
+    ):
+        raise DemonstrationFormatError(f"{path}: metadata.terminated must be a list of booleans")
+    if not isinstance(meta.get("provenance", {}), dict):
+        raise DemonstrationFormatError(f"{path}: metadata.provenance must be a JSON object")
+    listed = {f"episode_{i:03d}" for i in range(len(lengths))}
+    extra = sorted(f for f in files if f != "metadata" and f not in listed)
+    if extra:
+        raise DemonstrationFormatError(
+            f"{path}: field {extra[0]!r} is not listed in metadata.episode_lengths "
+            f"({len(lengths)} episodes listed)"
+        )
+    episodes = []
+    for i, length in enumerate(lengths):
+        key = f"episode_{i:03d}"
+        if key not in files:
+            raise DemonstrationFormatError(
+                f"{path}: field {key!r} is missing ({len(lengths)} episodes listed)"
+            )
+        ep = _member(path, archive, key)
+        if ep.dtype.kind not in "fiu" or ep.ndim != 2:
+            raise DemonstrationFormatError(
+                f"{path}: field {key!r} is a {ep.dtype} array of shape {ep.shape}, expected "
+                f"float64 of shape ({length}, {len(names)})"
+            )
+        if ep.shape[0] != length:
+            raise DemonstrationFormatError(
+                f"{path}: field {key!r} has {ep.shape[0]} frames, metadata says {length}"
+                " (truncated file?)"
+            )
+        episodes.append(ep)
+    return meta, episodes
 
 
 def _jsonable(value: Any) -> Any:
