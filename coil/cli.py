@@ -7,7 +7,9 @@ only assembles them, so ``coil --help`` lists everything and each module stays i
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 
 
@@ -20,9 +22,21 @@ def _add_rollout_parser(subparsers) -> None:
         "markers work.",
     )
     p.add_argument("--robot", choices=["cheetah3", "cheetah2", "humanoid", "all"], default="all")
-    p.add_argument("--steps", type=int, default=200, help="environment steps per robot")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=_positive, default=200, help="environment steps per robot (≥ 1)")
+    p.add_argument("--seed", type=_seed, default=0)
     p.set_defaults(func=_run_rollout)
+
+
+def _positive(text: str) -> int:
+    from coil.experiment.cli import positive_int
+
+    return positive_int(text)
+
+
+def _seed(text: str) -> int:
+    from coil.experiment.cli import seed_int
+
+    return seed_int(text)
 
 
 def _run_rollout(args: argparse.Namespace) -> int:
@@ -58,12 +72,17 @@ SUBCOMMANDS = [
 def build_parser() -> argparse.ArgumentParser:
     from coil import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="coil",
         description="Co-imitation: learn a robot's morphology and behaviour together from "
         "demonstrations of a differently-bodied demonstrator.",
     )
     parser.add_argument("--version", action="version", version=f"coil {__version__}")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the traceback of an error (also: environment variable COIL_DEBUG=1)",
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     _add_rollout_parser(subparsers)
     for module, function in SUBCOMMANDS:
@@ -73,16 +92,71 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line (``coil train: error: argument --steps: ...``), status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
+
+
+def _debug(args: argparse.Namespace | None) -> bool:
+    flag = os.environ.get("COIL_DEBUG", "").strip().lower() not in ("", "0", "false", "no")
+    return flag or bool(getattr(args, "debug", False))
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception as one line: its message, whitespace folded."""
+    if isinstance(exc, KeyError) and len(exc.args) == 1:
+        text = f"missing key {exc.args[0]!r}"
+    elif isinstance(exc, OSError) and exc.strerror:  # no "[Errno 28]" prefix
+        name = exc.filename
+        text = f"{name}: {exc.strerror}" if name and str(name) not in exc.strerror else exc.strerror
+    else:
+        text = str(exc)
+    return " ".join(text.split()) or type(exc).__name__
+
+
+def expected_failure(exc: BaseException) -> bool:
+    """Failures of input and environment (reported in one line), as opposed to bugs."""
+    from coil.errors import CoilError
+
+    if isinstance(exc, CoilError | ValueError | FileNotFoundError | FileExistsError):
+        return True
+    if isinstance(exc, OSError):  # permissions, full disk, not a directory, ...
+        return True
+    return isinstance(exc, KeyError)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``coil``; expected failures are one line on stderr and status 2 (``--debug`` or
+    ``COIL_DEBUG=1`` adds the traceback), anything else is reported as a bug with its
+    traceback (status 1)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    name = f"coil {args.command}"
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, KeyError) as exc:
-        print(f"coil {args.command}: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if not expected_failure(exc):
+            traceback.print_exc()
+            print(
+                f"{name}: internal error (a bug in coil, please report it with the traceback "
+                f"above): {type(exc).__name__}: {_one_line(exc)}",
+                file=sys.stderr,
+            )
+            return 1
+        if _debug(args):
+            traceback.print_exc()
+        print(f"{name}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
 
 

@@ -158,6 +158,8 @@ class Demonstrations:
             raise DemonstrationFormatError(f"{path} is a directory; expected a .npz file")
         with open(path, "rb") as f:  # FileNotFoundError passes through
             raw = f.read()
+        if not raw.startswith(b"PK"):
+            raise DemonstrationFormatError(f"{path}: not a readable .npz file (not a zip archive)")
         try:
             archive = np.load(io.BytesIO(raw), allow_pickle=False)
             if not isinstance(archive, np.lib.npyio.NpzFile):

@@ -1,28 +1,68 @@
-"""``coil train``, ``coil imitate``, ``coil evaluate``, ``coil demo``: runs of Algorithm 1."""
+"""``coil train``, ``coil imitate``, ``coil evaluate``, ``coil demo``: runs of Algorithm 1.
+
+Settings come from, in increasing precedence: the defaults, a ``--config`` file, then the options
+typed on the command line (``--task``, ``--method``, ``--seed``, ``--steps``, ``--device``,
+``--set``); an option not typed never overrides the file. Everything is validated before
+anything is written. ``--resume DIR`` continues DIR with its own settings: it applies
+``--steps`` and ``--device`` (saying so) and refuses every other setting option.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from coil.errors import ConfigError, IntegrityError, RunDirectoryError
 from coil.experiment.config import (
+    MAX_SEED,
     RunConfig,
     apply_overrides,
+    check_device,
     parse_set_arguments,
+    read_config_file,
 )
 from coil.experiment.tasks import METHODS, TASKS
 
+# What a run directory holds once a run has started in it.
+RUN_MARKERS = ("config.json", "manifest.json", "checkpoint", "summary.json", "policy.pt")
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not allowed; expected an integer ≥ 1")
+    return value
+
+
+def seed_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(
+            f"{value} is not allowed; expected an integer in [0, {MAX_SEED}]"
+        )
+    return value
+
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--task", default="cheetah-2to3", help=f"one of: {', '.join(TASKS)}")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--task", default=None, help=f"one of: {', '.join(TASKS)} (default cheetah-2to3)"
+    )
+    p.add_argument("--seed", type=seed_int, default=None, help="random seed ≥ 0 (default 0)")
     p.add_argument(
         "--steps",
-        type=int,
+        type=positive_int,
         default=None,
         help="total environment steps (default: the paper's 1.5 M)",
     )
@@ -30,7 +70,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--config",
         default=None,
-        help="JSON file of settings (see config.json of any run for the keys)",
+        help="JSON file of settings (see config.json of any run for the keys); options typed "
+        "on the command line take precedence over it",
     )
     p.add_argument(
         "--set",
@@ -40,12 +81,13 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="override a setting, e.g. --set sac.batch_size=256 (repeatable)",
     )
     p.add_argument("--demos", default=None, help="demonstrations .npz (default: the task's)")
-    p.add_argument("--device", default=None, help="cpu or cuda")
+    p.add_argument("--device", default=None, help="cpu (default), cuda or cuda:N")
     p.add_argument(
         "--resume",
         default=None,
         metavar="DIR",
-        help="continue the run in DIR (with --steps: up to that new budget)",
+        help="continue the run in DIR with its own settings (--steps: up to that new budget; "
+        "--device: on that device)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -53,66 +95,158 @@ def _common(p: argparse.ArgumentParser) -> None:
 def add_experiment_parsers(subparsers) -> None:
     t = subparsers.add_parser("train", help="co-imitation run: a method on a task (Algorithm 1)")
     _common(t)
-    t.add_argument("--method", default="coil", help=f"one of: {', '.join(METHODS)}")
+    t.add_argument("--method", default=None, help=f"one of: {', '.join(METHODS)} (default coil)")
     t.set_defaults(func=_train)
 
     i = subparsers.add_parser(
         "imitate", help="imitation only, default morphology (no adaptation baseline)"
     )
     _common(i)
-    i.add_argument("--rewarder", default="sail", choices=["sail", "gail", "pwil"])
+    i.add_argument(
+        "--rewarder", default=None, choices=["sail", "gail", "pwil"], help="(default sail)"
+    )
     i.set_defaults(func=_imitate)
 
     e = subparsers.add_parser("evaluate", help="re-evaluate a run's best morphology")
     e.add_argument("run_dir")
-    e.add_argument("--episodes", type=int, default=10)
-    e.add_argument("--seed", type=int, default=2_000_003)
+    e.add_argument("--episodes", type=positive_int, default=10)
+    e.add_argument("--seed", type=seed_int, default=2_000_003)
+    e.add_argument("--device", default=None, help="device to evaluate on (default: the run's)")
+    e.add_argument(
+        "--demos",
+        default=None,
+        help="a copy of the demonstrations the run trained on, if the recorded file moved",
+    )
     e.set_defaults(func=_evaluate)
 
     d = subparsers.add_parser(
         "demo",
         help="the main job: a short co-imitation on cheetah-2to3 (about 10 minutes on 2 CPU cores)",
     )
-    d.add_argument("--out", default="runs/demo")
-    d.add_argument("--seed", type=int, default=0)
-    d.add_argument("--steps", type=int, default=None)
+    d.add_argument(
+        "--out",
+        default="runs/demo",
+        help="run directory (default runs/demo); a finished demo there is replaced, anything "
+        "else is refused",
+    )
+    d.add_argument("--seed", type=seed_int, default=0)
+    d.add_argument("--steps", type=positive_int, default=None)
     d.add_argument("--method", default="coil")
     d.add_argument("--no-progress", action="store_true")
     d.set_defaults(func=_demo)
 
 
-def build_config(args: argparse.Namespace, method: str) -> RunConfig:
-    if args.resume:
-        from coil.experiment.coimitation import load_run_config
+# --------------------------------------------------------------------------------- configs
+def _typed_options(args: argparse.Namespace, method_option: str) -> list[str]:
+    """The setting options the user typed (their defaults are all None or empty)."""
+    options = (
+        ("--task", args.task),
+        (f"--{method_option}", getattr(args, method_option, None)),
+        ("--seed", args.seed),
+        ("--config", args.config),
+        ("--set", args.set or None),
+    )
+    return [flag for flag, value in options if value is not None]
 
-        config = load_run_config(args.resume)
-        if args.steps is not None:  # continue to a new budget (longer, or stop early)
-            config.schedule.total_steps = args.steps
-        return config
-    config = RunConfig.load(args.config) if args.config else RunConfig()
-    if args.task not in TASKS:
-        raise ValueError(f"unknown task {args.task!r}; valid tasks: {', '.join(TASKS)}")
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
-    config.task, config.method, config.seed = args.task, method, args.seed
+
+def _resume_config(args: argparse.Namespace, method_option: str) -> RunConfig:
+    from coil.experiment.coimitation import load_run_config
+
+    refused = _typed_options(args, method_option)
+    if args.out is not None and Path(args.out).resolve() != Path(args.resume).resolve():
+        refused.append("--out")
+    if refused:
+        raise ConfigError(
+            f"--resume {args.resume} continues the run with its own settings; it does not "
+            f"apply {', '.join(refused)} (leave {'it' if len(refused) == 1 else 'them'} out; "
+            "--steps and --device may be given)"
+        )
+    config = load_run_config(args.resume)
+    applied = []
+    if args.steps is not None and args.steps != config.schedule.total_steps:
+        applied.append(f"--steps {args.steps} (was {config.schedule.total_steps})")
+        config.schedule.total_steps = args.steps
+    if args.device is not None and args.device != config.device:
+        check_device(args.device, "--device")
+        applied.append(f"--device {args.device} (was {config.device})")
+        config.device = args.device
+    config.validate()
+    if applied:
+        print(f"resuming {args.resume}: applying {', '.join(applied)}")
+    return config
+
+
+def build_config(args: argparse.Namespace, method: str | None) -> RunConfig:
+    """Defaults < ``--config`` file < typed options; validated, nothing written."""
+    method_option = "rewarder" if hasattr(args, "rewarder") else "method"
+    if args.resume:
+        return _resume_config(args, method_option)
+    file = read_config_file(args.config) if args.config else {}
+    config = RunConfig.from_dict(file, where=args.config) if args.config else RunConfig()
+    if args.task is not None:
+        config.task = args.task
+    if method is not None:
+        config.method = method
+    elif method_option == "rewarder":  # imitate: a method without morphology adaptation
+        config.method = file.get("method", "sail")
+        if config.method in METHODS and METHODS[config.method].adapts_morphology:
+            raise ConfigError(
+                f"{args.config}: method {config.method!r} adapts the morphology; coil imitate "
+                "runs sail, gail or pwil on the default body (use coil train, or --rewarder)"
+            )
+    if args.seed is not None:
+        config.seed = args.seed
     if args.steps is not None:
         config.schedule.total_steps = args.steps
-    if args.device:
+    if args.device is not None:
+        check_device(args.device, "--device")
         config.device = args.device
     apply_overrides(config, parse_set_arguments(args.set))
-    return config
+    return config.validate()
+
+
+# --------------------------------------------------------------------------------- paths
+def _writable_parent(out: Path, option: str) -> None:
+    """Refuse ``out`` if it cannot be created or written (checked before anything is)."""
+    probe = out
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise RunDirectoryError(f"{option} {out}: {probe} is a file, not a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise RunDirectoryError(f"{option} {out}: {probe} is not writable (permission denied)")
+
+
+def check_new_run_dir(out: Path, option: str = "--out") -> None:
+    """Refuse a directory that already holds a run, or one that cannot be written."""
+    if out.exists() and not out.is_dir():
+        raise RunDirectoryError(f"{option} {out} is a file, not a directory")
+    held = [m for m in RUN_MARKERS if (out / m).exists()]
+    if held:
+        raise RunDirectoryError(
+            f"{option} {out} already holds a run ({held[0]}); use --resume {out} to continue "
+            "it, or choose another --out"
+        )
+    _writable_parent(out, option)
 
 
 def _run(config: RunConfig, args: argparse.Namespace) -> int:
     from coil.demos.format import Demonstrations
     from coil.experiment.coimitation import CoImitation
+    from coil.experiment.manifest import run_demonstrations
 
-    out = args.resume or args.out or f"runs/{config.task}/{config.method}/s{config.seed}"
-    demos = Demonstrations.load(args.demos) if getattr(args, "demos", None) else None
+    out = Path(args.resume or args.out or f"runs/{config.task}/{config.method}/s{config.seed}")
+    if args.resume:
+        demos = run_demonstrations(out, args.demos)
+    else:
+        check_new_run_dir(out)
+        demos = Demonstrations.load(args.demos) if args.demos else None
     started = time.perf_counter()
     run = CoImitation(config, out, demos=demos, progress=not args.no_progress)
     summary = run.run(resume=bool(args.resume))
-    _report(summary, out, time.perf_counter() - started)
+    _report(summary, str(out), time.perf_counter() - started)
     return 0
 
 
@@ -169,15 +303,77 @@ def demo_config(steps: int | None = None, method: str = "coil", seed: int = 0) -
     return config
 
 
+# Files a finished or interrupted ``coil demo`` leaves in its directory: the only ones it removes.
+DEMO_FILES = (
+    "config.json",
+    "manifest.json",
+    "summary.json",
+    "final_morphology.json",
+    "policy.pt",
+    "episodes.csv",
+    "morphologies.csv",
+    "evaluations.csv",
+    "losses.csv",
+)
+DEMO_DIRS = ("checkpoint", "checkpoint.tmp", "checkpoint.old", "tensorboard")
+
+
+def _clear_previous_demo(out: Path) -> None:
+    """Remove a previous demo's own files from ``out`` (the demo always starts fresh).
+
+    Only a directory whose config.json is a demo's (same task and method family) is cleared,
+    and only the files a run writes; anything else in it (a user's notes) is kept. A directory
+    holding something else is refused.
+    """
+    import shutil
+
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise RunDirectoryError(f"--out {out} is a file, not a directory")
+    if not (out / "config.json").exists():
+        if any((out / m).exists() for m in RUN_MARKERS):
+            raise RunDirectoryError(
+                f"--out {out} holds a run without config.json; not replacing it (choose "
+                "another --out)"
+            )
+        return
+    if not _is_demo(out / "config.json"):
+        raise RunDirectoryError(
+            f"--out {out} holds a run that is not a coil demo (its config.json differs from "
+            "the demo's); not replacing it (choose another --out)"
+        )
+    for name in DEMO_FILES:
+        (out / name).unlink(missing_ok=True)
+    for name in DEMO_DIRS:
+        shutil.rmtree(out / name, ignore_errors=True)
+    print(f"replaced the previous demo in {out} (other files there are kept)")
+
+
+def _is_demo(config_file: Path) -> bool:
+    """Whether ``config_file`` is the config of a ``coil demo`` (any steps, method, seed)."""
+    try:
+        stored = RunConfig.from_dict(read_config_file(config_file)).to_dict()
+    except ValueError:
+        return False
+    expected = demo_config(
+        stored["schedule"]["total_steps"], stored["method"], stored["seed"]
+    ).to_dict()
+    for d in (stored, expected):  # set by the run from its task and seed, not by the demo
+        for key in ("absorbing", "device", "seed"):
+            d["sac"].pop(key, None)
+    return stored == expected
+
+
 def _demo(args: argparse.Namespace) -> int:
     from coil.experiment.coimitation import CoImitation
 
-    config = demo_config(args.steps, args.method, args.seed)
+    if args.method not in METHODS:
+        raise ConfigError(f"unknown method {args.method!r}; valid methods: {', '.join(METHODS)}")
+    config = demo_config(args.steps, args.method, args.seed).validate()
     out = Path(args.out)
-    if (out / "checkpoint").exists():
-        import shutil
-
-        shutil.rmtree(out)  # the demo always starts fresh
+    _writable_parent(out, "--out")
+    _clear_previous_demo(out)  # only after every argument was checked
     started = time.perf_counter()
     summary = CoImitation(config, out, progress=not args.no_progress).run()
     _report(summary, str(out), time.perf_counter() - started)
@@ -186,15 +382,31 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from coil.experiment.coimitation import CoImitation, load_run_config
+    from coil.experiment.manifest import Manifest, check_demonstrations, run_demonstrations
     from coil.rl.sac import SAC
 
     run_dir = Path(args.run_dir)
     config = load_run_config(run_dir)
-    run = CoImitation(config, run_dir, progress=False)
+    if args.device is not None:
+        config.device = check_device(args.device, "--device")
+    config.validate()
+    demos = run_demonstrations(run_dir, args.demos)
+    run = CoImitation(config, run_dir, demos=demos, progress=False)
+    check_demonstrations(run_dir, run.demos)
     run.load_checkpoint()
     policy = run_dir / "policy.pt"
     if policy.exists():
-        run.agent = SAC.load(policy, device=config.device)
+        manifest = Manifest.read(run_dir)
+        if not manifest.verify("policy.pt"):
+            print(
+                f"coil evaluate: warning: {policy} has no checksum in {manifest.path}; "
+                "not verified",
+                file=sys.stderr,
+            )
+        try:
+            run.agent = SAC.load(policy, device=config.device)
+        except Exception as exc:  # truncated or foreign file (verified ones load)
+            raise IntegrityError(f"{policy}: not a readable policy ({_one_line(exc)})") from exc
     xi = run.best_morphology()
     ev = run.evaluate(xi, args.episodes, seed=args.seed)
     per = ev["distance_mean"], ev["distance_std"]
@@ -211,3 +423,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         )
     )
     return 0
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())[:200]
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__

@@ -23,6 +23,7 @@ import json
 import math
 import os
 import shutil
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,8 +36,23 @@ from tqdm.auto import tqdm
 
 import coil
 from coil.demos.format import Demonstrations
+from coil.errors import CoilError, IntegrityError, RunDirectoryError
 from coil.experiment.config import RunConfig
 from coil.experiment.logger import RunLogger
+from coil.experiment.manifest import (
+    CHECKPOINT_FORMAT,
+    Manifest,
+    check_demonstrations,
+    load_npz,
+    load_torch,
+    npz_bytes,
+    read_json_object,
+    record_run_files,
+    record_run_start,
+    torch_bytes,
+    verify_run,
+    write_bytes_atomic,
+)
 from coil.experiment.tasks import Method, Task, get_method, get_task
 from coil.imitation import make_rewarder
 from coil.markers import column_indices, is_position
@@ -414,16 +430,19 @@ class CoImitation:
     # ------------------------------------------------------------------ the loop
     def run(self, resume: bool = False) -> dict[str, Any]:
         cfg, sched = self.config, self.config.schedule
-        self.dir.mkdir(parents=True, exist_ok=True)
+        cfg.validate()  # before anything is written
         if resume:
+            check_demonstrations(self.dir, self.demos)
             self.load_checkpoint()
         else:
             if (self.dir / "checkpoint").exists():
-                raise FileExistsError(
+                raise RunDirectoryError(
                     f"{self.dir} already holds a run; use --resume to continue "
                     "it or choose another --out"
                 )
+            self.dir.mkdir(parents=True, exist_ok=True)
             cfg.save(self.dir / "config.json")
+            record_run_start(self.dir, self.demos)
             self.pretrain()
         st = self.state  # bound after a resume replaced it
         self.logger = RunLogger(self.dir, purge_step=st.steps if resume else None)
@@ -549,7 +568,7 @@ class CoImitation:
     def finish(self) -> dict[str, Any]:
         st = self.state
         xi_best = self.best_morphology()
-        self.agent.save(self.dir / "policy.pt")
+        hashes = {"policy.pt": write_bytes_atomic(self.dir / "policy.pt", self._agent_bytes())}
         evals = []
         path = self.logger.path("evaluations")
         if path.exists():
@@ -574,11 +593,17 @@ class CoImitation:
             "wall_s": round(st.wall_s, 1),
             "tool_version": coil.__version__,
         }
-        (self.dir / "final_morphology.json").write_text(
-            json.dumps(summary["best_morphology"], indent=1)
-        )
-        (self.dir / "summary.json").write_text(json.dumps(summary, indent=1))
+        for name, value in (
+            ("final_morphology.json", summary["best_morphology"]),
+            ("summary.json", summary),
+        ):
+            hashes[name] = write_bytes_atomic(self.dir / name, json.dumps(value, indent=1).encode())
+        record_run_files(self.dir, hashes)
         return summary
+
+    def _agent_bytes(self) -> bytes:
+        """The agent's checkpoint (what ``SAC.save`` writes), in memory."""
+        return torch_bytes(self.agent.state_dict())
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
@@ -590,9 +615,6 @@ class CoImitation:
         )
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
-        self.agent.save(tmp / "agent.pt")
-        torch.save(self.rewarder.state_dict(), tmp / "rewarder.pt")
-        self.replay.save(str(tmp / "replay.npz"))
         rng = {"loop": self.rng.bit_generator.state, "torch": torch.get_rng_state().tolist()}
         state = {
             "loop": self.state.__dict__,
@@ -600,7 +622,15 @@ class CoImitation:
             "rng": rng,
             "env_np_random": None,
         }
-        (tmp / "state.json").write_text(json.dumps(_encode(state)))
+        manifest = Manifest(tmp, CHECKPOINT_FORMAT)
+        for name, data in (
+            ("agent.pt", self._agent_bytes()),
+            ("rewarder.pt", torch_bytes(self.rewarder.state_dict())),
+            ("replay.npz", npz_bytes(self.replay.state_dict())),
+            ("state.json", json.dumps(_encode(state)).encode()),
+        ):
+            manifest.record(name, write_bytes_atomic(tmp / name, data))
+        manifest.write()  # last: a checkpoint directory with a manifest is complete
         if final.exists():
             shutil.rmtree(old, ignore_errors=True)
             os.replace(final, old)
@@ -608,29 +638,62 @@ class CoImitation:
         shutil.rmtree(old, ignore_errors=True)
 
     def load_checkpoint(self) -> None:
+        """Restore the newest checkpoint, every file verified against its manifest first."""
         final, old = self.dir / "checkpoint", self.dir / "checkpoint.old"
         source = final if (final / "state.json").exists() else old
         if not (source / "state.json").exists():
-            raise FileNotFoundError(f"{self.dir} has no checkpoint to resume from")
-        state = _decode(json.loads((source / "state.json").read_text()))
-        self.agent.load_state_dict(
-            torch.load(source / "agent.pt", weights_only=True, map_location=self.agent.device)
-        )
-        self.rewarder.load_state_dict(
-            torch.load(source / "rewarder.pt", weights_only=True, map_location=self.config.device)
-        )
-        self.replay.load(str(source / "replay.npz"))
-        self.state = LoopState(**state["loop"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.rng.bit_generator.state = state["rng"]["loop"]
-        torch.set_rng_state(torch.tensor(state["rng"]["torch"], dtype=torch.uint8))
+            raise RunDirectoryError(f"{self.dir} has no checkpoint to resume from")
+        files = ("agent.pt", "rewarder.pt", "replay.npz", "state.json")
+        manifest = Manifest.read(source, CHECKPOINT_FORMAT)
+        if manifest.exists:
+            manifest.verify_all(files)
+        else:
+            print(
+                f"coil: warning: {source} has no {manifest.path.name} (written by an older coil); "
+                "its files are not verified",
+                file=sys.stderr,
+            )
+        where = source / "state.json"
+        state = _decode(read_json_object(where, "checkpoint state"))
+        for name, restore in (
+            ("agent.pt", lambda p: self.agent.load_state_dict(load_torch(p, self.agent.device))),
+            (
+                "rewarder.pt",
+                lambda p: self.rewarder.load_state_dict(load_torch(p, self.config.device)),
+            ),
+            ("replay.npz", lambda p: self.replay.load_state_dict(load_npz(p))),
+        ):
+            try:
+                restore(source / name)
+            except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+                if isinstance(exc, CoilError):
+                    raise
+                raise IntegrityError(
+                    f"{source / name}: does not fit this run ({_one_line(exc)})"
+                ) from exc
+        try:
+            self.state = LoopState(**state["loop"])
+            self.optimizer.load_state_dict(state["optimizer"])
+            self.rng.bit_generator.state = state["rng"]["loop"]
+            torch.set_rng_state(torch.tensor(state["rng"]["torch"], dtype=torch.uint8))
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise IntegrityError(f"{where}: not a checkpoint state ({_one_line(exc)})") from exc
 
 
 def load_run_config(run_dir: str | os.PathLike) -> RunConfig:
+    """A run's ``config.json``, verified against the run's manifest."""
     path = Path(run_dir) / "config.json"
+    if not Path(run_dir).is_dir():
+        raise RunDirectoryError(f"{run_dir} is not a run directory (no such directory)")
     if not path.exists():
-        raise FileNotFoundError(f"{run_dir} is not a run directory (no config.json)")
+        raise RunDirectoryError(f"{run_dir} is not a run directory (no config.json)")
+    verify_run(run_dir, ["config.json"])
     return RunConfig.load(path)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())[:200]
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def is_finite(x: float | None) -> bool:

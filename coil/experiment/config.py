@@ -8,13 +8,16 @@ an unknown key fails with the list of valid keys, and values are converted to th
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import json
+import math
 import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from coil.errors import ConfigError
 from coil.rl.sac import SACConfig
 
 
@@ -93,21 +96,59 @@ class RunConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> RunConfig:
+    def from_dict(cls, d: dict[str, Any], where: str | None = None) -> RunConfig:
+        """A config from a (nested) dict; ``where`` (a file name) prefixes any error."""
+        if not isinstance(d, dict):
+            raise ConfigError(
+                f"{where or 'configuration'}: expected a JSON object of settings, "
+                f"got {type(d).__name__}"
+            )
         config = cls()
-        apply_overrides(config, _flatten(d))
+        try:
+            apply_overrides(config, _flatten(d))
+        except ValueError as exc:
+            if where is None:
+                raise
+            raise ConfigError(f"{where}: {exc}") from None
         return config
 
     def save(self, path: str | Path) -> None:
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2))
+        """Write ``path`` atomically (a temporary file, then a rename)."""
+        from coil.experiment.manifest import write_bytes_atomic
+
+        write_bytes_atomic(path, json.dumps(self.to_dict(), indent=2).encode())
 
     @classmethod
     def load(cls, path: str | Path) -> RunConfig:
-        try:
-            data = json.loads(Path(path).read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: not valid JSON ({exc})") from None
-        return cls.from_dict(data)
+        return cls.from_dict(read_config_file(path), where=str(path))
+
+    def validate(self, check_device: bool = True) -> RunConfig:
+        """Check every setting (see :data:`CONSTRAINTS`), the task, the method, the optimiser's
+        options and (``check_device``) that the device exists here; returns ``self``."""
+        validate_config(self, check_device=check_device)
+        return self
+
+
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """The JSON object of a ``--config`` file (or a run's ``config.json``), unconverted."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path} is a directory; expected a JSON file of settings")
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such configuration file") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text (JSON) file") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{path}: expected a JSON object of settings, got a {type(data).__name__}"
+        )
+    return data
 
 
 def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -149,7 +190,7 @@ def _convert(value: Any, hint: Any, key: str) -> Any:
             return True
         if isinstance(value, str) and value.lower() in ("false", "0", "no", "off"):
             return False
-        raise ValueError(f"{key}: expected true or false, got {value!r}")
+        raise ConfigError(f"{key}: expected true or false, got {value!r}")
     if hint in (int, float, str):
         try:
             if hint is int:
@@ -159,17 +200,22 @@ def _convert(value: Any, hint: Any, key: str) -> Any:
                 return int(number)
             return hint(value)
         except (TypeError, ValueError):
-            raise ValueError(f"{key}: expected {hint.__name__}, got {value!r}") from None
+            raise ConfigError(f"{key}: expected {hint.__name__}, got {value!r}") from None
     if origin is tuple:
         if isinstance(value, str):
             value = [v for v in value.replace("(", "").replace(")", "").split(",") if v.strip()]
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key}: expected a list, got {value!r}")
         inner = typing.get_args(hint)[0]
         return tuple(_convert(v, inner, key) for v in value)
     if origin is dict or hint is dict:
         if isinstance(value, str):
-            value = json.loads(value)
+            try:
+                value = json.loads(value)
+            except json.JSONDecodeError:
+                raise ConfigError(f"{key}: expected a JSON object, got {value!r}") from None
         if not isinstance(value, dict):
-            raise ValueError(f"{key}: expected a JSON object, got {value!r}")
+            raise ConfigError(f"{key}: expected a JSON object, got {value!r}")
         return value
     return value
 
@@ -184,7 +230,7 @@ def apply_overrides(config: RunConfig, overrides: dict[str, Any]) -> RunConfig:
             and not (head in ("optimizer",) and rest)
             and not (key.startswith("rewarder.extra.") and len(key.split(".")) == 3)
         ):
-            raise ValueError(
+            raise ConfigError(
                 f"unknown configuration key {key!r}; valid keys: {', '.join(keys)} "
                 "(and optimizer.<name>, rewarder.extra.<name>)"
             )
@@ -197,7 +243,9 @@ def apply_overrides(config: RunConfig, overrides: dict[str, Any]) -> RunConfig:
             target[last] = _parse_loose(value)
             continue
         hints = typing.get_type_hints(type(target))
-        setattr(target, last, _convert(value, hints[last], key))
+        converted = _convert(value, hints[last], key)
+        check_setting(key, converted)
+        setattr(target, last, converted)
     return config
 
 
@@ -216,6 +264,184 @@ def parse_set_arguments(pairs: list[str] | None) -> dict[str, str]:
     for pair in pairs or []:
         key, sep, value = pair.partition("=")
         if not sep:
-            raise ValueError(f"--set expects key=value, got {pair!r}")
+            raise ConfigError(f"--set expects key=value, got {pair!r}")
         out[key.strip()] = value.strip()
     return out
+
+
+# --------------------------------------------------------------------------------- validation
+def _int_at_least(low: int, optional: bool = False):
+    def check(v: Any) -> bool:
+        if v is None:
+            return optional
+        return isinstance(v, int) and not isinstance(v, bool) and v >= low
+
+    text = f"an integer ≥ {low}" + (" or none" if optional else "")
+    return check, text
+
+
+def _float_in(low: float, high: float, low_open: bool = False, optional: bool = False):
+    def check(v: Any) -> bool:
+        if v is None:
+            return optional
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            return False
+        return (v > low if low_open else v >= low) and v <= high
+
+    bracket = "(" if low_open else "["
+    text = f"a finite number in {bracket}{low:g}, {high:g}]" + (" or none" if optional else "")
+    return check, text
+
+
+def _one_of(*choices: str):
+    return (lambda v: v in choices), "one of " + ", ".join(repr(c) for c in choices)
+
+
+MAX_SEED = 2**31 - 1
+INF = float("inf")
+CONSTRAINTS: dict[str, tuple[Any, str]] = {
+    "seed": (
+        (lambda v: isinstance(v, int) and 0 <= v <= MAX_SEED),
+        f"an integer in [0, {MAX_SEED}]",
+    ),
+    "threads": _int_at_least(1, optional=True),
+    "replay_capacity": _int_at_least(1),
+    "schedule.total_steps": _int_at_least(1),
+    "schedule.episodes_per_morphology": _int_at_least(1),
+    "schedule.random_action_steps": _int_at_least(0),
+    "schedule.rewarder_warmup_steps": _int_at_least(0),
+    "schedule.morphology_warmup_steps": _int_at_least(0),
+    "schedule.eval_every_episodes": _int_at_least(1),
+    "schedule.eval_episodes": _int_at_least(1),
+    "schedule.checkpoint_every_episodes": _int_at_least(1),
+    "schedule.max_episode_steps": _int_at_least(1, optional=True),
+    "sac.batch_size": _int_at_least(1),
+    "sac.gamma": _float_in(0.0, 1.0),
+    "sac.lr": _float_in(0.0, INF, low_open=True),
+    "sac.tau": _float_in(0.0, 1.0, low_open=True),
+    "sac.critic_weight_decay": _float_in(0.0, INF),
+    "sac.updates_per_step": _int_at_least(1),
+    "sac.target_entropy": _float_in(-INF, INF, optional=True),
+    "sac.init_alpha": _float_in(0.0, INF, low_open=True),
+    "sac.n_critics": _int_at_least(1),
+    "sac.hidden_sizes": (
+        (lambda v: len(v) > 0 and all(isinstance(h, int) and h >= 1 for h in v)),
+        "a non-empty list of layer widths ≥ 1",
+    ),
+    "sac.hidden_dtype": _one_of("float32", "bfloat16"),
+    "sac.seed": ((lambda v: v is None or 0 <= v <= MAX_SEED), f"an integer in [0, {MAX_SEED}]"),
+    "sac.num_threads": _int_at_least(1, optional=True),
+    "rewarder.batch_size": _int_at_least(1, optional=True),
+    "rewarder.updates_per_step": _int_at_least(1),
+    "rewarder.reward_scale": _float_in(-INF, INF),
+    "prior.vae_scaler": _float_in(0.0, INF),
+    "prior.pretrain_steps": _int_at_least(0),
+    "prior.vae_epochs": _int_at_least(0),
+    "prior.inverse_epochs": _int_at_least(0),
+    "prior.inverse_updates_per_step": _int_at_least(1),
+    "prior.policy_epochs": _int_at_least(0),
+    "prior.policy_batch_size": _int_at_least(1),
+    "metric.ground": _one_of("euclidean", "sqeuclidean"),
+    "metric.positions": _one_of("norm", "rel", "abs"),
+    "metric.velocities": (
+        (lambda v: v is None or v in ("rel", "abs")),
+        "one of 'rel', 'abs' or none",
+    ),
+}
+
+
+def check_setting(key: str, value: Any) -> None:
+    """Refuse a value :data:`CONSTRAINTS` does not allow, naming the setting and the rule."""
+    rule = CONSTRAINTS.get(key)
+    if rule is not None and not rule[0](value):
+        raise ConfigError(f"{key} = {value!r} is not allowed; expected {rule[1]}")
+
+
+def _get(config: Any, key: str) -> Any:
+    target = config
+    for part in key.split("."):
+        if not hasattr(target, part):
+            return _MISSING
+        target = getattr(target, part)
+    return target
+
+
+_MISSING = object()
+
+
+def check_device(device: str, name: str = "device") -> str:
+    """Refuse a device torch does not know or this machine does not have."""
+    import torch
+
+    allowed = "cpu, cuda or cuda:N (with a CUDA GPU), mps (Apple GPU)"
+    what = f"{name} {device}" if name.startswith("--") else f"{name} = {device!r}"
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise ConfigError(f"{what} is not a device; expected {allowed}") from None
+    if dev.type == "cpu":
+        return device
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            build = f"CUDA {torch.version.cuda}" if torch.version.cuda else "a CPU-only build"
+            raise ConfigError(
+                f"{what}, but CUDA is not available on this machine (torch "
+                f"{torch.__version__}, {build}); use cpu"
+            )
+        count = torch.cuda.device_count()
+        if dev.index is not None and dev.index >= count:
+            raise ConfigError(f"{what}, but this machine has {count} CUDA device(s)")
+        return device
+    if dev.type == "mps":
+        if not torch.backends.mps.is_available():
+            raise ConfigError(f"{what}, but MPS is not available on this machine")
+        return device
+    raise ConfigError(f"{what} is not supported; expected {allowed}")
+
+
+def _check_options(name: str, cls: Any, options: dict[str, Any], key: str) -> None:
+    """Refuse keyword options ``cls`` does not take (instead of a TypeError mid-run)."""
+    params = inspect.signature(cls).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    accepted = [
+        n
+        for n, p in params.items()
+        if n not in ("space", "self", "seed") and p.kind is not p.VAR_POSITIONAL
+    ]
+    unknown = sorted(set(options) - set(accepted))
+    if unknown:
+        raise ConfigError(
+            f"{key}.{unknown[0]} is not an option of the {name!r} optimiser; valid: "
+            f"{', '.join(accepted) or '(none)'}"
+        )
+
+
+def validate_config(config: RunConfig, check_device: bool = True) -> None:
+    """Every check of :meth:`RunConfig.validate`."""
+    from coil.experiment.tasks import METHODS, TASKS
+
+    if config.task not in TASKS:
+        raise ConfigError(f"unknown task {config.task!r}; valid tasks: {', '.join(TASKS)}")
+    if config.method not in METHODS:
+        raise ConfigError(f"unknown method {config.method!r}; valid methods: {', '.join(METHODS)}")
+    for key in CONSTRAINTS:
+        value = _get(config, key)
+        if value is not _MISSING:
+            check_setting(key, value)
+    if not isinstance(config.optimizer, dict):
+        raise ConfigError(f"optimizer must be a JSON object, got {config.optimizer!r}")
+    if not isinstance(config.rewarder.extra, dict):
+        raise ConfigError(f"rewarder.extra must be a JSON object, got {config.rewarder.extra!r}")
+    from coil.morpho import OPTIMIZERS
+
+    opt = METHODS[config.method].optimizer
+    if opt in OPTIMIZERS:
+        _check_options(opt, OPTIMIZERS[opt], config.optimizer, "optimizer")
+    if check_device:
+        _check_device(config.device)
+    elif not isinstance(config.device, str) or not config.device:
+        raise ConfigError(f"device = {config.device!r} is not a device name")
+
+
+_check_device = check_device

@@ -7,18 +7,20 @@ names, the training settings (including a hash of any other training data) and t
 :func:`cache_key` refuses key parts that lack any of these.
 
 Files are ``<directory>/<key>.pt`` (a ``torch.save`` of a state dict: tensors and plain values,
-loaded back with ``weights_only=True``, so a cache file cannot run code) and ``<key>.json``
-beside it, the readable key parts. Writes are atomic (temporary file + rename), so concurrent
-runs at worst train the same model twice.
+loaded back with ``weights_only=True``, so a cache file cannot run code), ``<key>.sha256`` (its
+checksum, verified on every load: a damaged entry is rebuilt with a one-line notice) and
+``<key>.json`` beside it, the readable key parts. Writes are atomic (temporary file + rename),
+so concurrent runs at worst train the same model twice.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
+import sys
 import tempfile
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -100,6 +102,37 @@ def _atomic_write(path: Path, write: Callable[[str], None]) -> None:
         raise
 
 
+def _notice(message: str) -> None:
+    """A one-line notice on stderr (a cache entry is being rebuilt)."""
+    print(f"coil: notice: {' '.join(message.split())}", file=sys.stderr, flush=True)
+
+
+def _read_entry(path: Path, digest_path: Path) -> dict[str, Any] | None:
+    """The cached state dict at ``path`` if its sha256 matches the one recorded beside it;
+    otherwise None, after a one-line notice saying why it is rebuilt."""
+    if not digest_path.exists():
+        _notice(f"rebuilding cache entry {path}: it has no recorded sha256 ({digest_path.name})")
+        return None
+    raw = path.read_bytes()
+    recorded = digest_path.read_text().split()[0] if digest_path.read_text().strip() else ""
+    actual = hashlib.sha256(raw).hexdigest()
+    if actual != recorded:
+        _notice(
+            f"rebuilding cache entry {path}: its sha256 {actual[:16]}… differs from the "
+            f"recorded {recorded[:16]}… (damaged file)"
+        )
+        return None
+    try:
+        state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+    except Exception as exc:  # a foreign file with a matching digest: rebuild it
+        _notice(f"rebuilding unreadable cache entry {path}: {type(exc).__name__}")
+        return None
+    if not isinstance(state, dict):
+        _notice(f"rebuilding cache entry {path}: not a state dict")
+        return None
+    return state
+
+
 def load_or_train(
     key_parts: Mapping[str, Any],
     train_fn: Callable[[], Mapping[str, Any]],
@@ -108,20 +141,29 @@ def load_or_train(
     """The cached state dict for ``key_parts``, or ``train_fn()``'s result, saved for next time.
 
     Returns ``(state_dict, from_cache)``. Tensors come back on the CPU; ``load_state_dict``
-    copies them to the model's device. An unreadable cache file is retrained and replaced.
+    copies them to the model's device. Each entry's sha256 is stored beside it
+    (``<key>.sha256``) and checked on load: a damaged, unreadable or unrecorded entry is
+    retrained and replaced, with a one-line notice on stderr.
     """
     key = cache_key(key_parts)
     directory = Path(directory)
     path = directory / f"{key}.pt"
+    digest_path = directory / f"{key}.sha256"
     if path.exists():
-        try:
-            return torch.load(path, map_location="cpu", weights_only=True), True
-        except Exception as exc:  # truncated or foreign file: rebuild it
-            warnings.warn(f"ignoring unreadable cache file {path}: {exc}", stacklevel=2)
+        state = _read_entry(path, digest_path)
+        if state is not None:
+            return state, True
     state = dict(train_fn())
     directory.mkdir(parents=True, exist_ok=True)
     canon = _canonical(dict(key_parts), "key_parts")
-    _atomic_write(path, lambda tmp: torch.save(state, tmp))
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    data = buf.getvalue()
+    _atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
+    _atomic_write(
+        digest_path,
+        lambda tmp: Path(tmp).write_text(f"{hashlib.sha256(data).hexdigest()}  {path.name}\n"),
+    )
     _atomic_write(
         directory / f"{key}.json",
         lambda tmp: Path(tmp).write_text(json.dumps(canon, indent=1, sort_keys=True)),

@@ -13,29 +13,50 @@ def add_expert_parser(subparsers) -> None:
 
     t = sub.add_parser("train", help="train SAC on a body's running reward (checkpoints, resume)")
     t.add_argument("--body", required=True, choices=["cheetah3", "cheetah2"])
-    t.add_argument("--steps", type=int, default=300_000, help="environment steps (default 300k)")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument(
+        "--steps", type=_positive, default=300_000, help="environment steps (default 300k)"
+    )
+    t.add_argument("--seed", type=_seed, default=0)
     t.add_argument("--out", required=True, help="run directory")
     t.add_argument("--device", default="cpu", help="cpu or cuda")
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
-    t.add_argument("--checkpoint-every", type=int, default=10, help="episodes between checkpoints")
-    t.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    t.add_argument(
+        "--checkpoint-every", type=_positive, default=10, help="episodes between checkpoints"
+    )
+    t.add_argument(
+        "--threads", type=_positive, default=None, help="torch threads (default: torch's)"
+    )
     t.set_defaults(func=_train)
 
     r = sub.add_parser("record", help="roll an expert out deterministically into demonstrations")
     r.add_argument("--body", required=True, choices=["cheetah3", "cheetah2"])
     r.add_argument("--policy", required=True, help="expert checkpoint (.pt)")
-    r.add_argument("--episodes", type=int, default=10)
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--episodes", type=_positive, default=10)
+    r.add_argument("--seed", type=_seed, default=0)
     r.add_argument("-o", "--output", required=True, help="output .npz")
     r.add_argument("--device", default="cpu")
     r.set_defaults(func=_record)
 
 
+def _positive(text: str) -> int:
+    from coil.experiment.cli import positive_int
+
+    return positive_int(text)
+
+
+def _seed(text: str) -> int:
+    from coil.experiment.cli import seed_int
+
+    return seed_int(text)
+
+
 def _train(args: argparse.Namespace) -> int:
     import torch
 
+    from coil.experiment.config import check_device
     from coil.rl.expert import train_expert
+
+    check_device(args.device, "--device")
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -58,8 +79,25 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from coil.errors import CoilError
+    from coil.experiment.config import check_device
+    from coil.experiment.manifest import load_torch
     from coil.rl.expert import record_expert
 
+    check_device(args.device, "--device")
+    policy = Path(args.policy)
+    if policy.is_dir():
+        found = sorted(policy.glob("expert_*.pt"))
+        hint = f" (it holds {found[0]})" if found else ""
+        raise CoilError(f"--policy {policy} is a directory; expected a policy .pt file{hint}")
+    state = load_torch(policy)  # refuses a truncated or foreign file, naming it
+    if not isinstance(state, dict) or "shapes" not in state:
+        raise CoilError(f"--policy {policy} is not a SAC policy checkpoint")
+    output = Path(args.output)
+    if output.is_dir() or not output.parent.is_dir():
+        raise CoilError(f"-o {output}: expected a .npz path in an existing directory")
     demo = record_expert(
         args.body, args.policy, episodes=args.episodes, seed=args.seed, device=args.device
     )
