@@ -100,7 +100,12 @@ def test_pickled_arrays_are_refused(tmp_path):
     with zipfile.ZipFile(path, "w"):
         pass
     np.savez(path, metadata=np.array([{"evil": 1}], dtype=object))
-    with pytest.raises(DemonstrationFormatError):
+    # Refused by np.load(allow_pickle=False), the file and field named: not by some later check
+    # that happens to reject the unpickled object.
+    with pytest.raises(
+        DemonstrationFormatError,
+        match=r"pickled\.npz: field 'metadata' is unreadable .*allow_pickle=False",
+    ):
         Demonstrations.load(path)
 
 

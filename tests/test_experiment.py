@@ -9,12 +9,10 @@ import sys
 import time
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
 import coil  # noqa: F401
-from coil.demos.recorder import record
 from coil.experiment.coimitation import CoImitation
 from coil.experiment.config import RunConfig, apply_overrides, parse_set_arguments
 from coil.experiment.tasks import METHODS
@@ -62,25 +60,18 @@ def tiny_config(method: str, steps: int = 6 * EPISODE) -> RunConfig:
     return apply_overrides(config, overrides)
 
 
-@pytest.fixture(scope="module")
-def demo_file(tmp_path_factory) -> Path:
-    """Demonstrations of a 2-segment cheetah driven by a fixed open-loop gait."""
-    env = gym.make("coil/Cheetah2-v0", max_episode_steps=EPISODE)
-    phase = {"t": 0}
-
-    def gait(obs):
-        phase["t"] += 1
-        return np.sin(0.3 * phase["t"] + np.arange(4))
-
-    demo = record(env, gait, episodes=3, seed=0)
-    path = tmp_path_factory.mktemp("demos") / "cheetah2_gait.npz"
-    demo.save(path)
-    return path
+@pytest.fixture
+def demo_file(gait_demos) -> Path:
+    """Demonstrations of a 2-segment cheetah driven by a fixed open-loop gait (session-wide)."""
+    return gait_demos
 
 
 def _rows(path: Path) -> list[dict]:
     with path.open() as f:
         return list(csv.DictReader(f))
+
+
+WARMUP_EPISODES = 3  # tiny_config: morphology_warmup_steps = 3 episodes of random bodies
 
 
 @pytest.mark.slow
@@ -91,6 +82,15 @@ def test_every_method_completes_with_finite_metrics(method, demo_file, tmp_path)
     run = CoImitation(
         tiny_config(method), tmp_path / method, Demonstrations.load(demo_file), progress=False
     )
+    proposed: list[np.ndarray] = []
+    propose = run.optimizer.propose
+
+    def recording_propose(history):
+        xi = propose(history)
+        proposed.append(np.array(xi, dtype=np.float64))
+        return xi
+
+    run.optimizer.propose = recording_propose
     summary = run.run()
     for name in RUN_FILES:
         assert (tmp_path / method / name).exists(), name
@@ -103,17 +103,27 @@ def test_every_method_completes_with_finite_metrics(method, demo_file, tmp_path)
     space = run.space
     assert np.all(xis >= space.bounds[0] - 1e-12) and np.all(xis <= space.bounds[1] + 1e-12)
     if METHODS[method].adapts_morphology:
-        assert len({tuple(x) for x in xis}) > 1, "the morphology never changed"
+        # After the random warm-up every body is the optimiser's proposal (BO's LCB minimiser,
+        # CMA-ES's population member, the Q-function's PSO argmax, ...), in order, and the
+        # optimiser moved: random warm-up draws alone no longer pass.
+        after = xis[WARMUP_EPISODES:]
+        assert len(proposed) >= len(after), "the optimiser was never asked after the warm-up"
+        # (the CSV keeps 6 significant digits)
+        np.testing.assert_allclose(after, np.array(proposed[: len(after)]), rtol=1e-5)
+        assert not np.allclose(after, space.default), "the optimiser only proposed the default"
     else:
+        assert proposed == []
         np.testing.assert_allclose(xis, np.tile(space.default, (len(xis), 1)))
     losses = _rows(tmp_path / method / "losses.csv")
     assert losses and all(np.isfinite(float(r["sac_critic_loss"])) for r in losses)
 
 
-COMPARED = ["episode", "steps", "morphology", "distance", "env_return", "length"]
+# Wall-clock quantities, the only things a resumed run may differ in.
+WALL_COLUMNS = {"steps_per_s"}
+WALL_SUMMARY = {"wall_s"}
 
 
-def _train_cmd(demo_file: Path, config_file: Path, out: Path, resume: bool = False):
+def _train_cmd(demo_file: Path, config_file: Path, out: Path, method: str, resume: bool = False):
     cmd = [sys.executable, "-m", "coil.cli", "train", "--no-progress"]
     if resume:
         return [*cmd, "--resume", str(out), "--demos", str(demo_file)]
@@ -124,7 +134,7 @@ def _train_cmd(demo_file: Path, config_file: Path, out: Path, resume: bool = Fal
         "--task",
         "cheetah-2to3",
         "--method",
-        "coil",
+        method,
         "--seed",
         "3",
         "--demos",
@@ -134,24 +144,113 @@ def _train_cmd(demo_file: Path, config_file: Path, out: Path, resume: bool = Fal
     ]
 
 
-@pytest.mark.slow
-def test_sigkill_and_resume_reproduce_the_uninterrupted_run(demo_file, tmp_path):
-    config = tiny_config("coil", steps=8 * EPISODE)
-    config_file = tmp_path / "tiny.json"
-    config.save(config_file)
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+def _csv_without_wall(path: Path) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in _rows(path)]
 
-    full = tmp_path / "full"
-    subprocess.run(
-        _train_cmd(demo_file, config_file, full), check=True, env=env, capture_output=True
+
+def _tensorboard_scalars(directory: Path) -> dict[tuple[str, int], float]:
+    """Every scalar as TensorBoard shows it: files in the order they were started, and a run's
+    purge marker (written on resume) discards the older files' events from its step on."""
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
+    from tensorboard.util.tensor_util import make_ndarray
+
+    def events(path: Path) -> list:
+        out = []
+        try:
+            for event in EventFileLoader(str(path)).Load():
+                out.append(event)
+        except Exception:  # a record cut off by SIGKILL ends that file
+            pass
+        return out
+
+    files = [events(p) for p in directory.glob("events.out.tfevents.*")]
+    files.sort(key=lambda evs: evs[0].wall_time if evs else 0.0)
+    scalars: dict[tuple[str, int], float] = {}
+    for file in files:
+        for event in file:
+            if event.HasField("session_log") and event.session_log.status == 1:  # START
+                scalars = {k: v for k, v in scalars.items() if k[1] < event.step}
+            for value in event.summary.value:
+                if not any(w in value.tag for w in WALL_COLUMNS):
+                    number = (
+                        float(make_ndarray(value.tensor))
+                        if value.HasField("tensor")
+                        else value.simple_value
+                    )
+                    scalars[(value.tag, event.step)] = number
+    return scalars
+
+
+def _assert_same_tree(a, b, where: str) -> None:
+    """Nested dicts / lists of tensors and plain values, compared exactly."""
+    import torch
+
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and torch.equal(a, b), where
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), where
+        for k in a:
+            _assert_same_tree(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, list | tuple):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _assert_same_tree(x, y, f"{where}[{i}]")
+    else:
+        assert a == b, where
+
+
+def _assert_same_outputs(full: Path, cut: Path, n_episodes: int) -> None:
+    episodes = _csv_without_wall(cut / "episodes.csv")
+    assert [int(r["episode"]) for r in episodes] == list(range(1, n_episodes + 1)), (
+        "lost or duplicated episodes"
+    )
+    for name in ("episodes", "morphologies", "evaluations", "losses"):
+        a = _csv_without_wall(full / f"{name}.csv")
+        assert a, name
+        assert a == _csv_without_wall(cut / f"{name}.csv"), name
+    for name in ("final_morphology.json", "config.json"):
+        assert json.loads((full / name).read_text()) == json.loads((cut / name).read_text()), name
+    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (full, cut))
+    assert {k: v for k, v in sa.items() if k not in WALL_SUMMARY} == {
+        k: v for k, v in sb.items() if k not in WALL_SUMMARY
+    }
+    import torch
+
+    _assert_same_tree(
+        torch.load(full / "policy.pt", weights_only=False),
+        torch.load(cut / "policy.pt", weights_only=False),
+        "policy.pt",
     )
 
-    cut = tmp_path / "cut"
+
+@pytest.fixture(
+    scope="module",
+    params=[  # SAIL + BO; SAIL on the fixed body. One worker per pair under xdist.
+        pytest.param("coil", marks=pytest.mark.xdist_group("resume-coil")),
+        pytest.param("sail", marks=pytest.mark.xdist_group("resume-sail")),
+    ],
+)
+def killed_and_resumed(request, gait_demos, tmp_path_factory) -> tuple[Path, Path]:
+    """(uninterrupted run, run SIGKILLed after its 4th checkpoint and resumed), 8 episodes."""
+    method = request.param
+    root = tmp_path_factory.mktemp(f"resume-{method}")
+    config = tiny_config(method, steps=8 * EPISODE)
+    config_file = root / "tiny.json"
+    config.save(config_file)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    full, cut = root / "full", root / "cut"
     proc = subprocess.Popen(
-        _train_cmd(demo_file, config_file, cut),
+        _train_cmd(gait_demos, config_file, cut, method),
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+    )
+    # The uninterrupted run meanwhile, on the other core.
+    reference = subprocess.Popen(
+        _train_cmd(gait_demos, config_file, full, method),
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
     )
     deadline = time.time() + 300
     while time.time() < deadline:  # kill once a mid-run checkpoint exists
@@ -163,22 +262,158 @@ def test_sigkill_and_resume_reproduce_the_uninterrupted_run(demo_file, tmp_path)
                 episodes = 0
             if episodes >= 4:
                 break
-        time.sleep(0.05)
+        time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (cut / "summary.json").exists(), "the run finished before it was killed"
     subprocess.run(
-        _train_cmd(demo_file, config_file, cut, resume=True),
+        _train_cmd(gait_demos, config_file, cut, method, resume=True),
         check=True,
         env=env,
         capture_output=True,
     )
+    _, err = reference.communicate(timeout=300)
+    assert reference.returncode == 0, err.decode()[-2000:]
+    return full, cut
 
-    a, b = _rows(full / "episodes.csv"), _rows(cut / "episodes.csv")
-    assert [int(r["episode"]) for r in b] == list(range(1, 9)), "lost or duplicated episodes"
-    assert [{k: r[k] for k in COMPARED} for r in a] == [{k: r[k] for k in COMPARED} for r in b]
-    ma, mb = _rows(full / "morphologies.csv"), _rows(cut / "morphologies.csv")
-    assert ma == mb
+
+@pytest.mark.slow
+def test_sigkill_and_resume_reproduce_the_uninterrupted_run(killed_and_resumed):
+    """Every output file of the killed-and-resumed run equals the uninterrupted run's:
+    episodes, morphologies, evaluations and losses CSV, summary.json (wall time aside),
+    final_morphology.json, config.json and every tensor of policy.pt."""
+    _assert_same_outputs(*killed_and_resumed, n_episodes=8)
+
+
+@pytest.mark.slow
+def test_resumed_tensorboard_scalars_equal_the_uninterrupted_runs(killed_and_resumed):
+    full, cut = killed_and_resumed
+    ta, tb = _tensorboard_scalars(full / "tensorboard"), _tensorboard_scalars(cut / "tensorboard")
+    assert {"episode/distance", "morphology/y", "train/sac/critic_loss"} <= {t for t, _ in ta}
+    assert tb.keys() <= ta.keys()
+    for key in tb:  # NaN (a diverged episode's distance) equals NaN here
+        assert ta[key] == tb[key] or (np.isnan(ta[key]) and np.isnan(tb[key])), key
+    # Known loss (see the strict xfail below): only the last checkpointed step's scalars.
+    assert len({step for _, step in ta.keys() - tb.keys()}) <= 1
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="coimitation.py resumes with RunLogger(purge_step=st.steps): TensorBoard then hides "
+    "the scalars the killed run logged at that step (its last checkpointed episode), which the "
+    "resumed run never rewrites; purge_step=st.steps + 1 would keep them",
+)
+def test_resumed_tensorboard_keeps_the_last_checkpointed_episode(killed_and_resumed):
+    full, cut = killed_and_resumed
+    ta, tb = _tensorboard_scalars(full / "tensorboard"), _tensorboard_scalars(cut / "tensorboard")
+    assert ta.keys() == tb.keys()
+
+
+def test_each_episode_simulates_the_body_it_logs(demo_file, tmp_path):
+    """The MuJoCo model stepped in every training episode is the one built from the ξ that
+    episodes.csv logs for it: capsule lengths, body positions, masses and inertias, not the
+    default body's (coil-rs: a new random body every episode)."""
+    from coil.demos.format import Demonstrations
+    from coil.robots import get_robot
+
+    run = CoImitation(
+        tiny_config("coil-rs", steps=5 * EPISODE),
+        tmp_path / "bodies",
+        Demonstrations.load(demo_file),
+        progress=False,
+    )
+    base = run.env.unwrapped
+    models: list[list] = []
+    original_reset, original_step = base.reset, base.step
+
+    def reset(*args, **kwargs):
+        out = original_reset(*args, **kwargs)
+        models.append([])
+        return out
+
+    def step(action):
+        models[-1].append(base.model)
+        return original_step(action)
+
+    base.reset, base.step = reset, step
+    run.run()
+    episodes = _rows(tmp_path / "bodies" / "episodes.csv")
+    assert len(models) == len(episodes) == 5
+    robot = get_robot("cheetah3")
+    default = robot.build(None)
+    fields = ("geom_size", "geom_pos", "body_pos", "body_mass", "body_inertia")
+    for row, stepped in zip(episodes, models, strict=True):
+        assert len(stepped) == int(row["length"]) and all(m is stepped[0] for m in stepped)
+        xi = np.array([float(row[f"xi_{n}"]) for n in robot.space.names])
+        expected = robot.build(xi)
+        for field in fields:  # the CSV keeps 6 significant digits of ξ
+            np.testing.assert_allclose(
+                getattr(stepped[0], field), getattr(expected, field), rtol=1e-4, atol=1e-9
+            )
+        if not np.allclose(xi, robot.space.default):
+            assert not np.allclose(stepped[0].body_mass, default.body_mass)
+            assert not np.allclose(stepped[0].geom_size, default.geom_size)
+    assert not np.allclose(
+        [float(episodes[-1][f"xi_{n}"]) for n in robot.space.names], robot.space.default
+    )
+
+
+def test_the_loop_rewards_sac_with_the_scaled_rewarder_output(demo_file, tmp_path):
+    """Through the real loop (GAIL): every SAC update gets reward_scale × the discriminator's
+    logit (the AIRL reward, positive where the batch looks like the demonstrations), computed
+    after ``rewarder.updates_per_step`` discriminator updates on that step."""
+    from coil.demos.format import Demonstrations
+
+    config = apply_overrides(
+        tiny_config("gail", steps=4 * EPISODE),
+        {"rewarder.reward_scale": 2.5, "rewarder.updates_per_step": 3},
+    )
+    run = CoImitation(config, tmp_path / "reward", Demonstrations.load(demo_file), progress=False)
+    gail, agent = run.rewarder, run.agent
+    log: list = []
+    rewarder_update, agent_update = gail.update, agent.update
+
+    def count_rewarder_update(*args, **kwargs):
+        log.append("rewarder")
+        return rewarder_update(*args, **kwargs)
+
+    def check_agent_update(batch, *args, **kwargs):
+        import torch
+
+        was_training = gail.disc.training
+        gail.disc.eval()  # scoring is dropout-free
+        with torch.no_grad():
+            logit = gail.logits(gail.inputs(batch["feat"], batch["next_feat"]))
+            expert_prob = torch.sigmoid(logit.double())
+        gail.disc.train(was_training)
+        log.append(
+            (
+                batch["reward"].detach().clone(),
+                2.5 * (expert_prob.log() - (1 - expert_prob).log()).float(),
+            )
+        )
+        return agent_update(batch, *args, **kwargs)
+
+    gail.update, agent.update = count_rewarder_update, check_agent_update
+    run.run()
+    sac_steps = [entry for entry in log if entry != "rewarder"]
+    assert len(sac_steps) >= 2 * EPISODE
+    for got, expected in sac_steps:
+        assert got.shape == expected.shape
+        assert got.std() > 0
+        np.testing.assert_allclose(got.numpy(), expected.numpy(), rtol=1e-4, atol=1e-5)
+    # Between two SAC updates: exactly updates_per_step rewarder updates.
+    gaps, n = [], 0
+    for entry in log:
+        if entry == "rewarder":
+            n += 1
+        else:
+            gaps.append(n)
+            n = 0
+    # (the first gap also holds the warm-up, when the rewarder trains before SAC starts)
+    # (sac.updates_per_step > 1 would put gaps of 0 between the SAC updates of one step)
+    assert gaps[0] % 3 == 0 and {g for g in gaps[1:] if g} == {3}, sorted(set(gaps))
 
 
 def test_diverging_simulation_ends_the_episode_not_the_run(demo_file, tmp_path):
@@ -251,19 +486,29 @@ def test_humanoid_task_without_mocap_names_the_variable(monkeypatch, tmp_path):
         CoImitation(RunConfig(task="humanoid-walk", method="sail"), tmp_path, progress=False)
 
 
-def test_evaluate_command_reports_mean_and_spread(demo_file, tmp_path, capsys):
+@pytest.mark.xdist_group("tiny_runs")
+def test_evaluate_command_reports_mean_and_spread(tiny_runs, gait_demos, capsys):
+    """``coil evaluate`` on a finished run: mean and (population) std over its episodes, each
+    episode's distance measured on its own, and the default body for a fixed-body method."""
     from coil.cli import main
     from coil.demos.format import Demonstrations
+    from coil.experiment.coimitation import load_run_config
+    from coil.rl.sac import SAC
 
-    run = CoImitation(
-        tiny_config("sail", steps=2 * EPISODE),
-        tmp_path / "ev",
-        Demonstrations.load(demo_file),
-        progress=False,
-    )
-    run.run()
+    run_dir = tiny_runs / "sail" / "s0"
     capsys.readouterr()
-    assert main(["evaluate", str(tmp_path / "ev"), "--episodes", "2"]) == 0
+    assert main(["evaluate", str(run_dir), "--episodes", "2", "--seed", "11"]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert np.isfinite(report["distance_mean"]) and report["distance_std"] >= 0
+    # The run's own demonstrations (the tiny runs were trained on ``gait_demos``).
+    run = CoImitation(
+        load_run_config(run_dir), run_dir, Demonstrations.load(gait_demos), progress=False
+    )
+    run.load_checkpoint()
+    run.agent = SAC.load(run_dir / "policy.pt")
+    each = [run.evaluate(run.space.default, 1, seed=11 + i)["distance_mean"] for i in range(2)]
+    assert each[0] != each[1]
+    assert report["distance_mean"] == pytest.approx(np.mean(each), rel=1e-9)
+    assert report["distance_std"] == pytest.approx(np.std(each), rel=1e-9)
     assert report["xi"] == pytest.approx(list(run.space.defaults))
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert report["baseline"] == pytest.approx(summary["demonstrations_baseline"])

@@ -8,7 +8,6 @@ import pytest
 import coil  # noqa: F401
 from coil.markers import FeatureSelection, MarkerReader, column_indices, feature_names
 from coil.robots import get_robot
-from coil.robots.cheetah import DEFAULT_HALF_LENGTHS
 
 
 def _features_at_zero(robot, xi=None):
@@ -104,5 +103,15 @@ def test_feature_table_names_are_stable():
         column_indices(names, ["back/ankle/pos_abs/x"])
 
 
-def test_default_lengths_documented():
-    assert get_robot("cheetah3").space.defaults == tuple(DEFAULT_HALF_LENGTHS.values())
+def test_default_lengths_are_halfcheetah_v5s():
+    """The defaults against Gymnasium's own model (not the dict they are built from): the
+    capsule half-lengths of HalfCheetah-v5's leg geoms, and the default cheetah3 body's."""
+    reference = gym.make("HalfCheetah-v5").unwrapped.model
+    built = get_robot("cheetah3").build(None)
+    space = get_robot("cheetah3").space
+    assert space.names == ("bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot")
+    for name, default in zip(space.names, space.defaults, strict=True):
+        for model in (reference, built):
+            geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+            assert model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CAPSULE
+            assert model.geom_size[geom][1] == pytest.approx(default, abs=1e-12), name

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import record_gait_demos, tiny_run
 from matplotlib.collections import PolyCollection
 
 from coil.cli import main
@@ -21,16 +20,14 @@ from coil.experiment.plots import (
     plot_runs,
 )
 
+pytestmark = pytest.mark.xdist_group("tiny_runs")
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory) -> Path:
-    """Two seeds of CoIL with random search (adapts the body, cheaper than BO) and one of SAIL
-    (fixed body) on cheetah-2to3, as ``ROOT/METHOD/sSEED``."""
-    root = tmp_path_factory.mktemp("plot_runs")
-    demos = record_gait_demos(root / "demos.npz")
-    for method, seed in (("coil-rs", 0), ("coil-rs", 1), ("sail", 0)):
-        tiny_run(root / "runs" / method / f"s{seed}", method, seed, demos)
-    return root / "runs"
+
+@pytest.fixture
+def runs(tiny_runs) -> Path:
+    """Two seeds of CoIL with random search and one of SAIL on cheetah-2to3, as
+    ``ROOT/METHOD/sSEED`` (the session's ``tiny_runs``)."""
+    return tiny_runs
 
 
 def _evaluations(run: Path) -> dict[str, np.ndarray]:

@@ -72,18 +72,33 @@ def test_gradient_penalty_zero_for_unit_slope_linear_critic() -> None:
 
 
 # ----- GAIL -------------------------------------------------------------------------------
-def test_airl_reward_is_the_discriminator_logit() -> None:
-    gail = make_rewarder("gail", F, seed=0)
-    train_adversary(gail, 20)
+def test_airl_reward_is_the_log_odds_the_labels_pin_down() -> None:
+    """reward = log ψ − log(1 − ψ), ψ = P(demonstrator), checked against a value the training
+    fixes independently of the code that computes it: on separable data the cross-entropy with
+    labels 0.8 / 0.2 is minimised by ψ = 0.8 on demonstrations and 0.2 on the imitator, so the
+    AIRL reward tends to +log 4 and −log 4 (a GAIL reward log ψ would give −0.22 and −1.61, a
+    sign flip the opposite, a probability 0.8 / 0.2). ``reward_scale`` multiplies it exactly."""
+    rewards = {}
+    for scale in (1.0, 2.0):
+        gail = make_rewarder("gail", F, hidden=SMALL, dropout=0.0, reward_scale=scale, seed=0)
+        train_adversary(gail, 200)
+        demo_like = gail.reward(gaussians(512, 0.0, 70), gaussians(512, 1.5, 71))
+        agent_like = gail.reward(gaussians(512, 0.0, 72), gaussians(512, -1.5, 73))
+        rewards[scale] = demo_like, agent_like
+    demo_like, agent_like = rewards[1.0]
+    assert float(demo_like.median()) == pytest.approx(math.log(4), abs=0.15)
+    assert float(agent_like.median()) == pytest.approx(-math.log(4), abs=0.15)
+    for unscaled, scaled in zip(rewards[1.0], rewards[2.0], strict=True):
+        torch.testing.assert_close(scaled, 2.0 * unscaled)
+
+
+def test_gail_reward_is_deterministic_despite_dropout() -> None:
+    gail = make_rewarder("gail", F, seed=0)  # dropout 0.5 in training
+    train_adversary(gail, 5)
     feat, nxt = gaussians(32, 0.0, 7), gaussians(32, 0.5, 8)
-    reward = gail.reward(feat, nxt)
-    gail.disc.eval()
-    with torch.no_grad():
-        logit = gail.logits(gail.inputs(feat, nxt))
-        psi = torch.sigmoid(logit.double())
-    assert torch.equal(reward, logit)
-    assert torch.allclose(reward.double(), psi.log() - (1 - psi).log(), atol=1e-5)
-    assert torch.equal(gail.reward(feat, nxt), reward)  # no dropout when scoring
+    assert gail.disc.training
+    assert torch.equal(gail.reward(feat, nxt), gail.reward(feat, nxt))
+    assert gail.disc.training  # scoring does not leave the discriminator in eval mode
 
 
 def test_gail_scores_demonstration_like_features_higher() -> None:
@@ -187,7 +202,8 @@ def test_inverse_dynamics_recovers_actions_of_linear_system() -> None:
 
 
 def test_policy_prior_loss_moves_only_the_policy() -> None:
-    sail = SAIL(F, make_rewarder("sail", F).config, act_dim=2, xi_dim=1)
+    # The reduction set explicitly: the test does not depend on which one is the default.
+    sail = SAIL(F, make_rewarder("sail", F, prior_reduction="sum").config, act_dim=2, xi_dim=1)
     batch = {"feat": gaussians(8, 0, 1), "next_feat": gaussians(8, 0, 2), "xi": torch.ones(8, 1)}
     mean_action = torch.zeros(8, 2, requires_grad=True)
     loss_fn = sail.actor_extra_loss()

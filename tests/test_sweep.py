@@ -4,9 +4,11 @@ without repeating finished runs."""
 from __future__ import annotations
 
 import csv
+import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import EPISODE, record_gait_demos, tiny_config
 
@@ -61,7 +63,13 @@ def test_two_run_sweep_completes_and_writes_the_table(finished):
         assert (out / TASK / "sail" / f"s{seed}" / "summary.json").exists()
     (row,) = _rows(out / "results.csv")
     assert (row["task"], row["method"], row["seeds"]) == (TASK, "sail", "2")
-    assert float(row["final_distance_mean"]) > 0 and float(row["final_distance_std"]) >= 0
+    finals = [
+        json.loads((out / TASK / "sail" / f"s{s}" / "summary.json").read_text())["final_distance"]
+        for s in (0, 1)
+    ]
+    assert finals[0] != finals[1]  # two seeds, two outcomes: the spread is not trivially 0
+    assert float(row["final_distance_mean"]) == pytest.approx(np.mean(finals), rel=1e-9)
+    assert float(row["final_distance_std"]) == pytest.approx(np.std(finals), rel=1e-9)
     md = (out / "results.md").read_text()
     assert "| task | method | seeds | final distance (mean ± std)" in md
     assert f"| {TASK} | sail | 2/2 |" in md

@@ -8,7 +8,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from helpers import record_gait_demos, tiny_run
 
 from coil.cli import main
 from coil.demos.format import Demonstrations
@@ -30,15 +29,16 @@ def _renderer_problem() -> str | None:
     return None
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory) -> tuple[Path, Path]:
+pytestmark = pytest.mark.xdist_group("tiny_runs")
+
+
+@pytest.fixture
+def run(tiny_runs, gait_demos) -> tuple[Path, Path]:
+    """The session's tiny sail run (seed 0) and its demonstrations."""
     problem = _renderer_problem()
     if problem:
         pytest.skip(problem)
-    root = tmp_path_factory.mktemp("video")
-    demos = record_gait_demos(root / "demos.npz")
-    tiny_run(root / "run", "sail", 0, demos)
-    return root / "run", demos
+    return tiny_runs / "sail" / "s0", gait_demos
 
 
 def test_coil_video_writes_mp4_and_gif_of_the_expected_length(run, tmp_path):
