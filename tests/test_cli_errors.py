@@ -435,3 +435,27 @@ def test_manifest_of_the_finished_run_verifies(workspace):
     assert set(manifest.verify_all()) >= {"config.json", "policy.pt", "summary.json"}
     assert manifest.data["demonstrations"]["path"] == str(workspace / "demos.npz")
     assert len(Manifest.read(run / "checkpoint", "coil-checkpoint-manifest").verify_all()) == 4
+
+
+def test_video_refuses_damaged_weights_and_bad_sizes(ws, capsys):
+    flip_bit(ws / "run" / "policy.pt")
+    refused(capsys, ws, ["video", "run", "--frames", "2"], "policy.pt", "sha256")
+    refused(capsys, ws, ["video", "run", "--size", "100"], "--size", "multiple of 16")
+
+
+def test_video_refuses_changed_demonstrations(ws, capsys):
+    path = _move_demos(ws)
+    demos = Demonstrations.load(path)
+    Demonstrations([e[::-1] for e in demos.episodes], demos.feature_names, demos.dt).save(path)
+    refused(capsys, ws, ["video", "run", "--frames", "2"], "mydemos.npz changed since")
+
+
+CMU = Path(os.environ.get("COIL_CMU_DIR", "/work/shared/data/cmu-mocap"))
+
+
+@pytest.mark.skipif(not (CMU / "10.asf").exists(), reason="raw CMU files not here")
+def test_a_renamed_skeleton_of_another_subject_is_refused(ws, capsys):
+    shutil.copy(CMU / "10.asf", ws / "07.asf")  # subject 10's skeleton named as subject 07's
+    shutil.copy(CMU / "07_01.amc", ws / "07_01.amc")
+    argv = ["demos", "mocap", "--asf", "07.asf", "--amc", "07_01.amc", "-o", "walk.npz"]
+    refused(capsys, ws, argv, "07.asf is not CMU subject 07's skeleton", "lfemur")

@@ -48,10 +48,10 @@ def add_plot_parsers(subparsers) -> None:
     v.add_argument(
         "-o", "--out", default=None, help="output path without extension (default RUN_DIR/video)"
     )
-    v.add_argument("--episodes", type=int, default=1)
+    v.add_argument("--episodes", type=_positive, default=1)
     v.add_argument(
         "--frames",
-        type=int,
+        type=_positive,
         default=None,
         metavar="N",
         help="stop after N frames (default: whole episodes)",
@@ -59,9 +59,12 @@ def add_plot_parsers(subparsers) -> None:
     v.add_argument(
         "--demos",
         default=None,
-        help="the demonstrations .npz the run imitated, if not the task's own",
+        help="a copy of the demonstrations the run imitated (default: the file its manifest "
+        "records, checked against its sha256)",
     )
-    v.add_argument("--size", type=int, default=320, help="panel height in pixels (multiple of 16)")
+    v.add_argument(
+        "--size", type=_size, default=320, help="panel height in pixels (multiple of 16)"
+    )
     v.add_argument("--formats", nargs="+", default=["mp4", "gif"], choices=["mp4", "gif"])
     v.add_argument("--shadows", action="store_true", help="MuJoCo shadows (slower)")
     v.add_argument(
@@ -87,10 +90,10 @@ def add_plot_parsers(subparsers) -> None:
     s.add_argument(
         "--methods", nargs="+", required=True, metavar="METHOD", help=f"of: {', '.join(METHODS)}"
     )
-    s.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    s.add_argument("--seeds", nargs="+", type=_seed, default=[0, 1, 2])
     s.add_argument(
         "--steps",
-        type=int,
+        type=_positive,
         default=None,
         help="environment steps per run (default: the paper's 1.5 M)",
     )
@@ -102,7 +105,10 @@ def add_plot_parsers(subparsers) -> None:
         "HOST:6379); default: a local Ray on this machine's cores",
     )
     s.add_argument(
-        "--num-cpus", type=int, default=None, help="local Ray: runs at once (default: all cores)"
+        "--num-cpus",
+        type=_positive,
+        default=None,
+        help="local Ray: runs at once (default: all cores)",
     )
     s.add_argument(
         "--gpus-per-run",
@@ -130,6 +136,25 @@ def add_plot_parsers(subparsers) -> None:
     s.set_defaults(func=_sweep)
 
 
+def _positive(text: str) -> int:
+    from coil.experiment.cli import positive_int
+
+    return positive_int(text)
+
+
+def _seed(text: str) -> int:
+    from coil.experiment.cli import seed_int
+
+    return seed_int(text)
+
+
+def _size(text: str) -> int:
+    value = _positive(text)
+    if value % 16:
+        raise argparse.ArgumentTypeError(f"{value} is not a multiple of 16")
+    return value
+
+
 def _plot(args: argparse.Namespace) -> int:
     from coil.experiment.plots import plot_runs
 
@@ -139,15 +164,20 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _video(args: argparse.Namespace) -> int:
+    from coil.experiment.coimitation import load_run_config
+    from coil.experiment.manifest import run_demonstrations, verify_run
     from coil.experiment.video import RendererUnavailable, render_video
 
+    load_run_config(args.run_dir)  # a run directory, its config.json as it was written
+    verify_run(args.run_dir, ["policy.pt"])
+    demos = run_demonstrations(args.run_dir, args.demos)  # the recorded file, checked
     try:
         result = render_video(
             args.run_dir,
             args.out,
             episodes=args.episodes,
             frames=args.frames,
-            demos=args.demos,
+            demos=demos,
             size=args.size,
             formats=args.formats,
             shadows=args.shadows,

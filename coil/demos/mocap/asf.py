@@ -150,6 +150,7 @@ class Skeleton:
     root_orientation: np.ndarray
     bones: dict[str, Bone]
     children: dict[str, tuple[str, ...]]
+    name: str | None = None  # the ``:name`` value (CMU files say "VICON")
 
     @property
     def metres_per_unit(self) -> float:
@@ -205,6 +206,7 @@ class _AsfReader:
         root: dict[str, object] = {}
         bones: dict[str, Bone] = {}
         children: dict[str, tuple[str, ...]] = {}
+        name: str | None = None
         while self.i < len(self.lines):
             line = self.lines[self.i]
             keyword = line.tokens[0].lower()
@@ -223,6 +225,8 @@ class _AsfReader:
             if keyword in (":version", ":name"):
                 if len(line.tokens) < 2:
                     raise self.error(line.number, f"expected a value after {keyword}")
+                if keyword == ":name":
+                    name = " ".join(line.tokens[1:])
             elif keyword in self._TEXT_SECTIONS:
                 self._skip_body()
             elif keyword == ":units":
@@ -263,6 +267,7 @@ class _AsfReader:
             root_orientation=root["orientation"] * scale,
             bones=bones,
             children=children,
+            name=name,
         )
 
     def _section_body(self) -> Iterator[Line]:

@@ -133,6 +133,51 @@ def find_preset_files(name: str, directory: str | os.PathLike | None = None) -> 
     return files
 
 
+# Bone lengths (file units, CMU ``length 0.45``) of the CMU skeletons the presets use, measured
+# from the published NN.asf files: every subject was calibrated on its own, so these identify
+# the subject. File names alone do not (a renamed skeleton of another subject is 0.3 m off).
+SUBJECT_BONES = ("lfemur", "rfemur", "ltibia", "rtibia", "lhumerus", "rhumerus")
+KNOWN_SKELETONS: dict[int, tuple[float, ...]] = {
+    7: (6.9246, 7.1548, 7.4051, 7.1295, 4.9676, 5.2186),
+    10: (7.1457, 7.4742, 8.1396, 7.6907, 5.1996, 5.6595),
+    11: (7.3316, 7.1513, 7.8083, 8.0635, 5.6732, 5.7337),
+    35: (7.4101, 7.6132, 7.9255, 7.9917, 5.0651, 5.3639),
+}
+BONE_TOLERANCE = 0.005  # relative
+
+
+def check_subject(skeleton, subject: str) -> None:
+    """Refuse a skeleton that is not subject ``subject``'s (``NN`` from its file name).
+
+    Compares the ASF's ``:name`` where it names a subject, and, for the subjects of the presets,
+    the lengths of the long bones with those of the subject's published skeleton.
+    """
+    where = Path(skeleton.path).name
+    if not re.fullmatch(r"\d+", subject):
+        return  # not a CMU subject number: nothing to compare with
+    named = re.fullmatch(r"(?:subject\s*)?(\d+)", (skeleton.name or "").strip(), re.IGNORECASE)
+    if named and int(named.group(1)) != int(subject):
+        raise ValueError(
+            f"{where}: its :name says subject {named.group(1)}, but the file is named for "
+            f"subject {subject}: every CMU subject has its own skeleton"
+        )
+    expected = KNOWN_SKELETONS.get(int(subject))
+    if expected is None:
+        return
+    missing = [b for b in SUBJECT_BONES if b not in skeleton.bones]
+    if missing:
+        raise ValueError(f"{where}: no bone {missing[0]!r}; not a CMU subject {subject} skeleton")
+    unit = 0.45 / skeleton.length_unit  # in the units of the published files (length 0.45)
+    for bone, length in zip(SUBJECT_BONES, expected, strict=True):
+        actual = skeleton.bones[bone].length * unit
+        if abs(actual - length) > BONE_TOLERANCE * length:
+            raise ValueError(
+                f"{where} is not CMU subject {subject}'s skeleton: bone {bone} is {actual:.4g} "
+                f"units long, subject {subject}'s is {length:.4g} (a renamed skeleton of another "
+                "subject?); every CMU subject has its own skeleton"
+            )
+
+
 def from_files(
     asf: str | os.PathLike,
     amcs: Sequence[str | os.PathLike],
@@ -154,11 +199,11 @@ def from_files(
             )
     layout = layout or humanoid_layout()
     skeleton = parse_asf(asf)
+    check_subject(skeleton, subject)
     episodes, trials = [], []
     for amc in amcs:
-        episodes.append(
-            retarget(skeleton, parse_amc(amc, skeleton), layout, dt, scale, cutoff_hz=cutoff_hz)
-        )
+        motion = parse_amc(amc, skeleton)  # refuses bones the skeleton lacks, or lacks
+        episodes.append(retarget(skeleton, motion, layout, dt, scale, cutoff_hz=cutoff_hz))
         trials.append(Path(amc).stem)
     resampling = "PCHIP on positions, velocities from its derivative"
     if cutoff_hz is not None:

@@ -1,0 +1,135 @@
+"""A run's manifest: every file coil trusts is recorded with its sha256 and still verifies after a
+resume, including one after a SIGKILL in the middle of training."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import coil  # noqa: F401
+from coil.cli import main
+from coil.demos.recorder import record
+from coil.experiment.manifest import CHECKPOINT_FORMAT, Manifest, sha256_file
+
+EPISODE = 40
+TINY = {
+    "task": "cheetah-2to3",
+    "method": "coil-rs",
+    "seed": 5,
+    "replay_capacity": 2000,
+    "schedule": {
+        "total_steps": 2 * EPISODE,
+        "max_episode_steps": EPISODE,
+        "random_action_steps": EPISODE,
+        "rewarder_warmup_steps": EPISODE,
+        "morphology_warmup_steps": 2 * EPISODE,
+        "episodes_per_morphology": 1,
+        "eval_every_episodes": 3,
+        "eval_episodes": 1,
+        "checkpoint_every_episodes": 1,
+    },
+    "sac": {"batch_size": 32, "hidden_sizes": [16, 16]},
+    "rewarder": {"batch_size": 32, "extra": {"hidden": [16, 16]}},
+    "prior": {"pretrain_steps": 80, "vae_epochs": 2, "inverse_epochs": 1},
+}
+CHECKPOINT_FILES = {"agent.pt", "rewarder.pt", "replay.npz", "state.json"}
+
+
+@pytest.fixture
+def setup(tmp_path) -> Path:
+    env = gym.make("coil/Cheetah2-v0", max_episode_steps=EPISODE)
+    t = {"t": 0}
+
+    def gait(obs):
+        t["t"] += 1
+        return np.sin(0.3 * t["t"] + np.arange(4))
+
+    record(env, gait, episodes=3, seed=0).save(tmp_path / "demos.npz")
+    (tmp_path / "tiny.json").write_text(json.dumps(TINY))
+    return tmp_path
+
+
+def _train_argv(root: Path, steps: int) -> list[str]:
+    return [
+        "train",
+        "--config",
+        str(root / "tiny.json"),
+        "--demos",
+        str(root / "demos.npz"),
+        "--out",
+        str(root / "run"),
+        "--steps",
+        str(steps),
+        "--no-progress",
+    ]
+
+
+def assert_manifest_verifies(run: Path, demos: Path) -> None:
+    manifest = Manifest.read(run)
+    verified = set(manifest.verify_all())
+    assert {"config.json", "policy.pt", "summary.json", "final_morphology.json"} <= verified
+    record = manifest.data["demonstrations"]
+    assert record["path"] == str(demos) and record["sha256"] == sha256_file(demos)
+    checkpoint = Manifest.read(run / "checkpoint", CHECKPOINT_FORMAT)
+    assert set(checkpoint.verify_all()) == CHECKPOINT_FILES
+
+
+def test_manifest_verifies_after_a_resume_to_a_longer_budget(setup, capsys):
+    assert main(_train_argv(setup, 2 * EPISODE)) == 0
+    first = Manifest.read(setup / "run").files["policy.pt"]["sha256"]
+    capsys.readouterr()
+    argv = ["train", "--resume", str(setup / "run"), "--steps", str(3 * EPISODE), "--no-progress"]
+    assert main(argv) == 0
+    assert f"applying --steps {3 * EPISODE} (was {2 * EPISODE})" in capsys.readouterr().out
+    assert_manifest_verifies(setup / "run", setup / "demos.npz")
+    assert Manifest.read(setup / "run").files["policy.pt"]["sha256"] != first
+    summary = json.loads((setup / "run" / "summary.json").read_text())
+    assert summary["steps"] == 3 * EPISODE and summary["episodes"] == 3
+
+
+@pytest.mark.slow
+def test_manifest_verifies_after_sigkill_and_resume(setup):
+    steps = 6 * EPISODE
+    cmd = [sys.executable, "-m", "coil.cli", *_train_argv(setup, steps)]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    episodes = setup / "run" / "episodes.csv"
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if episodes.exists() and len(episodes.read_text().splitlines()) >= 3:
+                break  # two episodes done and checkpointed: kill it inside the third
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    assert not (setup / "run" / "summary.json").exists()
+    resumed = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "coil.cli",
+            "train",
+            "--resume",
+            str(setup / "run"),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert_manifest_verifies(setup / "run", setup / "demos.npz")
+    summary = json.loads((setup / "run" / "summary.json").read_text())
+    assert summary["steps"] == steps
