@@ -225,32 +225,63 @@ def test_markers_sit_on_the_segments():
     np.testing.assert_allclose(site("torso/head"), data.geom("head").xpos)
 
 
-def test_limb_lengths_scale_with_their_factor():
-    _, _, base = _features_at_qpos0([1.0, 1.0, 1.0])
-    lengths = _cumulative_lengths(base)
-    assert lengths["left_leg/knee"] == pytest.approx(np.linalg.norm([0, 0.01, 0.403]))
-    cases = (
-        ([1.0, 1.0, 2.0], 2.0, 1.0),
-        ([1.0, 2.0, 1.0], 1.0, 2.0),
-        ([1.0, 0.5, 0.5], 0.5, 0.5),
-        ([0.5, 1.0, 1.0], 1.0, 1.0),
-    )
-    for xi, legs, arms in cases:  # (ξ, expected leg factor, expected arm factor)
-        got = _cumulative_lengths(_features_at_qpos0(xi)[2])
-        for key, length in lengths.items():
-            factor = legs if "_leg/" in key else arms
-            assert got[key] == pytest.approx(factor * length, rel=1e-9), (xi, key)
+def _hip_to_foot(xi) -> float:
+    model = ROBOT.build(np.asarray(xi, dtype=float))
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    return float(np.linalg.norm(data.body("right_foot").xpos - data.body("right_thigh").xpos))
 
 
-def test_torso_scales_the_trunk_uniformly():
-    default, scaled = ROBOT.build(), ROBOT.build([2.0, 1.0, 1.0])
-    for geom in ("torso1", "head", "uwaist", "lwaist", "butt"):
-        np.testing.assert_allclose(scaled.geom(geom).size, 2 * default.geom(geom).size)
-    for geom in ("right_thigh1", "right_shin1", "right_foot", "right_uarm1", "right_hand"):
-        np.testing.assert_allclose(scaled.geom(geom).size, default.geom(geom).size)
-    for body in ("lwaist", "pelvis", "right_thigh", "left_upper_arm"):
-        np.testing.assert_allclose(scaled.body(body).pos, 2 * default.body(body).pos)
-    assert scaled.body("pelvis").mass[0] == pytest.approx(8 * default.body("pelvis").mass[0])
+def test_legs_lengthen_thigh_and_shin_only():
+    """The authors' rule: ``legs`` multiplies the two capsule lengths; the feet keep their size."""
+    default, long = ROBOT.build(), ROBOT.build([1.0, 1.0, 2.0])
+    ratio = _hip_to_foot([1, 1, 2]) / _hip_to_foot([1, 1, 1])
+    # hip -> foot body: 0.853 m at the default, + (0.34 + 0.3) m at legs = 2
+    assert ratio == pytest.approx((0.853 + 0.64) / 0.853, abs=2e-3)
+    assert ratio == pytest.approx(1.72, abs=0.04)  # DESIGN §4b's figure for the template
+    for side in ("left", "right"):
+        thigh, shin = f"{side}_thigh1", f"{side}_shin1"
+        assert long.geom(thigh).size[1] == pytest.approx(2 * default.geom(thigh).size[1])
+        assert long.geom(shin).size[1] == pytest.approx(2 * default.geom(shin).size[1])
+        np.testing.assert_allclose(
+            long.geom(f"{side}_foot").size, default.geom(f"{side}_foot").size
+        )
+        np.testing.assert_allclose(long.geom(f"{side}_foot").pos, default.geom(f"{side}_foot").pos)
+        knee = long.body(f"{side}_shin").pos - default.body(f"{side}_shin").pos
+        foot = long.body(f"{side}_foot").pos - default.body(f"{side}_foot").pos
+        np.testing.assert_allclose(np.abs(knee), [0, 0.01, 0.34], atol=1e-12)
+        np.testing.assert_allclose(foot, [0, 0, -0.3], atol=1e-12)
+    assert long.body("right_thigh").mass[0] > 1.8 * default.body("right_thigh").mass[0]
+    np.testing.assert_allclose(long.body("torso").mass, default.body("torso").mass)
+
+
+def test_arms_lengthen_upper_and_lower_arm_only():
+    default, long = ROBOT.build(), ROBOT.build([1.0, 2.0, 1.0])
+    for side in ("left", "right"):
+        for geom in (f"{side}_uarm1", f"{side}_larm"):
+            assert long.geom(geom).size[1] == pytest.approx(2 * default.geom(geom).size[1])
+            assert long.geom(geom).size[0] == default.geom(geom).size[0]
+        elbow = long.body(f"{side}_lower_arm").pos - default.body(f"{side}_lower_arm").pos
+        np.testing.assert_allclose(np.abs(elbow), [0.16, 0.16, 0.16], atol=1e-12)
+        np.testing.assert_allclose(
+            long.geom(f"{side}_hand").size, default.geom(f"{side}_hand").size
+        )
+    np.testing.assert_allclose(long.body("right_thigh").mass, default.body("right_thigh").mass)
+
+
+def test_torso_doubles_the_trunk_radii_and_offsets():
+    default, wide = ROBOT.build(), ROBOT.build([2.0, 1.0, 1.0])
+    for geom in ("torso1", "uwaist", "lwaist"):
+        assert wide.geom(geom).size[0] == pytest.approx(2 * default.geom(geom).size[0])
+    for geom in ("butt", "head", "right_thigh1", "right_foot", "right_uarm1", "right_hand"):
+        np.testing.assert_allclose(wide.geom(geom).size, default.geom(geom).size)
+    for body in ("lwaist", "pelvis"):
+        assert wide.body(body).pos[2] == pytest.approx(2 * default.body(body).pos[2])
+    for body in ("right_thigh", "left_upper_arm"):  # attachment points stay
+        np.testing.assert_allclose(wide.body(body).pos, default.body(body).pos)
+    assert default.geom("head").pos[2] == pytest.approx(0.19)
+    assert wide.geom("head").pos[2] == pytest.approx(0.1 * 2 + 0.09)
+    assert wide.body("torso").mass[0] > 2 * default.body("torso").mass[0]
 
 
 # ----- (e) morphology changes between episodes ---------------------------------------------------
@@ -291,7 +322,9 @@ def test_healthy_range_scales_with_standing_height():
     env.set_morphology([0.5, 0.5, 0.5])
     env.reset(seed=0)
     ratio = standing_height(env.model) / default_height
-    assert ratio == pytest.approx(0.529, abs=1e-3)
+    # the trunk's vertical offsets (0.26 + 0.165) and the leg segments (0.34 + 0.3) halve
+    expected = (default_height - 0.5 * (0.26 + 0.165) - 0.5 * 0.64) / default_height
+    assert ratio == pytest.approx(expected, abs=1e-3)
     np.testing.assert_allclose(env.healthy_z_range, (ratio, 2 * ratio))
     env.set_morphology([1.0, 2.0, 1.0])  # arms do not change the standing height
     env.reset(seed=0)

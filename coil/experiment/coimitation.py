@@ -172,8 +172,8 @@ class CoImitation:
         }
         if self.method.rewarder == "sail":
             rkw.update(act_dim=act_dim, xi_dim=self.space.dim, vae_scaler=config.prior.vae_scaler)
-        if self.method.rewarder != "gail" or "batch_size" not in config.rewarder.extra:
-            rkw.setdefault("batch_size", config.rewarder.batch_size)
+        if config.rewarder.batch_size is not None:  # None: the rewarder's own (GAIL 64)
+            rkw["batch_size"] = config.rewarder.batch_size
         self.rewarder = make_rewarder(self.method.rewarder, feat_dim, **rkw)
         if config.rewarder.normalize_features or self.method.rewarder == "pwil":
             self.rewarder.fit_normalizer(demo_feat)
@@ -203,8 +203,13 @@ class CoImitation:
         return phi
 
     def _demo_transitions(self) -> tuple[np.ndarray, np.ndarray]:
-        """Demonstration ``(φ(s), φ(s'))``; with absorbing states, terminated episodes end in an
-        absorbing self-loop as in DAC."""
+        """Demonstration ``(φ(s), φ(s'))``; with absorbing states, episodes flagged *terminated*
+        end in an absorbing self-loop as in DAC.
+
+        A motion-capture clip that ends is a truncation (the subject did not fall), so the CMU sets
+        are stored with ``terminated = False`` and never show ``s_abs``: the rewarder learns that
+        the absorbing state is unlike the demonstrations, which is what makes falling costly.
+        """
         feats, nexts = [], []
         for ep, term in zip(self.demos.episodes, self.demos.terminated, strict=True):
             if self.absorbing:
@@ -244,33 +249,50 @@ class CoImitation:
             )
         if prior.pretrain_steps <= 0:
             return
-        feats, nexts, xis, actions = [], [], [], []
+        obs, feats, nexts, xis, actions = self._random_transitions(prior.pretrain_steps)
+        self.rewarder.pretrain_inverse_dynamics(
+            feats, nexts, xis, actions, epochs=prior.inverse_epochs, seed=self.config.seed
+        )
+        if prior.policy_epochs > 0:
+            device = self.agent.device
+            xi_t = torch.as_tensor(xis, device=device)
+            targets = self.rewarder.prior_actions(feats, xi_t)
+            self.agent.fit_mean(
+                torch.as_tensor(obs, device=device),
+                xi_t,
+                targets,
+                epochs=prior.policy_epochs,
+                batch_size=prior.policy_batch_size,
+            )
+
+    def _random_transitions(self, steps: int) -> tuple[np.ndarray, ...]:
+        """``steps`` random-action transitions ``(obs, φ(s), φ(s'), ξ, a)`` for pre-training, on
+        random bodies when the method adapts the morphology (float32 arrays)."""
+        obs, feats, nexts, xis, actions = [], [], [], [], []
         rng = np.random.default_rng(self.config.seed + 7919)
         env = self.eval_env
         episode = 0
-        while len(actions) < prior.pretrain_steps:
+        while len(actions) < steps:
             xi = self.space.sample(rng) if self.method.adapts_morphology else self.space.default
             env.unwrapped.set_morphology(xi)
-            _, info = env.reset(seed=10_000_019 + episode)
+            ob, info = env.reset(seed=10_000_019 + episode)
             episode += 1
             phi = self._phi(info["features"])
             done = False
-            while not done and len(actions) < prior.pretrain_steps:
+            while not done and len(actions) < steps:
                 a = rng.uniform(-1.0, 1.0, len(self.act_low))
-                _, _, term, trunc, info = env.step(self._scale_action(a))
+                next_ob, _, term, trunc, info = env.step(self._scale_action(a))
                 if info.get("diverged"):
                     break
                 nxt = self._phi(info["features"])
+                obs.append(ob)
                 feats.append(phi)
                 nexts.append(nxt)
                 xis.append(xi)
                 actions.append(a)
-                phi = nxt
+                ob, phi = next_ob, nxt
                 done = term or trunc
-        arrays = [np.asarray(v, dtype=np.float32) for v in (feats, nexts, xis, actions)]
-        self.rewarder.pretrain_inverse_dynamics(
-            *arrays, epochs=prior.inverse_epochs, seed=self.config.seed
-        )
+        return tuple(np.asarray(v, dtype=np.float32) for v in (obs, feats, nexts, xis, actions))
 
     # ------------------------------------------------------------------ acting
     def _scale_action(self, a: np.ndarray) -> np.ndarray:
@@ -302,22 +324,9 @@ class CoImitation:
             nphi = self._phi(info["features"])
             stored = self.rewarder.step_reward(nphi) if pwil else env_reward
             if self.absorbing and term:
-                # DAC: the terminal state leads into an absorbing state that loops on itself.
                 absorb = self._phi(info["features"], absorbing=True)
-                self.replay.add(obs, a, next_obs, xi, False, stored, phi, nphi)
                 absorb_stored = self.rewarder.step_reward(absorb) if pwil else 0.0
-                self.replay.add(
-                    next_obs,
-                    np.zeros_like(a),
-                    next_obs,
-                    xi,
-                    False,
-                    absorb_stored,
-                    absorb,
-                    absorb,
-                    absorbing=True,
-                    next_absorbing=True,
-                )
+                self.replay.add_terminal(obs, a, xi, stored, phi, absorb, absorb_stored)
             else:
                 self.replay.add(obs, a, next_obs, xi, term, stored, phi, nphi)
             positions.append(info["features"][self.phi_idx][self.pos_cols])
@@ -338,37 +347,47 @@ class CoImitation:
         }
 
     def _learn(self) -> None:
-        """Rewarder step(s), then one SAC update with rewards from the updated rewarder."""
+        """Rewarder step(s), auxiliary step(s), then SAC update(s) with rewards from the updated
+        rewarder. One replay draw serves the rewarder (its first ``rewarder batch`` rows) and the
+        first SAC update (its first ``sac.batch_size`` rows)."""
         cfg, st = self.config, self.state
         batch_size = cfg.sac.batch_size
-        if len(self.replay) < max(batch_size, cfg.rewarder.batch_size):
+        rewarder_batch = self.rewarder.config.batch_size
+        if len(self.replay) < max(batch_size, rewarder_batch):
             return
         sac_on = st.steps >= cfg.schedule.rewarder_warmup_steps
         rewarder_on = self.rewarder.rewards_at_sampling_time
         if not (sac_on or rewarder_on):
             return
-        batch = self.replay.sample(batch_size, device=self.agent.device)
+        device = self.agent.device
+        drawn = self.replay.sample(max(batch_size, rewarder_batch), device=device)
         losses: dict[str, float] = {}
         if rewarder_on:
-            rb = cfg.rewarder.batch_size
-            for _ in range(cfg.rewarder.updates_per_step):
-                idx = torch.randint(0, len(self.demo_feat), (rb,), device=self.demo_feat.device)
+            for k in range(cfg.rewarder.updates_per_step):
+                agent = drawn if k == 0 else self.replay.sample(rewarder_batch, device=device)
+                idx = torch.randint(0, len(self.demo_feat), (rewarder_batch,), device=device)
                 losses = self.rewarder.update(
                     self.demo_feat[idx],
                     self.demo_next[idx],
-                    batch["feat"][:rb],
-                    batch["next_feat"][:rb],
+                    agent["feat"][:rewarder_batch],
+                    agent["next_feat"][:rewarder_batch],
                 )
-            aux = self.rewarder.update_auxiliary(batch)
-            losses.update(aux)
+            for _ in range(cfg.prior.inverse_updates_per_step):
+                losses.update(self.rewarder.update_auxiliary(drawn))
         if not sac_on:
             self._last_losses = {f"rewarder/{k}": v for k, v in losses.items()}
             return
-        if rewarder_on:
-            batch["reward"] = self.rewarder.reward(batch["feat"], batch["next_feat"]).reshape(-1)
-        else:
-            batch["reward"] = batch["env_reward"]
-        info = self.agent.update(batch, actor_extra_loss=self.rewarder.actor_extra_loss())
+        extra_loss = self.rewarder.actor_extra_loss()
+        for k in range(cfg.sac.updates_per_step):
+            source = drawn if k == 0 else self.replay.sample(batch_size, device=device)
+            batch = {name: value[:batch_size] for name, value in source.items()}
+            if rewarder_on:
+                batch["reward"] = self.rewarder.reward(batch["feat"], batch["next_feat"]).reshape(
+                    -1
+                )
+            else:
+                batch["reward"] = batch["env_reward"]
+            info = self.agent.update(batch, actor_extra_loss=extra_loss)
         if st.steps % 100 == 0:  # reading losses syncs devices: do it sparingly
             self._last_losses = {
                 **{f"rewarder/{k}": v for k, v in losses.items()},

@@ -43,9 +43,14 @@ class ScheduleConfig:
 
 @dataclass
 class RewarderSettings:
-    """Rewarder options shared by GAIL, SAIL and PWIL (specific ones go in ``extra``)."""
+    """Rewarder options shared by GAIL, SAIL and PWIL (specific ones go in ``extra``).
 
-    batch_size: int = 1024
+    ``batch_size`` ``None`` keeps the rewarder's own default (SAIL and PWIL 1024, GAIL 64 as in
+    the authors' code); ``updates_per_step`` rewarder updates per environment step, each on a
+    fresh imitator batch after the first.
+    """
+
+    batch_size: int | None = None
     updates_per_step: int = 1
     use_transitions: bool = False
     normalize_features: bool = False
@@ -55,12 +60,20 @@ class RewarderSettings:
 
 @dataclass
 class PriorSettings:
-    """SAIL's policy prior: pre-training budget and weight (paper: VAE scaler 1, 50 K steps)."""
+    """SAIL's policy prior: pre-training budget and weight (the authors' settings).
+
+    ``pretrain_steps`` random-action steps (random bodies when co-adapting) train ``g_inv`` for
+    ``inverse_epochs``; then the policy's mean is pulled toward the prior's actions on those
+    states for ``policy_epochs`` at ``policy_batch_size``. In the loop, ``g_inv`` takes
+    ``inverse_updates_per_step`` steps on the imitator's replay batch per environment step.
+    """
 
     vae_scaler: float = 1.0
     pretrain_steps: int = 50_000
     vae_epochs: int = 100
-    inverse_epochs: int = 30
+    inverse_epochs: int = 300
+    policy_epochs: int = 300
+    policy_batch_size: int = 1024
     inverse_updates_per_step: int = 1
 
 

@@ -29,6 +29,8 @@ class Task:
         torso_velocity: include the torso's absolute velocity in φ (the humanoid tasks).
         absorbing: DAC absorbing states (terminating tasks).
         demos: loads the demonstration set.
+        head: include the head marker (relative to the torso) in φ — the paper's humanoid
+            features: "markers at each joint of each limb, with an additional marker in the head".
     """
 
     name: str
@@ -38,6 +40,7 @@ class Task:
     torso_velocity: bool
     absorbing: bool
     demos: Callable[[], Demonstrations]
+    head: bool = False
 
     def selection(
         self, positions: str = "norm", velocities: str | None = "rel"
@@ -47,6 +50,7 @@ class Task:
             positions=positions,
             velocities=velocities,
             torso_velocity=self.torso_velocity,
+            head=self.head,
         )
 
 
@@ -66,16 +70,27 @@ def _shipped(body: str) -> Callable[[], Demonstrations]:
 
 
 def _mocap(preset: str) -> Callable[[], Demonstrations]:
+    """The shipped CMU set ``cmu_<preset>.npz``, or one rebuilt from ``$COIL_CMU_DIR``.
+
+    The shipped sets were built by ``coil demos preset <preset>`` from the raw CMU files (their
+    provenance lists the trials and the sha256 of every source file); setting ``COIL_CMU_DIR``
+    rebuilds the set from the files in that directory instead (other trials, other filtering).
+    """
+
     def load() -> Demonstrations:
         directory = os.environ.get("COIL_CMU_DIR")
-        if not directory:
-            raise FileNotFoundError(
-                f"the humanoid-{preset} task needs the CMU motion-capture files: set COIL_CMU_DIR "
-                "to the directory holding the .asf/.amc files (see README, 'Human demonstrations')"
-            )
-        from coil.demos.mocap.presets import build_preset
+        if directory:
+            from coil.demos.mocap.presets import build_preset
 
-        return build_preset(preset, directory)
+            return build_preset(preset, directory)
+        path = SHIPPED_DEMOS / f"cmu_{preset}.npz"
+        if not path.exists():
+            raise FileNotFoundError(
+                f"shipped demonstrations {path} are missing; rebuild them with `coil demos preset "
+                f"{preset} --dir CMU_DIR -o {path}` or set COIL_CMU_DIR (see README, 'Human "
+                "demonstrations')"
+            )
+        return Demonstrations.load(path)
 
     return load
 
@@ -101,10 +116,35 @@ TASKS: dict[str, Task] = {
             False,
             _shipped("cheetah3"),
         ),
-        Task("humanoid-walk", "coil/Humanoid-v0", "cmu-human", None, True, True, _mocap("walk")),
-        Task("humanoid-jog", "coil/Humanoid-v0", "cmu-human", None, True, True, _mocap("jog")),
         Task(
-            "humanoid-soccer", "coil/Humanoid-v0", "cmu-human", None, True, True, _mocap("soccer")
+            "humanoid-walk",
+            "coil/Humanoid-v0",
+            "cmu-human",
+            None,
+            True,
+            True,
+            _mocap("walk"),
+            head=True,
+        ),
+        Task(
+            "humanoid-jog",
+            "coil/Humanoid-v0",
+            "cmu-human",
+            None,
+            True,
+            True,
+            _mocap("jog"),
+            head=True,
+        ),
+        Task(
+            "humanoid-soccer",
+            "coil/Humanoid-v0",
+            "cmu-human",
+            None,
+            True,
+            True,
+            _mocap("soccer"),
+            head=True,
         ),
     )
 }

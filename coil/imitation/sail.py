@@ -27,8 +27,9 @@ Two parts, as in the paper's appendix A:
    :mod:`coil.imitation.vae` trained on the demonstrations and ``g_inv`` the inverse dynamics of
    :mod:`coil.imitation.inverse_dynamics` trained on the imitator's own transitions
    (pre-trained on random actions, then one step per :meth:`update_auxiliary` call).
-   ``prior_reduction="mean"`` averages over action dimensions instead of summing, which is what
-   the authors' code did (their loss equals ours divided by the action dimension).
+   The squared error is averaged over batch *and* action dimensions (``prior_reduction="mean"``,
+   the authors' code and the setting ``vae_scaler = 1`` was tuned with); ``"sum"`` sums over
+   action dimensions (17× the weight on the humanoid, 6× on the cheetah).
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ class SAILConfig(RewarderConfig):
     inv_betas: tuple[float, float] = (0.5, 0.9)
     inv_weight_decay: float = 1e-5
     vae_scaler: float = 1.0
-    prior_reduction: str = "sum"
+    prior_reduction: str = "mean"
     online_inverse_dynamics: bool = True
 
     def __post_init__(self) -> None:
@@ -95,22 +96,30 @@ class SAILConfig(RewarderConfig):
             raise ValueError(f"prior_reduction={self.prior_reduction!r}; valid: 'sum', 'mean'")
 
 
+def prior_actions(vae: NextStateVAE, g_inv: InverseDynamics, feat: Tensor, xi: Tensor | None
+                  ) -> Tensor:  # fmt: skip
+    """The prior's action ``g_inv(φ(s), f(φ(s)), ξ)``: what reaches the demonstrator's next
+    state from ``φ(s)`` (no gradient)."""
+    with torch.no_grad():
+        return g_inv(feat, vae.predict(feat), xi if g_inv.xi_dim else None)
+
+
 def policy_prior_loss(
     vae: NextStateVAE,
     g_inv: InverseDynamics,
     batch: Mapping[str, Tensor],
     mean_action: Tensor,
     scaler: float = 1.0,
-    reduction: str = "sum",
+    reduction: str = "mean",
 ) -> Tensor:
     """``scaler · mean_B ‖mean_action − g_inv(φ(s), f(φ(s)), ξ)‖²`` with the target detached.
 
-    Only ``mean_action`` carries gradient, so the term moves the policy, never the prior.
+    ``reduction="mean"`` (default, the authors') averages the squared error over action
+    dimensions too; ``"sum"`` sums it (``act_dim`` times the weight). Only ``mean_action``
+    carries gradient, so the term moves the policy, never the prior.
     """
     feat = as_float_tensor(batch["feat"], mean_action.device)
-    xi = batch.get("xi") if g_inv.xi_dim else None
-    with torch.no_grad():
-        target = g_inv(feat, vae.predict(feat), xi)
+    target = prior_actions(vae, g_inv, feat, batch.get("xi"))
     sq = (mean_action - target).square()
     per_sample = sq.sum(-1) if reduction == "sum" else sq.mean(-1)
     return scaler * per_sample.mean()
@@ -232,6 +241,14 @@ class SAIL(Rewarder):
         return policy_prior_loss(
             self.vae, self.g_inv, batch, mean_action, c.vae_scaler, c.prior_reduction
         )
+
+    def prior_actions(self, feat: ArrayLike, xi: ArrayLike | None = None) -> Tensor:
+        """The prior's actions for features ``φ(s)`` (and bodies ``ξ``), ``(B, act_dim)``."""
+        if self.g_inv is None:
+            raise RuntimeError("SAIL was built without act_dim, so it has no policy prior")
+        f = as_float_tensor(feat, self.device)
+        x = None if xi is None else as_float_tensor(xi, self.device)
+        return prior_actions(self.vae, self.g_inv, f, x)
 
     def actor_extra_loss(self) -> ActorExtraLoss | None:
         return self.policy_prior_loss if self.g_inv is not None else None

@@ -113,6 +113,38 @@ class ReplayBuffer:
             next_absorbing=np.asarray([next_absorbing]),
         )
 
+    def add_terminal(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        xi: np.ndarray | None,
+        env_reward: float,
+        feat: np.ndarray | None,
+        absorbing_feat: np.ndarray | None,
+        absorbing_reward: float = 0.0,
+    ) -> None:
+        """Store a terminal step ``s_{T-1} -a-> s_T`` the DAC way (Kostrikov et al. 2019).
+
+        Two rows: ``s_{T-1} -a-> s_abs`` *not* done, then ``s_abs -0-> s_abs``, not done, so the
+        critic bootstraps the absorbing state's value into the states that lead to an ending.
+        ``s_abs`` has zero observation (SAC sees it through the absorbing flag) and the
+        features ``absorbing_feat`` (zeros with the absorbing indicator set); rewards computed
+        at sampling time score it like any other state.
+        """
+        zeros_obs = np.zeros(self.obs_dim, dtype=np.float32)
+        self.add_batch(
+            obs=np.stack([np.asarray(obs, dtype=np.float32), zeros_obs]),
+            action=np.stack([np.asarray(action, dtype=np.float32), np.zeros(self.act_dim)]),
+            next_obs=np.stack([zeros_obs, zeros_obs]),
+            xi=None if xi is None else np.stack([xi, xi]),
+            done=np.zeros(2),
+            env_reward=np.asarray([env_reward, absorbing_reward]),
+            feat=None if feat is None else np.stack([feat, absorbing_feat]),
+            next_feat=None if feat is None else np.stack([absorbing_feat, absorbing_feat]),
+            absorbing=np.asarray([0.0, 1.0]),
+            next_absorbing=np.asarray([1.0, 1.0]),
+        )
+
     def add_batch(self, **fields: np.ndarray | None) -> None:
         """Store ``n`` transitions given as arrays with a leading dimension ``n``.
 

@@ -244,6 +244,8 @@ class SAC:
         x = self._input(obs_t, xi_t, flag)
         with torch.no_grad():
             _, _, mean = self.actor(x, deterministic=True, with_log_prob=False)
+            if flag is not None:
+                mean = mean * (1.0 - flag.reshape(-1, 1))
             q = self.critic(torch.cat([x, mean], dim=-1))
         return q.squeeze(-1).min(dim=0).values
 
@@ -275,6 +277,9 @@ class SAC:
 
         with torch.no_grad():
             next_action, next_log_prob, _ = self.actor(next_x, generator=self.generator)
+            if next_flag is not None:  # no choice in s_abs: the null action, no entropy bonus
+                next_action = next_action * (1.0 - next_flag).unsqueeze(-1)
+                next_log_prob = next_log_prob * (1.0 - next_flag)
             next_q = self.critic_target(torch.cat([next_x, next_action], dim=-1)).squeeze(-1)
             soft_next_v = next_q.min(dim=0).values - alpha * next_log_prob
             target_q = reward + cfg.gamma * not_done * soft_next_v
@@ -284,11 +289,13 @@ class SAC:
 
         pi_action, log_prob, mean_action = self.actor(x, generator=self.generator)
         assert log_prob is not None
+        keep = None if flag is None else 1.0 - flag  # the actor learns nothing in s_abs
         q_pi = self.critic(
-            torch.cat([x, pi_action], dim=-1), params=self.critic.flat_params(detach=True)
+            torch.cat([x, pi_action if keep is None else pi_action * keep.unsqueeze(-1)], dim=-1),
+            params=self.critic.flat_params(detach=True),
         )
         q_pi = q_pi.squeeze(-1).min(dim=0).values
-        actor_loss = (alpha * log_prob - q_pi).mean()
+        actor_loss = _masked_mean(alpha * log_prob - q_pi, keep)
         extra = None
         if actor_extra_loss is not None:
             extra = actor_extra_loss(batch, mean_action)
@@ -297,7 +304,9 @@ class SAC:
         loss = critic_loss + actor_loss
         alpha_loss = None
         if cfg.learn_alpha:
-            alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+            alpha_loss = -_masked_mean(
+                self.log_alpha * (log_prob.detach() + self.target_entropy), keep
+            )
             loss = loss + alpha_loss
 
         self.actor_optimizer.zero_grad(set_to_none=True)
@@ -323,6 +332,42 @@ class SAC:
         if extra is not None:
             stats["actor_extra_loss"] = extra.detach()
         return UpdateInfo(stats)
+
+    def fit_mean(
+        self,
+        obs: Tensor,
+        xi: Tensor,
+        targets: Tensor,
+        epochs: int,
+        batch_size: int = 1024,
+        absorbing: Tensor | None = None,
+    ) -> list[float]:
+        """Pull the policy's mean action ``tanh μ(s, ξ)`` toward ``targets`` by mean squared error.
+
+        SAIL's pre-training (authors: 300 epochs at batch 1024 toward the prior's actions) so that
+        the loop starts from a policy that already follows the prior. Uses the actor's own Adam;
+        returns the mean loss of each epoch.
+        """
+        n = len(obs)
+        if not (len(xi) == len(targets) == n):
+            raise ValueError(f"obs, xi and targets need one row each; got {n}, {len(xi)}, "
+                             f"{len(targets)}")  # fmt: skip
+        flag = obs.new_zeros(n) if self.config.absorbing and absorbing is None else absorbing
+        x = self._input(obs, xi if self.morph_dim else obs.new_zeros(n, 0), flag)
+        history = []
+        for _ in range(epochs):
+            perm = torch.randperm(n, generator=self.generator, device=self.device)
+            total = torch.zeros((), device=self.device)
+            for start in range(0, n, batch_size):
+                idx = perm[start : start + batch_size]
+                _, _, mean = self.actor(x[idx], deterministic=True, with_log_prob=False)
+                loss = (mean - targets[idx]).square().mean()
+                self.actor_optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                self.actor_optimizer.step()
+                total = total + loss.detach() * len(idx)
+            history.append(total / n)
+        return torch.stack(history).tolist() if history else []
 
     def _check_batch(self, batch: Batch) -> None:
         widths = {"obs": self.obs_dim, "next_obs": self.obs_dim, "action": self.act_dim}
@@ -460,6 +505,13 @@ class SAC:
             flag_a = np.zeros(n, np.float32) if absorbing is None else absorbing
             flag = torch.as_tensor(np.broadcast_to(flag_a, (n,)).copy(), device=self.device)
         return self._input(obs_t, xi_t, flag), single
+
+
+def _masked_mean(values: Tensor, keep: Tensor | None) -> Tensor:
+    """Mean of ``values`` over the rows ``keep`` marks (all rows when ``keep`` is None)."""
+    if keep is None:
+        return values.mean()
+    return (values * keep).sum() / keep.sum().clamp(min=1.0)
 
 
 def _adam_kwargs(device: torch.device) -> dict[str, Any]:

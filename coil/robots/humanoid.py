@@ -4,32 +4,37 @@ The body is Gymnasium's ``humanoid.xml`` parsed into an ``MjSpec`` and edited th
 default morphology ``[1, 1, 1]`` it compiles to exactly Gymnasium's model (plus marker sites).
 Timestep 0.003 s × frame skip 5 = 0.015 s per control step, the paper's.
 
-Morphology: one dimensionless factor per part, bounds ``[0.5, 2]``, default 1.
+Morphology: one dimensionless factor per part, bounds ``[0.5, 2]``, default 1. The rule is the
+authors' template's (DESIGN §4b): a factor multiplies *segment lengths*, and every child body
+moves by exactly the length its parent segment gained, so feet, hands, joint offsets and the
+fixed gaps between segments keep their size.
 
-- ``legs``: thighs, shins and feet (``right_thigh``, ``right_shin``, ``right_foot`` and the left
-  ones).
-- ``arms``: upper and lower arms with the hands (``right_upper_arm``, ``right_lower_arm`` ...).
-- ``torso``: the trunk chain ``torso``, ``lwaist``, ``pelvis`` with the head.
+==========  ===============================================  ====================================
+factor      what it multiplies (Gymnasium's value)           what moves with it
+==========  ===============================================  ====================================
+``legs``    thigh capsule length (0.34), shin capsule        knee body (0.403 → 0.063 + 0.34·s),
+            length (0.3), both legs                          foot body (0.45 → 0.15 + 0.3·s)
+``arms``    upper-arm and lower-arm capsule lengths          lower-arm body and hand
+            (0.16 per axis, 0.277 m), both arms              (0.18 → 0.02 + 0.16·s per axis)
+``torso``   the radii of the ``torso1``, ``uwaist`` and      ``uwaist`` (−0.12·s), ``lwaist``
+            ``lwaist`` capsules (0.07, 0.06, 0.06) and the   body (−0.26·s), ``pelvis`` body
+            vertical offsets between them                    (−0.165·s), abdomen joints, head
+                                                             (0.1·s + 0.09)
+==========  ===============================================  ====================================
 
-Scaling rule: everything a body holds in its own frame is scaled by its part's factor ``s`` —
-capsule ``fromto`` end points, geom centres, joint anchors and the positions of its child
-bodies. Every child thus stays attached at the (moved) end of its parent segment, and each
-segment keeps its direction. The hip and shoulder attachment points are positions in the
-pelvis and torso frames, so they follow ``torso``; the knee, foot and elbow attachment points
-follow ``legs`` and ``arms``. Radii: the trunk is scaled uniformly (lengths *and* radii of its
-capsules and the head, the paper's "diameter of torso elements"); limbs scale in length only,
-their capsule and sphere radii stay Gymnasium's. Joint ranges, stiffness, damping, armature and
-actuator gears are unchanged.
+Capsule radii of the limbs, the head and butt radii, the hip and shoulder attachment points, joint
+ranges, stiffness, damping, armature and actuator gears are unchanged. Hip to foot grows by
+``0.64 (s − 1)`` m: ×1.75 at ``legs = 2`` (the feet keep their 0.075 m spheres).
 
-Hip spacing: the limbs keep their radii, so a narrow trunk (``torso < 0.8 + 0.1 · legs``)
-would put the two legs inside each other at rest (feet first: their spheres are 0.075 m in
-radius). There, both hips are moved outward, symmetrically, just far enough that the legs
-clear each other by ``LEG_GAP`` = 1 cm at ``qpos0``. Gymnasium's body clears by 3 cm and is
-not touched; the map from ξ to the body stays continuous.
+Hip spacing: a guard kept from the earlier uniform rule. Should the legs ever overlap at rest,
+both hips are moved outward, symmetrically, just far enough that the legs clear each other by
+``LEG_GAP`` = 1 cm at ``qpos0``; within the bounds of this rule the legs keep Gymnasium's 3 cm
+clearance and the guard does nothing.
 
 Mass rule: as in Gymnasium's model (``inertiafromgeom``), masses and inertias follow the
 geometry at MuJoCo's default density of 1000 kg/m³; no total-mass normalisation. Doubling the
-torso multiplies the trunk's mass by 8, doubling the legs roughly doubles the leg capsules' mass.
+legs roughly doubles the thigh and shin masses; doubling the torso roughly quadruples the
+trunk capsules' (radius squared) and leaves the head and butt as they are.
 
 Placement: the torso starts at the height that keeps the feet the same 0.107 m above the floor
 as in Gymnasium's model (torso origin at 1.4 m for the default body), so a long-legged body
@@ -55,12 +60,12 @@ from coil.robots.base import Limb, MarkerLayout, Robot
 from coil.robots.morphology import MorphologySpace
 
 SIDES = ("left", "right")
-PARTS: dict[str, tuple[str, ...]] = {
-    "torso": ("torso", "lwaist", "pelvis"),
-    "arms": tuple(f"{s}_{b}" for s in SIDES for b in ("upper_arm", "lower_arm")),
-    "legs": tuple(f"{s}_{b}" for s in SIDES for b in ("thigh", "shin", "foot")),
-}
-SCALES_RADII = {"torso": True, "arms": False, "legs": False}
+# (body, its capsule geom, the child body it carries or None, geoms of the body that move with
+# the capsule's end): the segments a limb factor lengthens, per side.
+LEG_SEGMENTS = (("thigh", "thigh1", "shin", ()), ("shin", "shin1", "foot", ()))
+ARM_SEGMENTS = (("upper_arm", "uarm1", "lower_arm", ()), ("lower_arm", "larm", None, ("hand",)))
+TRUNK_CAPSULES = ("torso1", "uwaist", "lwaist")  # radii follow ``torso``
+HEAD_RADIUS_OFFSET = 0.09  # head centre = 0.1·torso + 0.09 above the torso origin (0.19 at 1)
 FOOT_GEOMS = ("left_foot", "right_foot")
 MARKER_SIZE = 0.02
 LEG_GAP = 0.01  # least gap between the legs at rest (m); Gymnasium's body has 0.03
@@ -102,23 +107,43 @@ def _is_fromto(geom: mujoco.MjsGeom) -> bool:
     return not math.isnan(geom.fromto[0])  # MuJoCo marks an unset ``fromto`` with NaN
 
 
-def _scale_body(body: mujoco.MjsBody, length: float, radius: float, info: str) -> None:
-    """Scale what ``body`` holds in its frame: geoms, joint anchors, child attachment points."""
-    body.info = info
-    for geom in body.geoms:
-        size = geom.size * np.array([radius, 1.0, 1.0])
-        if _is_fromto(geom):  # end points define centre and half-length at compile time
-            geom.fromto = geom.fromto * length
-        else:
-            geom.pos = geom.pos * length
-            if geom.type in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):
-                size[1] *= length
-        geom.size = size
+def _lengthen(spec: mujoco.MjSpec, side: str, segment: tuple, s: float, info: str) -> None:
+    """Multiply a capsule's length by ``s``; move what hangs at its end by the length gained."""
+    body_name, geom_name, child_name, moved = segment
+    geom = spec.geom(f"{side}_{geom_name}")
+    start, end = np.asarray(geom.fromto, dtype=np.float64).reshape(2, 3)
+    gained = (end - start) * (s - 1.0)
+    geom.fromto = np.concatenate([start, end + gained])
+    geom.info = info
+    if child_name is not None:
+        child = spec.body(f"{side}_{child_name}")
+        child.pos = np.asarray(child.pos) + gained
+    for name in moved:
+        other = spec.geom(f"{side}_{name}")
+        other.pos = np.asarray(other.pos) + gained
+    spec.body(f"{side}_{body_name}").info = info
+
+
+def _scale_trunk(spec: mujoco.MjSpec, s: float, info: str) -> None:
+    """Trunk capsule radii and the vertical offsets between torso, waist and pelvis times ``s``."""
+    for name in TRUNK_CAPSULES:
+        geom = spec.geom(name)
+        geom.size = np.asarray(geom.size) * np.array([s, 1.0, 1.0])
         geom.info = info
-    for joint in body.joints:
-        joint.pos = joint.pos * length
-    for child in body.bodies:
-        child.pos = child.pos * length
+    uwaist = spec.geom("uwaist")
+    fromto = np.asarray(uwaist.fromto, dtype=np.float64).copy()
+    fromto[[2, 5]] *= s
+    uwaist.fromto = fromto
+    for body_name in ("lwaist", "pelvis"):
+        body = spec.body(body_name)
+        body.pos = np.asarray(body.pos) * np.array([1.0, 1.0, s])
+        body.info = info
+        for joint in body.joints:
+            joint.pos = np.asarray(joint.pos) * np.array([1.0, 1.0, s])
+    head = spec.geom("head")
+    default_gap = float(head.pos[2]) - HEAD_RADIUS_OFFSET
+    head.pos = [head.pos[0], head.pos[1], default_gap * s + HEAD_RADIUS_OFFSET]
+    spec.body("torso").info = info
 
 
 def _geom_centre(geom: mujoco.MjsGeom) -> np.ndarray:
@@ -229,12 +254,13 @@ class Humanoid(Robot):
 
     def spec(self, xi: np.ndarray) -> mujoco.MjSpec:
         spec = humanoid_spec()
-        factors = dict(zip(self.space.names, (float(v) for v in xi), strict=True))
-        for part, bodies in PARTS.items():
-            s = factors[part]
-            radius = s if SCALES_RADII[part] else 1.0
-            for name in bodies:
-                _scale_body(spec.body(name), s, radius, f"coil: {part}={s:g}")
+        torso, arms, legs = (float(v) for v in xi)
+        _scale_trunk(spec, torso, f"coil: torso={torso:g}")
+        for side in SIDES:
+            for segment in LEG_SEGMENTS:
+                _lengthen(spec, side, segment, legs, f"coil: legs={legs:g}")
+            for segment in ARM_SEGMENTS:
+                _lengthen(spec, side, segment, arms, f"coil: arms={arms:g}")
         _separate_legs(spec)
         height, depth = _default_torso_height_and_depth()
         torso = spec.body("torso")
