@@ -1,13 +1,16 @@
 """CMU mocap pipeline: parsers, forward kinematics, retargeting, resampling, presets, commands.
 
-Small synthetic skeletons and motions are written by the tests; the real CMU files are read from
-``shared/data/cmu-mocap`` beside the repository when present (skipped otherwise).
+Small synthetic skeletons and motions are written by the tests. Real CMU files come from
+``tests/fixtures/cmu`` (whole skeletons, the first frames of three trials: every clone has them);
+where the raw files are present (``shared/data/cmu-mocap`` beside the repository) the same tests
+also run on the whole trials, with the checks only a whole trial allows.
 """
 
 from __future__ import annotations
 
 import hashlib
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +41,7 @@ from coil.robots.cheetah import Cheetah3
 from coil.robots.humanoid import Humanoid
 
 CMU_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu-mocap"
+FIXTURE_DIR = Path(__file__).resolve().parent / "fixtures" / "cmu"
 INCH = 0.0254
 
 CHAIN_ASF = """\
@@ -151,19 +155,40 @@ def world(points_in_units, metres_per_unit: float) -> np.ndarray:
     return np.asarray(points_in_units, dtype=np.float64) @ CMU_TO_WORLD.T * metres_per_unit
 
 
-def needs_cmu() -> Path:
-    if not CMU_DIR.is_dir():
-        pytest.skip(f"CMU mocap files not found at {CMU_DIR}")
-    return CMU_DIR
+@dataclass(frozen=True)
+class Source:
+    """A folder of real CMU files and how many 120 Hz frames its trials have."""
+
+    root: Path
+    frames: dict[str, int]
+
+    @property
+    def full(self) -> bool:
+        return self.root == CMU_DIR
+
+    def resampled(self, trial: str) -> int:
+        return len(target_times(self.frames[trial], 1 / 120, 0.015))
+
+
+FIXTURE = Source(FIXTURE_DIR, {"07_01": 16, "07_09": 16, "35_17": 8})
+FULL = Source(CMU_DIR, {"07_01": 316, "07_09": 306, "35_17": 167})
+# The whole-trial variants exist only where the raw files do (not collected, so not skipped).
+SOURCES = [pytest.param(FIXTURE, id="fixture")] + (
+    [pytest.param(FULL, id="full")] if CMU_DIR.is_dir() else []
+)
+
+
+@pytest.fixture(scope="module", params=SOURCES)
+def source(request) -> Source:
+    return request.param
 
 
 @pytest.fixture(scope="module")
-def walk():
-    """07.asf with 07_01.amc parsed once, and its retargeted features."""
-    root = needs_cmu()
-    skeleton = parse_asf(root / "07.asf")
-    motion = parse_amc(root / "07_01.amc", skeleton)
-    return skeleton, motion, retarget(skeleton, motion)
+def walk(source):
+    """07.asf with 07_01.amc parsed once, its retargeted features, and the source."""
+    skeleton = parse_asf(source.root / "07.asf")
+    motion = parse_amc(source.root / "07_01.amc", skeleton)
+    return skeleton, motion, retarget(skeleton, motion), source
 
 
 # ----- parsers -------------------------------------------------------------------------------
@@ -289,17 +314,18 @@ def test_amc_missing_frame_truncation_and_empty(tmp_path):
         parse_amc(write(tmp_path / "bad.amc", "\n".join(lines[:3])), skeleton)
 
 
-def test_real_skeleton_and_crlf_files():
-    root = needs_cmu()
-    skeleton = parse_asf(root / "07.asf")
+def test_real_skeleton_and_crlf_files(source):
+    skeleton = parse_asf(source.root / "07.asf")
     assert skeleton.length_unit == 0.45 and skeleton.angle_unit == "deg"
     assert len(skeleton.bones) == 30
     assert skeleton.children["root"] == ("lhipjoint", "rhipjoint", "lowerback")
     assert skeleton.bones["lfemur"].dofs == ("rx", "ry", "rz")
     np.testing.assert_allclose(skeleton.bones["ltibia"].limits, np.radians([[-10, 170]]))
-    jog = parse_asf(root / "35.asf")  # CRLF line ends
-    motion = parse_amc(root / "35_17.amc", jog)
-    assert motion.num_frames == 167 and motion.values["root"].shape == (167, 6)
+    assert b"\r\n" in (source.root / "35_17.amc").read_bytes()
+    jog = parse_asf(source.root / "35.asf")  # CRLF line ends
+    motion = parse_amc(source.root / "35_17.amc", jog)
+    n = source.frames["35_17"]
+    assert motion.num_frames == n and motion.values["root"].shape == (n, 6)
 
 
 # ----- forward kinematics ---------------------------------------------------------------------
@@ -319,9 +345,9 @@ def test_fk_exact_on_chain(tmp_path, length, radians):
 
 
 def test_bone_lengths_constant_on_real_walk(walk):
-    skeleton, motion, _ = walk
+    skeleton, motion, _, source = walk
     pose = forward_kinematics(skeleton, motion)
-    assert pose.num_frames == motion.num_frames == 316
+    assert pose.num_frames == motion.num_frames == source.frames["07_01"]
     for name, bone in skeleton.bones.items():
         lengths = np.linalg.norm(pose.end(name) - pose.start(name), axis=1)
         expected = bone.length * skeleton.metres_per_unit
@@ -334,11 +360,11 @@ def column(names, features, name) -> np.ndarray:
 
 
 def test_retarget_walk_matches_humanoid_features(walk):
-    skeleton, motion, features = walk
+    skeleton, motion, features, source = walk
     layout = Humanoid().layout
     names = feature_names(layout)
-    assert features.shape == (len(target_times(316, 1 / 120, 0.015)), len(names)) == (176, 126)
-    assert np.all(np.isfinite(features))
+    assert features.shape == (source.resampled("07_01"), len(names))
+    assert len(names) == 126 and np.all(np.isfinite(features))
     # Forward along +x at a walking pace, little sideways drift.
     vx = column(names, features, "torso/root/vel_abs/x")
     vy = column(names, features, "torso/root/vel_abs/y")
@@ -350,19 +376,22 @@ def test_retarget_walk_matches_humanoid_features(walk):
         for s in ("left", "right")
     }
     assert np.all(hip_y["left"] > hip_y["right"])
-    # Feet alternate: which foot is ahead changes at every step (07_01 has ~5 steps).
-    ahead = np.sign(
-        column(names, features, "left_leg/foot/pos_abs/x")
-        - column(names, features, "right_leg/foot/pos_abs/x")
-    )
-    assert np.count_nonzero(np.diff(ahead)) >= 3
-    # Up is +z: the head above the torso root, the feet near the floor.
+    # Up is +z: the head above the torso root.
     assert column(names, features, "torso/head/pos_rel/z").min() > 0.15
-    assert column(names, features, "left_leg/foot/pos_abs/z").min() < 0.1
+    if source.full:
+        assert features.shape[0] == 176
+        # Feet alternate: which foot is ahead changes at every step (07_01 has ~5 steps).
+        ahead = np.sign(
+            column(names, features, "left_leg/foot/pos_abs/x")
+            - column(names, features, "right_leg/foot/pos_abs/x")
+        )
+        assert np.count_nonzero(np.diff(ahead)) >= 3
+        # The feet touch the floor at some point of the trial.
+        assert column(names, features, "left_leg/foot/pos_abs/z").min() < 0.1
 
 
 def test_pos_norm_uses_the_humans_own_limb_lengths(walk):
-    skeleton, _, features = walk
+    skeleton, _, features, _ = walk
     names = feature_names(Humanoid().layout)
     lengths = limb_lengths(skeleton)
     unit = skeleton.metres_per_unit
@@ -388,7 +417,7 @@ def test_retarget_needs_the_cmu_bones(tmp_path):
 
 
 def test_scale_multiplies_positions_not_pos_norm(walk):
-    skeleton, motion, features = walk
+    skeleton, motion, features, _ = walk
     names = feature_names(Humanoid().layout)
     scaled = retarget(skeleton, motion, scale=2.0)
     for name in ("left_leg/foot/pos_rel/x", "torso/root/vel_abs/x", "right_arm/hand/pos_abs/z"):
@@ -415,7 +444,7 @@ def test_resample_grid_and_derivative_on_smooth_signal():
 
 def test_resampled_velocities_integrate_to_positions(walk):
     """Stated tolerance: trapezoid steps within 1 mm, the whole trial within 5 mm (07_01)."""
-    _, _, features = walk
+    _, _, features, _ = walk
     names = feature_names(Humanoid().layout)
     dt = 0.015
     pos_cols = [i for i, n in enumerate(names) if "/pos_abs/" in n]
@@ -462,12 +491,13 @@ def test_preset_matches_exact_names_and_reports_missing(tmp_path):
     assert walk.trials == [] and "08_01.amc" in walk.skipped and "07_01.amc" in walk.missing
 
 
-def test_build_preset_from_a_subset(tmp_path):
-    root = needs_cmu()
-    for name in ("07.asf", "07_01.amc", "08_01.amc"):
-        (tmp_path / name).symlink_to(root / name)
+def test_build_preset_from_a_subset(source, tmp_path):
+    for name in ("07.asf", "07_01.amc"):
+        (tmp_path / name).symlink_to(source.root / name)
+    (tmp_path / "08_01.amc").touch()  # no 08.asf: skipped unread
     demos = build_preset("walk", tmp_path)
-    assert len(demos) == 1 and len(demos.episodes[0]) == 176 and demos.dt == 0.015
+    assert len(demos) == 1 and len(demos.episodes[0]) == source.resampled("07_01")
+    assert demos.dt == 0.015
     prov = demos.provenance
     assert prov["trials"] == ["07_01"] and prov["preset"] == "walk"
     assert "07_02.amc" in prov["missing_trials"] and "08_01.amc" in prov["skipped_trials"]
@@ -490,8 +520,8 @@ def test_build_preset_errors(monkeypatch, tmp_path):
 
 
 # ----- commands and drawing -------------------------------------------------------------------
-def test_demos_mocap_command_provenance(tmp_path, capsys):
-    root = needs_cmu()
+def test_demos_mocap_command_provenance(source, tmp_path, capsys):
+    root = source.root
     out = tmp_path / "walk.npz"
     code = coil_main(
         [
@@ -512,11 +542,13 @@ def test_demos_mocap_command_provenance(tmp_path, capsys):
     assert (prov["source"], prov["body"], prov["subject"]) == ("cmu-mocap", "cmu-human", "07")
     assert prov["trials"] == ["07_01", "07_09"] and demos.dt == 0.015
     assert prov["files"]["07_01.amc"] == (
-        "97cdb8296c5a9a37a2eaca7ce214b9dbaef49016f7e28c22c5b74688fcd8e0e3"
-    )  # SOURCE.md
+        "97cdb8296c5a9a37a2eaca7ce214b9dbaef49016f7e28c22c5b74688fcd8e0e3"  # SOURCE.md
+        if source.full
+        else "524a7e81a9b963d901a190f91dba7fefed39bde9cc086425e0105709e47e2192"  # README.md
+    )
     assert prov["files"]["07.asf"] == hashlib.sha256((root / "07.asf").read_bytes()).hexdigest()
     assert prov["tool_version"] and prov["markers"]["left_leg/foot"] == "end of ltibia"
-    assert "07_09: 170 frames" in capsys.readouterr().out
+    assert f"07_09: {source.resampled('07_09')} frames" in capsys.readouterr().out
 
     png = tmp_path / "walk.png"
     assert coil_main(["demos", "show", str(out), "-o", str(png), "--episode", "1"]) == 0
@@ -540,14 +572,15 @@ def test_demos_preset_command_without_directory(monkeypatch, capsys, tmp_path):
     assert ENV_VAR in capsys.readouterr().err
 
 
-def test_demos_preset_command_reports(tmp_path, capsys):
-    root = needs_cmu()
-    for name in ("35.asf", "35_17.amc", "35_01.amc"):
-        (tmp_path / name).symlink_to(root / name)
+def test_demos_preset_command_reports(source, tmp_path, capsys):
+    for name in ("35.asf", "35_17.amc"):
+        (tmp_path / name).symlink_to(source.root / name)
+    (tmp_path / "35_01.amc").touch()  # not a jog trial: ignored
     out = tmp_path / "jog.npz"
     assert coil_main(["demos", "preset", "jog", "--dir", str(tmp_path), "-o", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "found: 35_17" in text and "35_18.amc" in text and "35_17: 93 frames" in text
+    assert "found: 35_17" in text and "35_18.amc" in text
+    assert f"35_17: {source.resampled('35_17')} frames" in text
     assert Demonstrations.load(out).provenance["trials"] == ["35_17"]
 
 

@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 
 from coil.demos.mocap import MocapFormatError, parse_amc, parse_asf, reference_pose
 
-CMU_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "cmu-mocap"
+# The real files shipped with the tests (whole 07.asf, the first frames of 07_01.amc).
+CMU_DIR = Path(__file__).resolve().parent / "fixtures" / "cmu"
 FRAMES = 3
 FUZZ = settings(
     max_examples=60, derandomize=True, deadline=None, suppress_health_check=[HealthCheck.too_slow]
@@ -26,10 +27,7 @@ FUZZ = settings(
 
 
 def _real(name: str) -> bytes:
-    path = CMU_DIR / name
-    if not path.is_file():
-        pytest.skip(f"CMU mocap file {path} not found")
-    return path.read_bytes()
+    return (CMU_DIR / name).read_bytes()
 
 
 def _short_amc() -> bytes:
@@ -94,7 +92,6 @@ def files():
 
 @pytest.fixture(scope="module")
 def skeleton():
-    _real("07.asf")
     return parse_asf(CMU_DIR / "07.asf")
 
 
