@@ -459,3 +459,10 @@ def test_a_renamed_skeleton_of_another_subject_is_refused(ws, capsys):
     shutil.copy(CMU / "07_01.amc", ws / "07_01.amc")
     argv = ["demos", "mocap", "--asf", "07.asf", "--amc", "07_01.amc", "-o", "walk.npz"]
     refused(capsys, ws, argv, "07.asf is not CMU subject 07's skeleton", "lfemur")
+
+
+def test_plot_refuses_a_changed_summary(ws, capsys):
+    summary = json.loads((ws / "run" / "summary.json").read_text())
+    summary["final_distance"] = 0.001
+    (ws / "run" / "summary.json").write_text(json.dumps(summary))
+    refused(capsys, ws, ["plot", "run", "-o", str(ws / "fig")], "summary.json", "sha256")

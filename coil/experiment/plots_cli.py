@@ -156,8 +156,11 @@ def _size(text: str) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from coil.experiment.plots import plot_runs
+    from coil.experiment.manifest import verify_run
+    from coil.experiment.plots import find_runs, plot_runs
 
+    for run in find_runs(args.runs):  # what the figures read, as the runs wrote it
+        verify_run(run, ["config.json", "summary.json"])
     for path in plot_runs(args.runs, args.out, args.metric):
         print(path)
     return 0
