@@ -450,12 +450,12 @@ def test_video_refuses_changed_demonstrations(ws, capsys):
     refused(capsys, ws, ["video", "run", "--frames", "2"], "mydemos.npz changed since")
 
 
-CMU = Path(os.environ.get("COIL_CMU_DIR", "/work/shared/data/cmu-mocap"))
+CMU = Path(__file__).parent / "fixtures" / "cmu"  # real skeletons, first frames of trials
 
 
-@pytest.mark.skipif(not (CMU / "10.asf").exists(), reason="raw CMU files not here")
+@pytest.mark.skipif(not (CMU / "35.asf").exists(), reason="CMU fixtures not here")
 def test_a_renamed_skeleton_of_another_subject_is_refused(ws, capsys):
-    shutil.copy(CMU / "10.asf", ws / "07.asf")  # subject 10's skeleton named as subject 07's
+    shutil.copy(CMU / "35.asf", ws / "07.asf")  # subject 35's skeleton named as subject 07's
     shutil.copy(CMU / "07_01.amc", ws / "07_01.amc")
     argv = ["demos", "mocap", "--asf", "07.asf", "--amc", "07_01.amc", "-o", "walk.npz"]
     refused(capsys, ws, argv, "07.asf is not CMU subject 07's skeleton", "lfemur")
