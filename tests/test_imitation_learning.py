@@ -8,14 +8,15 @@ a policy that cannot tell the first step from the twentieth settles, on some see
 (where the first step is well rewarded; e.g. seed 0: W₁ 0.98 → 1.15). The demonstrator is a
 scripted controller that walks to the goal (1, 1) and hovers there with small noise.
 
-For each rewarder, SAC is trained with a per-step loop that mirrors ``CoImitation._learn``: one
-rewarder update on a demonstration batch vs the sampled imitator batch, then one SAC update with
-the batch's rewards recomputed by the updated rewarder (PWIL: per-step rewards stored at
-collection time in ``env_reward``; SAIL: VAE pre-trained on the demonstrations, inverse dynamics
-on random-action transitions, the policy prior in the actor loss and one online inverse-dynamics
-step per update). The measured quantity is the exact W₁ distance between the positions the
-deterministic policy visits in ``N_EVAL`` evaluation episodes and all demonstration positions,
-before and after training.
+For each rewarder, SAC is trained by the real loop's learning step, ``CoImitation._learn``, called
+once per environment step on this task's agent, rewarder and replay (one rewarder update on a
+demonstration batch vs the sampled imitator batch, then SAC updates with the batch's rewards
+recomputed by the updated rewarder; PWIL: per-step rewards stored at collection time in
+``env_reward``; SAIL: VAE pre-trained on the demonstrations, inverse dynamics on random-action
+transitions, the policy prior in the actor loss and online inverse-dynamics steps). Only the
+environment interaction is this file's: the point mass is not a MuJoCo body. The measured
+quantity is the exact W₁ distance between the positions the deterministic policy visits in
+``N_EVAL`` evaluation episodes and all demonstration positions, before and after training.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ import numpy as np
 import pytest
 import torch
 
+from coil.experiment.coimitation import CoImitation, LoopState
+from coil.experiment.config import RunConfig, apply_overrides
 from coil.imitation import Rewarder, make_rewarder
 from coil.metrics.wasserstein import wasserstein
 from coil.rl.replay import ReplayBuffer
@@ -169,27 +172,34 @@ def build_rewarder(
     return rewarder
 
 
-def learn(
-    agent: SAC,
-    rewarder: Rewarder,
-    replay: ReplayBuffer,
-    demo_feat: torch.Tensor,
-    demo_next: torch.Tensor,
-    generator: torch.Generator,
-) -> None:
-    """One step of ``CoImitation._learn``: rewarder update, then SAC with recomputed rewards."""
-    if len(replay) < BATCH:
-        return
-    batch = replay.sample(BATCH)
-    if rewarder.rewards_at_sampling_time:
-        rb = rewarder.config.batch_size
-        idx = torch.randint(0, len(demo_feat), (rb,), generator=generator)
-        rewarder.update(demo_feat[idx], demo_next[idx], batch["feat"][:rb], batch["next_feat"][:rb])
-        rewarder.update_auxiliary(batch)
-        batch["reward"] = rewarder.reward(batch["feat"], batch["next_feat"]).reshape(-1)
-    else:
-        batch["reward"] = batch["env_reward"]
-    agent.update(batch, actor_extra_loss=rewarder.actor_extra_loss())
+def loop_config(rewarder: Rewarder) -> RunConfig:
+    """The settings ``_learn`` reads, as a real run's configuration: one update of each kind per
+    step, SAC from the first full batch on."""
+    return apply_overrides(
+        RunConfig(task="cheetah-2to3", method="sail"),
+        {
+            "sac.batch_size": BATCH,
+            "rewarder.batch_size": rewarder.config.batch_size,
+            "rewarder.updates_per_step": 1,
+            "prior.inverse_updates_per_step": 1,
+            "sac.updates_per_step": 1,
+            "schedule.rewarder_warmup_steps": 0,
+        },
+    )
+
+
+class Loop:
+    """What ``CoImitation._learn`` uses of its run, for this task's agent, rewarder and
+    replay: the method itself is the loop's (``learn = CoImitation._learn``)."""
+
+    learn = CoImitation._learn
+
+    def __init__(self, agent: SAC, rewarder: Rewarder, replay: ReplayBuffer, demo_feat, demo_next):
+        self.config = loop_config(rewarder)
+        self.state = LoopState()
+        self.agent, self.rewarder, self.replay = agent, rewarder, replay
+        self.demo_feat, self.demo_next = demo_feat, demo_next
+        self._last_losses: dict[str, float] = {}
 
 
 def imitate(name: str, seed: int, steps: int = TRAIN_STEPS) -> tuple[float, float, float]:
@@ -208,7 +218,7 @@ def imitate(name: str, seed: int, steps: int = TRAIN_STEPS) -> tuple[float, floa
     replay = ReplayBuffer(steps, OBS_DIM, DIM, 0, DIM, seed=seed)
     rewarder = build_rewarder(name, seed, demo_feat, demo_next)
     stored = not rewarder.rewards_at_sampling_time
-    generator = torch.Generator().manual_seed(seed)
+    loop = Loop(agent, rewarder, replay, demo_feat, demo_next)
     rng = np.random.default_rng(seed)
     env = PointMass(seed + 3)
 
@@ -227,7 +237,8 @@ def imitate(name: str, seed: int, steps: int = TRAIN_STEPS) -> tuple[float, floa
             replay.add(obs, a, next_obs, None, False, reward, feat, next_feat)
             obs = next_obs
             done_steps += 1
-            learn(agent, rewarder, replay, demo_feat, demo_next, generator)
+            loop.state.steps = done_steps
+            loop.learn()
     after = wasserstein(evaluation_positions(agent), demo_positions)
     return before, after, reference
 

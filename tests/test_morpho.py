@@ -15,6 +15,7 @@ from coil.morpho import (
     OPTIMIZERS,
     BayesianOptimizer,
     QFunctionOptimizer,
+    RandomSearch,
     make_optimizer,
     pso,
 )
@@ -23,7 +24,6 @@ from coil.morpho.synthetic import Objective, box, objective, run
 # Reduced multi-start and hyper-parameter iterations so BO runs fit the test budget; the
 # optimiser itself is unchanged (same GP, same LCB, same fitting objective).
 FAST_BO = {"num_restarts": 2, "raw_samples": 64, "maxiter": 50, "fit_maxiter": 50}
-N_EVALS, N_SEEDS = 30, 10
 
 torch.set_num_threads(1)
 
@@ -286,32 +286,85 @@ def test_bo_lcb_uses_beta_two():
 
 
 # -- BO versus random search on synthetic objectives (the paper's claim, in miniature) ------
+# Credited the same way: after N_EVALS noisy evaluations every arm is scored by the true value
+# at the point BO's own recommender (the GP posterior-mean minimiser, observed points included)
+# picks from that arm's history. Random points through that recommender already do well on an
+# easy bowl, so only the proposals (the acquisition) can make BO's arm better. The control arm
+# is a useless acquisition -- BO's recommender fed uniformly random points, an independent
+# stream, the same number of seeds as BO -- and must fail the same margin.
+#
+# Measured (median over 8 seeds of true f after 30 evaluations; loaded 2-core machine):
+#                        BO       random   control   BO / random   control / random
+#   quad-6d              0.0024   0.049    0.044     0.05          0.90
+#   multimodal-6d        1.22     2.23     2.64      0.55          1.19
+# and in five further independent 8-seed control draws, control / random 0.80 - 2.2.
+# Left out: quad-3d (random points + the GP recommender match BO: nothing to separate) and
+# multimodal-3d (one control draw in five reached 0.51 of random: too noisy at 8 seeds).
+BO_CASES = {  # objective: largest median(arm) / median(random) that counts as beating it
+    ("quadratic", 6): 0.3,
+    ("multimodal", 6): 0.7,
+}
+BO_SEEDS, RANDOM_SEEDS, N_EVALS = 8, 8, 30
+CONTROL_STREAM = 1_000  # proposal seeds of the control arm: seed + CONTROL_STREAM
+BO_RECOMMENDER = {"num_restarts": 2, "raw_samples": 64, "maxiter": 50, "fit_maxiter": 50}
+BO_PROPOSER = {"num_restarts": 2, "raw_samples": 32, "maxiter": 30, "fit_maxiter": 30}
+
+
+def _credit(obj: Objective, history: list, seed: int) -> tuple[float, float]:
+    """(true f, unit-cube distance to the minimiser) at the recommended point of ``history``."""
+    best = BayesianOptimizer(obj.space, seed=seed, **BO_RECOMMENDER).best(history)
+    return obj.true(best), float(np.linalg.norm(obj.space.to_unit(best) - obj.optimum_unit))
+
+
 @functools.cache
-def median_best(name: str, kind: str, dim: int) -> tuple[float, float]:
-    """Median over seeds of (true value at best, unit-cube distance of best to the minimiser)."""
-    values, dists = [], []
-    for seed in range(N_SEEDS):
+def arm_medians(kind: str, dim: int) -> dict[str, tuple[float, float]]:
+    """Median (true f, distance to the minimiser) per arm: bo, random, control.
+
+    Cached per process; under xdist every case is an ``xdist_group`` of its own, so each
+    worker computes the cases it was given once."""
+    arms: dict[str, list[tuple[float, float]]] = {"bo": [], "random": [], "control": []}
+    for seed in range(RANDOM_SEEDS):
         obj = objective(kind, dim, seed)
-        kw = FAST_BO if name == "bo" else {}
-        _, best = run(make_optimizer(name, obj.space, seed=seed, **kw), obj, N_EVALS, seed)
-        values.append(obj.true(best))
-        dists.append(float(np.linalg.norm(obj.space.to_unit(best) - obj.optimum_unit)))
-    return float(np.median(values)), float(np.median(dists))
+        runs = {"random": RandomSearch(obj.space, seed=seed)}
+        if seed < BO_SEEDS:
+            runs["bo"] = BayesianOptimizer(obj.space, seed=seed, **BO_PROPOSER)
+            runs["control"] = RandomSearch(obj.space, seed=seed + CONTROL_STREAM)
+        for arm, opt in runs.items():
+            history, _ = run(opt, obj, N_EVALS, seed)  # same observation noise for every arm
+            arms[arm].append(_credit(obj, history, seed))
+    return {arm: tuple(np.median(np.array(v), axis=0)) for arm, v in arms.items()}
+
+
+def _case(kind, dim):
+    return pytest.param(kind, dim, marks=pytest.mark.xdist_group(f"bo-{kind}-{dim}"))
+
+
+BO_PARAMS = [_case(kind, dim) for kind, dim in BO_CASES]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "kind,dim", [("quadratic", 3), ("quadratic", 6), ("multimodal", 3), ("multimodal", 6)]
-)
-def test_bo_beats_random_search(kind, dim):
-    bo, _ = median_best("bo", kind, dim)
-    rs, _ = median_best("random", kind, dim)
-    assert bo < rs, (kind, dim, bo, rs)
+@pytest.mark.parametrize("kind,dim", BO_PARAMS)
+def test_bo_beats_random_search_by_a_margin(kind, dim):
+    medians = arm_medians(kind, dim)
+    (bo, _), (rs, _) = medians["bo"], medians["random"]
+    assert bo < BO_CASES[kind, dim] * rs, (kind, dim, medians)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("dim,tol", [(3, 0.1), (6, 0.15)])
-def test_bo_finds_the_quadratic_minimiser(dim, tol):
-    """Median unit-cube distance from BO's best (GP-mean argmin) to the true minimiser."""
-    _, dist = median_best("bo", "quadratic", dim)
-    assert dist < tol, (dim, dist)
+@pytest.mark.parametrize("kind,dim", BO_PARAMS)
+def test_a_useless_acquisition_fails_the_same_margin(kind, dim):
+    """The control: random proposals through BO's recommender do not pass the test above, so
+    passing it takes an acquisition that works."""
+    medians = arm_medians(kind, dim)
+    (control, _), (rs, _) = medians["control"], medians["random"]
+    assert not control < BO_CASES[kind, dim] * rs, (kind, dim, medians)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind,dim", [_case("quadratic", 6)])
+def test_bo_finds_the_quadratic_minimiser(kind, dim):
+    """Median unit-cube distance from BO's recommendation to the true minimiser, against the
+    same recommender on random points."""
+    medians = arm_medians(kind, dim)
+    (_, bo), (_, rs) = medians["bo"], medians["random"]
+    assert bo < 0.1 and bo < rs / 3, medians
