@@ -293,11 +293,11 @@ def test_bo_lcb_uses_beta_two():
 # is a useless acquisition -- BO's recommender fed uniformly random points, an independent
 # stream, the same number of seeds as BO -- and must fail the same margin.
 #
-# Measured (median over 8 seeds of true f after 30 evaluations; loaded 2-core machine):
+# Measured (median over 8 seeds of true f after 30 evaluations, the settings below):
 #                        BO       random   control   BO / random   control / random
-#   quad-6d              0.0024   0.049    0.044     0.05          0.90
-#   multimodal-6d        1.22     2.23     2.64      0.55          1.19
-# and in five further independent 8-seed control draws, control / random 0.80 - 2.2.
+#   quad-6d              0.0020   0.055    0.067     0.04          1.21
+#   multimodal-6d        1.12     2.11     1.81      0.53          0.86
+# and (earlier settings) in five further independent 8-seed control draws 0.80 - 2.2.
 # Left out: quad-3d (random points + the GP recommender match BO: nothing to separate) and
 # multimodal-3d (one control draw in five reached 0.51 of random: too noisy at 8 seeds).
 BO_CASES = {  # objective: largest median(arm) / median(random) that counts as beating it
@@ -306,8 +306,9 @@ BO_CASES = {  # objective: largest median(arm) / median(random) that counts as b
 }
 BO_SEEDS, RANDOM_SEEDS, N_EVALS = 8, 8, 30
 CONTROL_STREAM = 1_000  # proposal seeds of the control arm: seed + CONTROL_STREAM
-BO_RECOMMENDER = {"num_restarts": 2, "raw_samples": 64, "maxiter": 50, "fit_maxiter": 50}
-BO_PROPOSER = {"num_restarts": 2, "raw_samples": 32, "maxiter": 30, "fit_maxiter": 30}
+# Reduced multi-start and iteration counts (the GP, LCB and fitting objective are unchanged).
+BO_RECOMMENDER = {"num_restarts": 2, "raw_samples": 32, "maxiter": 30, "fit_maxiter": 30}
+BO_PROPOSER = {"num_restarts": 1, "raw_samples": 32, "maxiter": 20, "fit_maxiter": 20}
 
 
 def _credit(obj: Objective, history: list, seed: int) -> tuple[float, float]:
