@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import coil  # noqa: F401
 from coil.experiment.coimitation import CoImitation
 from coil.experiment.config import RunConfig, apply_overrides, parse_set_arguments
 from coil.experiment.tasks import METHODS
@@ -480,9 +479,11 @@ def test_cli_errors(argv, fragment, capsys):
     assert fragment in capsys.readouterr().err
 
 
-def test_humanoid_task_without_mocap_names_the_variable(monkeypatch, tmp_path):
-    monkeypatch.delenv("COIL_CMU_DIR", raising=False)
-    with pytest.raises(FileNotFoundError, match="COIL_CMU_DIR"):
+def test_humanoid_task_with_a_missing_mocap_dir_names_the_variable(monkeypatch, tmp_path):
+    """Without ``COIL_CMU_DIR`` the shipped set is used (tests/test_humanoid_task.py); with it
+    pointing nowhere, the error names the variable and the directory."""
+    monkeypatch.setenv("COIL_CMU_DIR", str(tmp_path / "nowhere"))
+    with pytest.raises(FileNotFoundError, match="COIL_CMU_DIR=.*nowhere"):
         CoImitation(RunConfig(task="humanoid-walk", method="sail"), tmp_path, progress=False)
 
 

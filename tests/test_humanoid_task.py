@@ -127,3 +127,18 @@ def test_policy_prior_pretraining_pulls_the_mean_toward_the_prior(tmp_path, monk
         torch.as_tensor(obs), torch.as_tensor(xis), targets, epochs=40, batch_size=64
     )
     assert gap() < 0.3 * before
+
+
+def test_plot_shows_whether_the_humanoid_stays_up(humanoid_run, tmp_path):
+    from coil.experiment.plots import episode_length_figure, load_run, moving_mean, plot_runs
+
+    written = plot_runs([humanoid_run.dir], tmp_path / "hum")
+    assert tmp_path / "hum_episode_length.png" in written
+    run = load_run(humanoid_run.dir)
+    fig = episode_length_figure([run], window=3, max_length=EPISODE)
+    line, limit = fig.axes[0].get_lines()
+    lengths = run.episodes["length"]
+    np.testing.assert_allclose(line.get_ydata(), moving_mean(lengths, 3))
+    np.testing.assert_allclose(line.get_xdata(), run.episodes["steps"])
+    assert list(limit.get_ydata()) == [EPISODE, EPISODE]
+    assert moving_mean(np.array([1.0, 3.0, 5.0, 7.0]), 2).tolist() == [1.0, 2.0, 4.0, 6.0]

@@ -5,6 +5,8 @@
   baseline dashed (Fig. 4–7).
 - :func:`morphology_figure`: each morphology parameter against environment steps, one panel per
   parameter with its unit, one line per seed (Fig. 8).
+- :func:`episode_length_figure`: training episode length against environment steps (a moving
+  mean over episodes), for terminating tasks: does the imitator learn to stay up?
 
 Runs are grouped by (task, method); runs of different tasks never share a panel, because their
 distances live in different feature spaces. Functions return Matplotlib figures (drawn on the Agg
@@ -61,6 +63,7 @@ class RunRecord:
     summary: dict[str, Any] | None
     evaluations: dict[str, np.ndarray] = field(default_factory=dict)
     morphologies: dict[str, np.ndarray] = field(default_factory=dict)
+    episodes: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def finished(self) -> bool:
@@ -121,6 +124,7 @@ def load_run(path: str | os.PathLike) -> RunRecord:
         summary=summary,
         evaluations=_read_csv(path / "evaluations.csv"),
         morphologies=_read_csv(path / "morphologies.csv"),
+        episodes=_read_csv(path / "episodes.csv"),
     )
 
 
@@ -282,15 +286,73 @@ def distance_figure(
     return fig
 
 
+def _time_limit(run: RunRecord) -> int | None:
+    """The run's episode time limit: its ``schedule.max_episode_steps`` or its task's."""
+    config = json.loads((run.path / "config.json").read_text())
+    limit = config.get("schedule", {}).get("max_episode_steps")
+    if limit is not None:
+        return int(limit)
+    import gymnasium as gym
+
+    from coil.experiment.tasks import TASKS
+
+    try:
+        return gym.spec(TASKS[run.task].env_id).max_episode_steps
+    except gym.error.Error:  # environments not registered in this process
+        return None
+
+
+def moving_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """Mean of the last ``window`` values at each index (fewer at the start)."""
+    if not len(values):
+        return values
+    csum = np.cumsum(np.insert(np.asarray(values, dtype=np.float64), 0, 0.0))
+    idx = np.arange(1, len(values) + 1)
+    start = np.maximum(idx - window, 0)
+    return (csum[idx] - csum[start]) / (idx - start)
+
+
+def episode_length_figure(
+    runs: Sequence[RunRecord], window: int = 20, max_length: int | None = None
+) -> Figure:
+    """Training episode length vs environment steps: a moving mean over ``window`` episodes per
+    run, mean ± std over seeds per method; ``max_length`` (the time limit) dotted."""
+    task = check_one_task(runs)
+    fig = _new_figure((7.0, 3.6))
+    ax = fig.add_subplot()
+    for k, ((_, method), group) in enumerate(group_runs(runs).items()):
+        curves = [
+            (
+                r.episodes.get("steps", np.array([])),
+                moving_mean(r.episodes.get("length", []), window),
+            )
+            for r in group
+        ]
+        steps, mean, std = mean_std_over_seeds(curves)
+        if not len(steps):
+            continue
+        colour = METHOD_COLOURS.get(method, f"C{(k + 3) % 10}")
+        ax.plot(steps, mean, color=colour, lw=1.5, label=f"{method} ({len(group)} seed(s))")
+        if len(group) > 1:
+            ax.fill_between(steps, mean - std, mean + std, color=colour, alpha=0.2, lw=0)
+    if max_length is not None:
+        ax.axhline(max_length, color="k", ls=":", lw=1.2, label=f"time limit ({max_length})")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(f"episode length (mean of {window})")
+    ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(f"{task}: training episode length", fontsize=10)
+    return fig
+
+
 @functools.lru_cache(maxsize=8)
 def task_space(task: str) -> MorphologySpace:
     """The imitator's morphology space of ``task`` (names, units, bounds, defaults)."""
-    import gymnasium as gym
-
-    import coil  # noqa: F401  (registers the environments)
     from coil.experiment.tasks import get_task
 
-    env = gym.make(get_task(task).env_id)
+    env = get_task(task).make_env()
     try:
         return env.unwrapped.robot.space
     finally:
@@ -385,4 +447,13 @@ def plot_runs(
     adapting = [r for r in runs if r.method not in METHODS or METHODS[r.method].adapts_morphology]
     if adapting:
         written += save_figure(morphology_figure(adapting), f"{prefix}_morphology")
+    from coil.experiment.tasks import TASKS
+
+    task = runs[0].task
+    if task in TASKS and TASKS[task].absorbing:  # episodes end early: show whether they last
+        limits = {_time_limit(r) for r in runs} - {None}
+        written += save_figure(
+            episode_length_figure(runs, max_length=limits.pop() if len(limits) == 1 else None),
+            f"{prefix}_episode_length",
+        )
     return written
