@@ -21,7 +21,21 @@ def _add_rollout_parser(subparsers) -> None:
         "and print the marker feature table: a quick check that bodies, physics and "
         "markers work.",
     )
-    p.add_argument("--robot", choices=["cheetah3", "cheetah2", "humanoid", "all"], default="all")
+    from coil.robots import ROBOTS
+
+    p.add_argument(
+        "--robot",
+        default="all",
+        metavar="ROBOT",
+        help=f"one of {', '.join(ROBOTS)}, all (default), or an MJCF file (.xml, "
+        "gymnasium:FILE.xml) with --body",
+    )
+    p.add_argument(
+        "--body",
+        default=None,
+        metavar="BODY.toml",
+        help="the body file of a robot given by files (see examples/walker/walker.toml)",
+    )
     p.add_argument("--steps", type=_positive, default=200, help="environment steps per robot (≥ 1)")
     p.add_argument("--seed", type=_seed, default=0)
     p.set_defaults(func=_run_rollout)
@@ -41,8 +55,13 @@ def _seed(text: str) -> int:
 
 def _run_rollout(args: argparse.Namespace) -> int:
     from coil.envs.rollout import random_rollout_report
+    from coil.robots import ROBOTS, robot_entry
 
-    robots = ["cheetah3", "cheetah2", "humanoid"] if args.robot == "all" else [args.robot]
+    if args.body is not None:
+        robot = None if args.robot == "all" else args.robot
+        print(random_rollout_report(robot, steps=args.steps, seed=args.seed, body=args.body))
+        return 0
+    robots = list(ROBOTS) if args.robot == "all" else [robot_entry(args.robot).name]
     for robot in robots:
         print(random_rollout_report(robot, steps=args.steps, seed=args.seed))
     return 0

@@ -12,10 +12,12 @@ import gymnasium as gym
 import numpy as np
 from test_experiment import EPISODE, tiny_config
 
-import coil  # noqa: F401  (registers the environments)
 from coil.demos.format import Demonstrations
 from coil.demos.recorder import record
+from coil.envs import register_envs
 from coil.experiment.coimitation import CoImitation
+
+register_envs()  # the coil/... ids used by gym.make below
 
 __all__ = ["EPISODE", "record_gait_demos", "tiny_config", "tiny_run"]
 

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import coil  # noqa: F401  (registers the environments)
+from coil.envs import register_envs
 from coil.robots import get_robot
 from coil.robots.cheetah import DEFAULT_HALF_LENGTHS, TOTAL_MASS
+
+register_envs()  # the coil/... ids used by gym.make below
 
 MODEL_FIELDS = [
     "body_mass",

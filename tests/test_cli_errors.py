@@ -22,11 +22,13 @@ import numpy as np
 import pytest
 import torch
 
-import coil  # noqa: F401  (registers the environments)
 from coil.cli import main
 from coil.demos.format import Demonstrations
 from coil.demos.recorder import record
+from coil.envs import register_envs
 from coil.experiment.manifest import Manifest
+
+register_envs()  # the coil/... ids used by gym.make below
 
 EPISODE = 40
 TINY = {

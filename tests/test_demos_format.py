@@ -7,9 +7,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import coil  # noqa: F401
+import coil
 from coil.demos import DemonstrationFormatError, Demonstrations
 from coil.demos.recorder import record
+from coil.envs import register_envs
+
+register_envs()  # the coil/... ids used by gym.make below
 
 NAMES = ("leg/knee/pos_rel/x", "leg/knee/pos_rel/z", "leg/knee/vel_rel/x")
 

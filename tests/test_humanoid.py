@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import coil  # noqa: F401  (registers the environments)
+from coil.envs import register_envs
 from coil.envs.humanoid import HumanoidEnv
 from coil.markers import MarkerReader, refresh_kinematics
 from coil.robots import get_robot
 from coil.robots.humanoid import Humanoid, standing_height
+
+register_envs()  # the coil/... ids used by gym.make below
 
 ROBOT = Humanoid()
 SPACE = ROBOT.space

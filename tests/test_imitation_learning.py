@@ -47,7 +47,7 @@ N_DEMOS = 8
 N_EVAL = 3
 
 # ----- the training budget ------------------------------------------------------------------
-TRAIN_STEPS = 3_000  # 75 episodes, one SAC (and rewarder) update per step
+TRAIN_STEPS = 2_000  # 50 episodes, one SAC (and rewarder) update per step
 RANDOM_STEPS = 400  # uniform random actions first, as the real loop's schedule
 BATCH = 128
 SAIL_PRETRAIN_STEPS = 400  # random-action transitions for g_inv
@@ -81,11 +81,12 @@ REWARDER_KW: dict[str, dict[str, Any]] = {
     "pwil": {"episode_length": HORIZON, "normalize_features": False},
 }
 
-# The margin: training must cut the initial W₁ to below a third. Measured (before → after,
-# TRAIN_STEPS = 3 000, seeds 0 / 1 / 2; demonstration half vs half: 0.038):
-#   gail  1.214 → 0.052   1.516 → 0.054   1.153 → 0.054   (ratio ≤ 0.05)
-#   sail  1.214 → 0.106   1.516 → 0.061   1.153 → 0.173   (ratio ≤ 0.15)
-#   pwil  1.214 → 0.073   1.516 → 0.233   1.153 → 0.203   (ratio ≤ 0.18)
+# The margin: training must cut the initial W₁ to below a third. Measured through the loop's
+# _learn (before → after, seed 0; demonstration half vs half: 0.038):
+#   TRAIN_STEPS = 2 000:  gail 1.214 → 0.057 (0.05)  sail 1.214 → 0.175 (0.14)  pwil → 0.083 (0.07)
+#   TRAIN_STEPS = 3 000:  gail 1.214 → 0.056 (0.05)  sail 1.214 → 0.056 (0.05)  pwil → 0.050 (0.04)
+# (the test's own per-step loop before it called _learn, 3 000 steps, seeds 0 / 1 / 2: ratios
+# ≤ 0.05, ≤ 0.15, ≤ 0.18). With the reward's sign flipped in _learn, GAIL: 1.214 → 2.342.
 MARGIN = 1.0 / 3.0
 SEED = 0
 
@@ -190,7 +191,9 @@ def loop_config(rewarder: Rewarder) -> RunConfig:
 
 class Loop:
     """What ``CoImitation._learn`` uses of its run, for this task's agent, rewarder and
-    replay: the method itself is the loop's (``learn = CoImitation._learn``)."""
+    replay: the method itself is the loop's (``learn = CoImitation._learn``). When ``_learn``
+    starts reading another attribute of its run, this fails with an AttributeError naming it:
+    add it here as ``CoImitation.__init__`` sets it."""
 
     learn = CoImitation._learn
 
@@ -200,6 +203,7 @@ class Loop:
         self.agent, self.rewarder, self.replay = agent, rewarder, replay
         self.demo_feat, self.demo_next = demo_feat, demo_next
         self._last_losses: dict[str, float] = {}
+        self._step = None  # no compiled learning step: the eager path
 
 
 def imitate(name: str, seed: int, steps: int = TRAIN_STEPS) -> tuple[float, float, float]:

@@ -15,10 +15,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import coil  # noqa: F401
 from coil.cli import main
 from coil.demos.recorder import record
+from coil.envs import register_envs
 from coil.experiment.manifest import CHECKPOINT_FORMAT, Manifest, sha256_file
+
+register_envs()  # the coil/... ids used by gym.make below
 
 EPISODE = 40
 TINY = {

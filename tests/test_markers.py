@@ -5,9 +5,11 @@ import mujoco
 import numpy as np
 import pytest
 
-import coil  # noqa: F401
+from coil.envs import register_envs
 from coil.markers import FeatureSelection, MarkerReader, column_indices, feature_names
 from coil.robots import get_robot
+
+register_envs()  # the coil/... ids used by gym.make below
 
 
 def _features_at_zero(robot, xi=None):

@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-import coil
+from coil import __version__
 from coil.demos.format import Demonstrations
-
-Policy = Callable[[np.ndarray], np.ndarray]
+from coil.envs.rollout import Policy, rollout
 
 
 def record(
@@ -24,28 +22,32 @@ def record(
     extra: dict[str, Any] | None = None,
     progress: bool = False,
 ) -> Demonstrations:
-    """Roll ``policy`` (observation → action) out for ``episodes`` episodes.
+    """Roll ``policy`` (observation → action in ``env``'s action space) out for ``episodes``.
 
     Episode ``i`` is reset with seed ``seed + i``, so a recording is reproducible. Every visited
-    state's full feature table is kept (initial state included). Episodes whose simulation
-    diverged are an error: a demonstration must be physically valid.
+    state's full feature table is kept (initial state included); the provenance records each
+    episode's return. Episodes whose simulation diverged are an error: a demonstration must be
+    physically valid.
     """
     base = env.unwrapped
-    names = tuple(base.feature_names)
-    runs, terminated = [], []
-    for i in tqdm(range(episodes), desc="recording", disable=not progress, unit="ep"):
-        obs, info = env.reset(seed=seed + i)
-        frames = [info["features"]]
-        done = False
-        term = False
-        while not done:
-            obs, _, term, trunc, info = env.step(policy(obs))
-            if info.get("diverged"):
-                raise RuntimeError(f"episode {i} diverged (non-finite state) while recording")
-            frames.append(info["features"])
-            done = term or trunc
-        runs.append(np.stack(frames))
-        terminated.append(bool(term))
+    runs: list[list[np.ndarray]] = []
+    terminated: list[bool] = []
+    returns: list[float] = []
+    bar = tqdm(total=episodes, desc="recording", disable=not progress, unit="ep")
+    for step in rollout(env, policy, episodes, seed):
+        if step.diverged:
+            raise RuntimeError(
+                f"episode {step.episode} diverged (non-finite state) while recording"
+            )
+        if step.t == 0:
+            runs.append([])
+            returns.append(0.0)
+        runs[-1].append(step.info["features"])
+        returns[-1] += step.reward
+        if step.done:
+            terminated.append(bool(step.terminated))
+            bar.update(1)
+    bar.close()
     provenance = {
         "source": source,
         "body": base.robot.name,
@@ -53,7 +55,15 @@ def record(
         "morphology_names": list(base.robot.space.names),
         "env_id": env.spec.id if env.spec is not None else None,
         "seed": seed,
-        "tool_version": coil.__version__,
+        "tool_version": __version__,
+        "episode_returns": [round(r, 2) for r in returns],
+        # a robot given by files: what rebuilds its environment
+        **(
+            {"body_file": base.body_file, "mjcf_file": base.mjcf_file}
+            if hasattr(base, "body_file")
+            else {}
+        ),
         **(extra or {}),
     }
-    return Demonstrations(runs, names, base.dt, provenance, terminated)
+    return Demonstrations([np.stack(r) for r in runs], tuple(base.feature_names), base.dt,
+                          provenance, terminated)  # fmt: skip

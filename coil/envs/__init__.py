@@ -1,11 +1,10 @@
 """Gymnasium environments over the parametric robots.
 
-``gymnasium.make("coil/Cheetah3-v0", morphology=xi)`` after ``import coil``.
+``coil.envs.make("cheetah3", morphology=xi)`` (or ``make("examples/walker/walker.toml")``);
+``gymnasium.make("coil/Cheetah3-v0")`` works once :func:`register_envs` has run.
 """
 
 from coil.envs.base import MorphologyEnv
-from coil.envs.registration import ENVS, register_envs
+from coil.envs.registration import env_ids, make, register_envs
 
-register_envs()
-
-__all__ = ["ENVS", "MorphologyEnv", "register_envs"]
+__all__ = ["MorphologyEnv", "env_ids", "make", "register_envs"]

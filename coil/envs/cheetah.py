@@ -21,7 +21,7 @@ class CheetahEnv(MorphologyEnv):
         ctrl_cost_weight: float = 0.1,
         **kwargs,
     ) -> None:
-        robots = {"cheetah3": Cheetah3, "cheetah2": Cheetah2}
+        robots = {r.name: r for r in (Cheetah3, Cheetah2)}
         if body not in robots:
             raise ValueError(f"unknown cheetah body {body!r}; expected one of {sorted(robots)}")
         self.forward_reward_weight = forward_reward_weight

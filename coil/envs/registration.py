@@ -1,18 +1,54 @@
-"""Gymnasium registration of the coil environments (cheap: imports nothing heavy)."""
+"""Gymnasium registration of the coil environments, and :func:`make`.
+
+Registration is explicit and idempotent: :func:`register_envs` registers every robot of
+:data:`coil.robots.ROBOTS` (and the MJCF environment) once; :func:`make` calls it, so code that
+builds its environments through :func:`make` never depends on an import having run first.
+Importing this module is cheap (no MuJoCo model is built).
+"""
 
 from __future__ import annotations
 
+import os
+from typing import Any
+
 import gymnasium as gym
 
-ENVS = {
-    "coil/Cheetah3-v0": ("coil.envs.cheetah:Cheetah3Env", 1000),
-    "coil/Cheetah2-v0": ("coil.envs.cheetah:Cheetah2Env", 1000),
-    "coil/Humanoid-v0": ("coil.envs.humanoid:HumanoidEnv", 300),
-}
+from coil.robots import MJCF_ENV_ID, ROBOTS, is_body_file
+
+
+def env_ids() -> dict[str, str]:
+    """Robot name → Gymnasium id, from the robot registry."""
+    return {name: entry.env_id for name, entry in ROBOTS.items()}
 
 
 def register_envs() -> None:
-    """Register every coil environment once (``import coil`` does it)."""
-    for env_id, (entry_point, max_steps) in ENVS.items():
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry_point, max_episode_steps=max_steps)
+    """Register every coil environment with Gymnasium (a no-op for those already there)."""
+    for entry in ROBOTS.values():
+        if entry.env_id not in gym.registry:
+            gym.register(
+                id=entry.env_id, entry_point=entry.env, max_episode_steps=entry.max_episode_steps
+            )
+    if MJCF_ENV_ID not in gym.registry:
+        gym.register(id=MJCF_ENV_ID, entry_point="coil.envs.mjcf:MjcfEnv")
+
+
+def make(robot: str | os.PathLike, body: str | os.PathLike | None = None, **kwargs: Any) -> gym.Env:
+    """``gym.make`` for a robot name (``cheetah3``), a coil env id (``coil/Cheetah3-v0``) or a
+    robot given by files: ``make("my.xml", body="my.toml")`` or ``make("my.toml")``.
+
+    Keyword arguments go to ``gym.make`` (``morphology``, ``max_episode_steps``, ...). A body
+    file's environment is time-limited by its ``max_episode_steps`` unless one is given.
+    """
+    register_envs()
+    robot = os.fspath(robot)
+    if body is None and is_body_file(robot):
+        robot, body = None, robot
+    if body is not None:
+        from coil.robots.mjcf import load_body
+
+        spec = load_body(body, mjcf=robot)
+        kwargs.setdefault("max_episode_steps", spec.max_episode_steps)
+        return gym.make(MJCF_ENV_ID, body=spec.body_file, mjcf=spec.mjcf_file, **kwargs)
+    if robot in ROBOTS:
+        return gym.make(ROBOTS[robot].env_id, **kwargs)
+    return gym.make(robot, **kwargs)

@@ -81,6 +81,20 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="override a setting, e.g. --set sac.batch_size=256 (repeatable)",
     )
     p.add_argument("--demos", default=None, help="demonstrations .npz (default: the task's)")
+    p.add_argument(
+        "--robot",
+        default=None,
+        metavar="MJCF",
+        help="the imitator's MJCF model (a .xml path or gymnasium:FILE.xml), with --body; "
+        "default: the one the body file names",
+    )
+    p.add_argument(
+        "--body",
+        default=None,
+        metavar="BODY.toml",
+        help="train a robot given by files instead of a --task: its body file (parameters, "
+        "markers, mass rule, task; see examples/walker/walker.toml); needs --demos",
+    )
     p.add_argument("--device", default=None, help="cpu (default), cuda or cuda:N")
     p.add_argument(
         "--resume",
@@ -141,6 +155,8 @@ def _typed_options(args: argparse.Namespace, method_option: str) -> list[str]:
     """The setting options the user typed (their defaults are all None or empty)."""
     options = (
         ("--task", args.task),
+        ("--robot", getattr(args, "robot", None)),
+        ("--body", getattr(args, "body", None)),
         (f"--{method_option}", getattr(args, method_option, None)),
         ("--seed", args.seed),
         ("--config", args.config),
@@ -185,6 +201,16 @@ def build_config(args: argparse.Namespace, method: str | None) -> RunConfig:
     config = RunConfig.from_dict(file, where=args.config) if args.config else RunConfig()
     if args.task is not None:
         config.task = args.task
+    if args.robot is not None and args.body is None:
+        raise ConfigError("--robot MJCF needs --body BODY.toml (a registered robot is a --task)")
+    if args.body is not None:
+        from coil.experiment.tasks import body_task_name
+
+        if args.task is not None:
+            raise ConfigError("give either --task or --body (a robot given by files), not both")
+        if args.demos is None:
+            raise ConfigError(f"--body {args.body}: a robot given by files needs --demos FILE.npz")
+        config.task = body_task_name(args.body, args.robot)
     if method is not None:
         config.method = method
     elif method_option == "rewarder":  # imitate: a method without morphology adaptation
@@ -237,7 +263,9 @@ def _run(config: RunConfig, args: argparse.Namespace) -> int:
     from coil.experiment.coimitation import CoImitation
     from coil.experiment.manifest import run_demonstrations
 
-    out = Path(args.resume or args.out or f"runs/{config.task}/{config.method}/s{config.seed}")
+    out = Path(
+        args.resume or args.out or f"runs/{_task_label(config)}/{config.method}/s{config.seed}"
+    )
     if args.resume:
         demos = run_demonstrations(out, args.demos)
     else:
@@ -248,6 +276,18 @@ def _run(config: RunConfig, args: argparse.Namespace) -> int:
     summary = run.run(resume=bool(args.resume))
     _report(summary, str(out), time.perf_counter() - started)
     return 0
+
+
+def _task_label(config: RunConfig) -> str:
+    """The task's name for a directory: a robot given by files goes by its robot's name."""
+    from coil.experiment.tasks import BODY_TASK_SEPARATOR
+
+    if BODY_TASK_SEPARATOR not in config.task:
+        return config.task
+    from coil.robots.mjcf import load_body
+
+    mjcf, _, body = config.task.rpartition(BODY_TASK_SEPARATOR)
+    return load_body(body, mjcf=mjcf or None).name
 
 
 def _report(summary: dict, out: str, wall: float) -> None:

@@ -29,13 +29,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
 import coil
 from coil.demos.format import Demonstrations
+from coil.envs.rollout import rescale_action
 from coil.errors import CoilError, IntegrityError, RunDirectoryError
 from coil.experiment.config import RunConfig
 from coil.experiment.logger import RunLogger
@@ -130,8 +130,8 @@ class CoImitation:
         make_kw = {}
         if sched.max_episode_steps is not None:
             make_kw["max_episode_steps"] = sched.max_episode_steps
-        self.env = gym.make(self.task.env_id, **make_kw)
-        self.eval_env = gym.make(self.task.env_id, **make_kw)
+        self.env = self.task.make_env(**make_kw)
+        self.eval_env = self.task.make_env(**make_kw)
         self.space = self.env.unwrapped.robot.space
 
         # Features: φ for the rewarder, its position columns for the distance.
@@ -297,7 +297,7 @@ class CoImitation:
     # ------------------------------------------------------------------ acting
     def _scale_action(self, a: np.ndarray) -> np.ndarray:
         """SAC acts in [-1, 1]; the env's bounds may differ (the humanoid's are ±0.4)."""
-        return self.act_low + (a + 1.0) * 0.5 * (self.act_high - self.act_low)
+        return rescale_action(a, self.act_low, self.act_high)
 
     def _run_episode(self, xi: np.ndarray) -> dict[str, Any]:
         """One training episode on ``xi``: act, store, update every step."""

@@ -432,10 +432,14 @@ def _check_options(name: str, cls: Any, options: dict[str, Any], key: str) -> No
 
 def validate_config(config: RunConfig, check_device: bool = True) -> None:
     """Every check of :meth:`RunConfig.validate`."""
-    from coil.experiment.tasks import METHODS, TASKS
+    from coil.experiment.tasks import METHODS, get_task
 
-    if config.task not in TASKS:
-        raise ConfigError(f"unknown task {config.task!r}; valid tasks: {', '.join(TASKS)}")
+    try:
+        get_task(config.task)  # a registered task, or a robot given by MJCF + body file
+    except ConfigError:
+        raise
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     if config.method not in METHODS:
         raise ConfigError(f"unknown method {config.method!r}; valid methods: {', '.join(METHODS)}")
     for key in CONSTRAINTS:

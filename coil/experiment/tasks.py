@@ -8,9 +8,10 @@ imitation rewarder and a morphology optimiser.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from coil.demos.format import Demonstrations
 from coil.markers import FeatureSelection
@@ -23,7 +24,8 @@ class Task:
     """One imitation problem.
 
     Attributes:
-        env_id: the imitator's Gymnasium id.
+        env_id: the imitator's Gymnasium id, or a robot for :func:`coil.envs.make` (a body file
+            of a robot given by MJCF + TOML, with ``env_kwargs`` naming its MJCF).
         demonstrator: what produced the demonstrations (a body name or ``cmu-human``).
         markers: the markers both bodies share, per limb (``None``: all of the imitator's).
         torso_velocity: include the torso's absolute velocity in φ (the humanoid tasks).
@@ -41,6 +43,13 @@ class Task:
     absorbing: bool
     demos: Callable[[], Demonstrations]
     head: bool = False
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    def make_env(self, **kwargs: Any):
+        """The imitator's environment (``kwargs`` go to ``gym.make``: ``max_episode_steps``)."""
+        from coil.envs import make
+
+        return make(self.env_id, **{**self.env_kwargs, **kwargs})
 
     def selection(
         self, positions: str = "norm", velocities: str | None = "rel"
@@ -180,11 +189,63 @@ METHODS: dict[str, Method] = {
 }
 
 
+# A robot given by files is the task ``MJCF::BODY.toml`` (what ``coil train --robot MJCF --body
+# BODY.toml`` stores in config.json); its demonstrations come with ``--demos``.
+BODY_TASK_SEPARATOR = "::"
+
+
+def body_task_name(body: str | os.PathLike, robot: str | os.PathLike | None = None) -> str:
+    """The task name of the robot in body file ``body`` on MJCF ``robot`` (absolute paths, so a
+    run resumes from any directory); checks the files."""
+    from coil.robots.mjcf import GYMNASIUM_PREFIX, load_body
+
+    spec = load_body(body, mjcf=robot)
+    mjcf = os.fspath(robot) if robot is not None else None
+    if mjcf is not None and not mjcf.startswith(GYMNASIUM_PREFIX):
+        mjcf = spec.mjcf_file
+    return f"{mjcf or ''}{BODY_TASK_SEPARATOR}{spec.body_file}"
+
+
+def _no_demos(name: str) -> Callable[[], Demonstrations]:
+    def load() -> Demonstrations:
+        raise FileNotFoundError(
+            f"task {name!r} is a robot given by files: it has no demonstrations of its own; "
+            "give them with --demos FILE.npz"
+        )
+
+    return load
+
+
+def body_task(name: str) -> Task:
+    """The task of a robot given by MJCF + body file (``MJCF::BODY.toml`` or ``BODY.toml``):
+    φ and absorbing states as the body file's ``[imitation]`` table says."""
+    from coil.robots.mjcf import load_body
+
+    mjcf, _, body = name.rpartition(BODY_TASK_SEPARATOR)
+    spec = load_body(body, mjcf=mjcf or None)
+    return Task(
+        name,
+        spec.mjcf_file,
+        "demonstrations",
+        spec.markers,
+        False,
+        spec.absorbing,
+        _no_demos(name),
+        env_kwargs={"body": spec.body_file},
+    )
+
+
 def get_task(name: str) -> Task:
+    """A registered task, or the task of a robot given by files (see :func:`body_task`)."""
+    if BODY_TASK_SEPARATOR in name or name.endswith(".toml"):
+        return body_task(name)
     try:
         return TASKS[name]
     except KeyError:
-        raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(TASKS)}") from None
+        raise ValueError(
+            f"unknown task {name!r}; valid tasks: {', '.join(TASKS)}, or MJCF::BODY.toml "
+            "(coil train --robot MJCF --body BODY.toml)"
+        ) from None
 
 
 def get_method(name: str) -> Method:

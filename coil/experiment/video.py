@@ -1,6 +1,6 @@
 """Videos of a run: the imitator at its best morphology beside the demonstrator.
 
-Left panel: the imitator, rendered by MuJoCo offscreen (headless: ``import coil`` selects EGL),
+Left panel: the imitator, rendered by MuJoCo offscreen (headless: importing coil selects EGL),
 acting deterministically with the run's policy at the run's best morphology, its matched markers
 projected onto the image as coloured dots (they sit inside the limbs, so they are drawn over the
 render rather than in 3D). Right panel: the demonstrator. For the cheetah tasks its body: the
@@ -20,6 +20,7 @@ grow with the video's length.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -33,10 +34,12 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-import coil  # noqa: F401  (registers the environments, selects EGL)
+import coil
 from coil.demos.format import Demonstrations
 from coil.demos.plot import _groups, _limbs, _vector, chains
+from coil.envs import make
 from coil.envs.base import DEFAULT_CAMERA
+from coil.envs.rollout import UnitActions, rollout
 from coil.experiment.config import RunConfig
 from coil.experiment.tasks import get_task
 from coil.markers import AXES
@@ -271,36 +274,19 @@ class TrackingCamera:
         self.renderer.close()
 
 
-def _scale_action(a: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """SAC acts in [-1, 1]; the env's bounds may differ (as in the training loop)."""
-    return low + (a + 1.0) * 0.5 * (high - low)
-
-
-def rollout(
+def imitator_frames(
     env: gym.Env, imitator: Imitator, episodes: int, max_frames: int | None, seed: int
 ) -> Iterator[tuple[int, int, np.ndarray]]:
     """Deterministic episodes at the imitator's body: ``(episode, step, features)`` per frame,
     the reset state included; stops after ``max_frames`` frames."""
-    base = env.unwrapped
-    low, high = env.action_space.low, env.action_space.high
-    frames = 0
-    for ep in range(episodes):
-        base.set_morphology(imitator.xi)
-        obs, info = env.reset(seed=seed + ep)
-        step, done = 0, False
-        while True:
-            if max_frames is not None and frames >= max_frames:
-                return
-            yield ep, step, info["features"]
-            frames += 1
-            if done:
-                break
-            a = imitator.agent.act(obs, imitator.xi, deterministic=True)
-            obs, _, term, trunc, info = env.step(_scale_action(a, low, high))
-            if info.get("diverged"):
-                break
-            done = term or trunc
-            step += 1
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return imitator.agent.act(obs, imitator.xi, deterministic=True)
+
+    steps = rollout(UnitActions(env), policy, episodes, seed, morphology=imitator.xi)
+    frames = (s for s in steps if not s.diverged)
+    for step in frames if max_frames is None else itertools.islice(frames, max_frames):
+        yield step.episode, step.t, step.info["features"]
 
 
 class _Writers:
@@ -416,7 +402,8 @@ class ExpertReplay:
     def __init__(self, demos: Demonstrations, policy: Path) -> None:
         prov = demos.provenance
         self.demos = demos
-        self.env = gym.make(prov["env_id"])
+        body = prov.get("body_file")
+        self.env = make(prov.get("mjcf_file") or body, body=body) if body else make(prov["env_id"])
         self.base = self.env.unwrapped
         if tuple(self.base.feature_names) != tuple(demos.feature_names):
             raise ValueError("the demonstrations' columns are not this body's feature table")
@@ -424,7 +411,6 @@ class ExpertReplay:
         self.agent = SAC.load(policy, device="cpu")
         self.seed = int(prov.get("seed", 0))
         self.episode, self.t, self.done = -1, 0, False
-        self.obs = None
         self.max_error = 0.0
 
     @staticmethod
@@ -439,17 +425,18 @@ class ExpertReplay:
     def seek(self, episode: int, t: int) -> None:
         """Advance the simulation to frame ``t`` of ``episode`` (resetting when going back)."""
         if episode != self.episode or t < self.t:
-            self.obs, _ = self.env.reset(seed=self.seed + episode)
-            self.episode, self.t, self.done = episode, 0, False
+            self._steps = rollout(self.env, self._act, 1, self.seed + episode)
+            self.episode, self.t, self.done = episode, 0, next(self._steps).done
         while self.t < t and not self.done:
-            action = self.agent.act(self.obs, deterministic=True)
-            self.obs, _, term, trunc, info = self.env.step(action)
-            self.done = bool(term or trunc or info.get("diverged"))
+            self.done = next(self._steps).done
             self.t += 1
         recorded = self.demos.episodes[episode]
         if self.t < len(recorded):
             now = self.base.markers.read(self.base.data)
             self.max_error = max(self.max_error, float(np.abs(now - recorded[self.t]).max()))
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        return self.agent.act(obs, deterministic=True)
 
     def close(self) -> None:
         self.env.close()
@@ -507,7 +494,7 @@ def render_video(
             f"(provenance: {demos.provenance.get('source')!r}); use markers"
         )
     max_steps = config.schedule.max_episode_steps
-    env = gym.make(task.env_id, **({"max_episode_steps": max_steps} if max_steps else {}))
+    env = task.make_env(**({"max_episode_steps": max_steps} if max_steps else {}))
     base = env.unwrapped
     imitator = load_imitator(run_dir, base.robot.space.names, demos)
     keys = shared_markers(base.feature_names, demos.feature_names, task.markers)
@@ -584,7 +571,7 @@ def render_video(
         writers = _Writers(out, (2 * size, size), fps, formats)
         closing.append(writers)
         written = 0
-        for ep, step, features in rollout(env, imitator, episodes, frames, seed):
+        for ep, step, features in imitator_frames(env, imitator, episodes, frames, seed):
             left.show(base.data, np.stack([features[columns[k]] for k in keys]) if keys else None)
             d_ep = (ep if demo_episode is None else demo_episode) % len(demos.episodes)
             recorded = demos.episodes[d_ep]

@@ -20,13 +20,14 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-import coil
+from coil import __version__
 from coil.demos.format import Demonstrations
 from coil.demos.recorder import record
+from coil.envs import make
+from coil.envs.rollout import unit_actions
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC, SACConfig
-
-EXPERT_ENVS = {"cheetah3": "coil/Cheetah3-v0", "cheetah2": "coil/Cheetah2-v0"}
+from coil.robots import expert_bodies
 
 
 def expert_sac_config(device: str = "cpu", seed: int = 0) -> SACConfig:
@@ -58,9 +59,10 @@ class ExpertRun:
 
 
 def _env_for(body: str) -> gym.Env:
-    if body not in EXPERT_ENVS:
-        raise ValueError(f"unknown expert body {body!r}; expected one of {sorted(EXPERT_ENVS)}")
-    return gym.make(EXPERT_ENVS[body])
+    """The body's environment, acting in [-1, 1] (SAC's range; the cheetahs' own box)."""
+    if body not in expert_bodies():
+        raise ValueError(f"unknown expert body {body!r}; expected one of {expert_bodies()}")
+    return unit_actions(make(body))
 
 
 def _atomic_json(path: Path, payload: dict) -> None:
@@ -131,7 +133,7 @@ def train_expert(
                 "seed": seed,
                 "start_steps": start_steps,
                 "sac": config.to_dict(),
-                "tool_version": coil.__version__,
+                "tool_version": __version__,
             },
         )
     log_path = out / "episodes.csv"
@@ -216,20 +218,8 @@ def record_expert(
     def policy(obs: np.ndarray) -> np.ndarray:
         return agent.act(obs, deterministic=True)
 
-    returns: list[float] = []
-
-    class _ReturnTracker(gym.Wrapper):
-        def reset(self, **kw):
-            returns.append(0.0)
-            return self.env.reset(**kw)
-
-        def step(self, action):
-            out = self.env.step(action)
-            returns[-1] += out[1]
-            return out
-
-    demo = record(
-        _ReturnTracker(env),
+    return record(
+        env,
         policy,
         episodes,
         seed=seed,
@@ -237,5 +227,3 @@ def record_expert(
         extra={"policy_file": os.path.basename(os.fspath(policy_path))},
         progress=progress,
     )
-    demo.provenance["episode_returns"] = [round(r, 2) for r in returns]
-    return demo

@@ -6,13 +6,15 @@ import argparse
 
 import numpy as np
 
+from coil.robots import expert_bodies
+
 
 def add_expert_parser(subparsers) -> None:
     p = subparsers.add_parser("expert", help="train and record SAC experts (demonstrators)")
     sub = p.add_subparsers(dest="expert_command", metavar="ACTION", required=True)
 
     t = sub.add_parser("train", help="train SAC on a body's running reward (checkpoints, resume)")
-    t.add_argument("--body", required=True, choices=["cheetah3", "cheetah2"])
+    t.add_argument("--body", required=True, choices=expert_bodies())
     t.add_argument(
         "--steps", type=_positive, default=300_000, help="environment steps (default 300k)"
     )
@@ -29,7 +31,7 @@ def add_expert_parser(subparsers) -> None:
     t.set_defaults(func=_train)
 
     r = sub.add_parser("record", help="roll an expert out deterministically into demonstrations")
-    r.add_argument("--body", required=True, choices=["cheetah3", "cheetah2"])
+    r.add_argument("--body", required=True, choices=expert_bodies())
     r.add_argument("--policy", required=True, help="expert checkpoint (.pt)")
     r.add_argument("--episodes", type=_positive, default=10)
     r.add_argument("--seed", type=_seed, default=0)

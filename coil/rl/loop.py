@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
+from coil.envs.rollout import rescale_action
 from coil.rl.replay import ReplayBuffer, RewardFn
 from coil.rl.sac import SAC, ActorExtraLoss, UpdateInfo
 
@@ -88,9 +89,8 @@ def default_features(obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
 
 
 def to_env_action(action: np.ndarray, space: gym.spaces.Box) -> np.ndarray:
-    """Map an action in [-1, 1] onto the box ``[space.low, space.high]``."""
-    low, high = space.low, space.high
-    return (low + 0.5 * (action + 1.0) * (high - low)).astype(space.dtype)
+    """Map an action in [-1, 1] onto the box ``[space.low, space.high]`` (in its dtype)."""
+    return rescale_action(action, space.low, space.high).astype(space.dtype)
 
 
 def reset_episode(

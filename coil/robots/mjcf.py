@@ -1,0 +1,713 @@
+"""Bring your own robot: a body from an MJCF file plus a small declarative body file (TOML).
+
+The MJCF file is the robot at its reference body; the body file says which parameters ξ the
+body has and what each one edits, where the markers are, the mass rule and the task (reward,
+termination, observation). No Python is needed: ``coil rollout --body my.toml``,
+``coil train --robot my.xml --body my.toml --demos my.npz``. ``examples/walker/walker.toml``
+is a complete example (Gymnasium's Walker2d-v5 with six leg lengths).
+
+Body file keys (``[...]`` optional)::
+
+    name = "walker"                     # the robot's name (provenance, plots)
+    mjcf = "gymnasium:walker2d_v5.xml"  # [the model: a path relative to this file, or
+                                        #  gymnasium:FILE (Gymnasium's MuJoCo assets);
+                                        #  --robot on the command line takes precedence]
+    frame_skip = 4                      # MuJoCo steps per environment step
+    max_episode_steps = 1000
+    root = "torso"                      # the torso body: marker torso/root at its origin
+    [head = "body:head"]                # [a marker reported relative to the root]
+
+    [parameters.right_thigh]            # one per parameter, in ξ's order
+    lengthen = ["thigh_geom"]           # capsules (or cylinders) whose length this is, or
+                                        # scale = [...] geoms scaled about their body origin
+    bounds = [0.2, 0.7]                 # inclusive; must contain the default
+    [default = 0.45]                    # [lengthen: the first geom's length in the MJCF (m);
+                                        #  scale: 1]
+    [unit = "m"]                        # [lengthen: "m", scale: "x"]
+    [move = ["leg"]]                    # [bodies that follow the segment's far end (lengthen)
+                                        #  or are scaled with it (scale); default: every child
+                                        #  body of the geom's body]
+
+    [limbs.right_leg]                   # one table per limb, markers in order, base first
+    hip = "joint:thigh_joint"           # joint:NAME (its anchor), body:NAME (origin),
+    knee = "joint:leg_joint"            # site:NAME, geom:NAME (centre),
+    toe = "geom:foot_geom:end"          # geom:NAME:start / geom:NAME:end (capsule ends)
+
+    [mass]
+    rule = "density"                    # masses follow the geometry (the MJCF's densities),
+                                        # or "total": then total = 14.0 or "default" (the
+                                        # reference body's total) is held
+
+    [placement]
+    keep_clearance = true               # [raise or lower the root so the lowest point keeps
+                                        #  the reference body's height above the floor]
+
+    [task]                              # Gymnasium's planar locomotion reward:
+    forward_joint = "rootx"             # slide (or free) joint whose x is the forward motion
+    [forward_reward_weight = 1.0]       # r = w_f · v_x + w_h · healthy − w_c · ‖a‖²
+    [ctrl_cost_weight = 1e-3]
+    [healthy_reward = 0.0]
+    [reset_noise_scale = 5e-3]          # uniform noise on qpos and qvel at reset
+    [exclude_qpos = 1]                  # leading qpos entries left out of the observation
+    [clip_qvel = 10.0]                  # observation's velocities clipped to ± this
+    [[task.healthy]]                    # the episode ends when a joint leaves its open range
+    joint = "rootz"
+    range = [0.8, 2.0]
+    [scale_with_height = true]          # range × standing height(ξ) / standing height(ξ₀)
+
+    [imitation]
+    [markers = ["knee", "toe"]]         # markers φ uses (default: all); see FeatureSelection
+    [absorbing = true]                  # DAC absorbing states (default: when the task ends
+                                        #  early, i.e. has [[task.healthy]] entries)
+
+Editing rules. A ``lengthen`` parameter with value ``v`` multiplies each listed capsule's length
+by ``s = v / default``: the capsule's end nearer its body's joint (its body origin when the body
+has none) stays, the far end moves by the length gained, and the ``move`` bodies move by the
+same vector, so what hangs at the segment's end stays attached there. A ``scale`` parameter
+multiplies its geoms' sizes and positions (about their body's origin) and the ``move`` bodies'
+positions by ``v``. Parameters apply in file order. At the default ξ nothing is edited, so the
+default body is the MJCF's model (plus marker sites). A malformed body file raises
+:class:`BodyFileError` naming the file, the key and what was expected.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from coil.errors import CoilError
+from coil.robots.base import Limb, MarkerLayout, Robot, set_total_mass
+from coil.robots.morphology import MorphologySpace
+
+GYMNASIUM_PREFIX = "gymnasium:"
+MARKER_SIZE = 0.02
+_TOP_KEYS = {
+    "name",
+    "mjcf",
+    "frame_skip",
+    "max_episode_steps",
+    "root",
+    "head",
+    "parameters",
+    "limbs",
+    "mass",
+    "placement",
+    "task",
+    "imitation",
+}
+_PARAM_KEYS = {"lengthen", "scale", "bounds", "default", "unit", "move"}
+_TASK_KEYS = {
+    "forward_joint",
+    "forward_reward_weight",
+    "ctrl_cost_weight",
+    "healthy_reward",
+    "reset_noise_scale",
+    "exclude_qpos",
+    "clip_qvel",
+    "healthy",
+}
+_LENGTH_TYPES = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER))
+
+
+class BodyFileError(CoilError):
+    """A body file (or the MJCF it names) is malformed; the message names file, key, fix."""
+
+
+# ------------------------------------------------------------------------------ the spec
+@dataclass(frozen=True)
+class Parameter:
+    """One morphology parameter and what it edits."""
+
+    name: str
+    kind: str  # "lengthen" or "scale"
+    geoms: tuple[str, ...]
+    move: tuple[tuple[str, ...], ...]  # per geom: the bodies that follow it
+    lower: float
+    upper: float
+    default: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class HealthyRange:
+    joint: str
+    low: float
+    high: float
+    scale_with_height: bool = False
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """The locomotion task of a body file (see the module docstring)."""
+
+    forward_joint: str
+    forward_reward_weight: float = 1.0
+    ctrl_cost_weight: float = 1e-3
+    healthy_reward: float = 0.0
+    reset_noise_scale: float = 5e-3
+    exclude_qpos: int = 1
+    clip_qvel: float | None = None
+    healthy: tuple[HealthyRange, ...] = ()
+
+
+@dataclass(frozen=True)
+class BodySpec:
+    """A parsed, checked body file."""
+
+    body_file: str
+    mjcf_file: str
+    name: str
+    frame_skip: int
+    max_episode_steps: int
+    root: str
+    head: str | None
+    parameters: tuple[Parameter, ...]
+    limbs: tuple[tuple[str, tuple[tuple[str, str], ...]], ...]  # (limb, ((marker, ref), ...))
+    mass_rule: str
+    mass_total: float | str | None
+    keep_clearance: bool
+    task: TaskSpec
+    markers: tuple[str, ...] | None = None
+    absorbing: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def resolve_mjcf(ref: str | os.PathLike, base: Path | None = None) -> Path:
+    """The MJCF file ``ref`` names: ``gymnasium:FILE`` (Gymnasium's MuJoCo assets) or a path,
+    relative to ``base`` (the body file's directory) when given, else to the working directory."""
+    text = os.fspath(ref)
+    if text.startswith(GYMNASIUM_PREFIX):
+        import gymnasium.envs.mujoco as gym_mujoco
+
+        return Path(gym_mujoco.__file__).parent / "assets" / text[len(GYMNASIUM_PREFIX) :]
+    path = Path(text).expanduser()
+    return path if path.is_absolute() or base is None else base / path
+
+
+class _Reader:
+    """Typed access to one body file's TOML with errors that name the file and the key."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def fail(self, key: str, expected: str, got: Any = None) -> BodyFileError:
+        found = "" if got is None else f", got {got!r}"
+        return BodyFileError(f"{self.path}: {key}: expected {expected}{found}")
+
+    def table(self, data: dict, key: str, where: str, allowed: set[str] | None) -> dict:
+        value = data.get(key, {})
+        if not isinstance(value, dict):
+            raise self.fail(f"{where}{key}", "a table", value)
+        if allowed is not None:
+            unknown = sorted(set(value) - allowed)
+            if unknown:
+                raise self.fail(
+                    f"{where}{key}.{unknown[0]}", f"one of the keys {sorted(allowed)}", None
+                )
+        return value
+
+    def number(self, data: dict, key: str, where: str, default: Any = ..., positive=False):
+        if key not in data:
+            if default is ...:
+                raise self.fail(f"{where}{key}", "a number (the key is missing)")
+            return default
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(f"{where}{key}", "a number", value)
+        if not np.isfinite(value) or (positive and value <= 0):
+            raise self.fail(f"{where}{key}", "a positive number" if positive else "finite", value)
+        return float(value)
+
+    def integer(self, data: dict, key: str, where: str, default: Any = ..., minimum: int = 1):
+        if key not in data:
+            if default is ...:
+                raise self.fail(f"{where}{key}", f"an integer ≥ {minimum} (the key is missing)")
+            return default
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise self.fail(f"{where}{key}", f"an integer ≥ {minimum}", value)
+        return value
+
+    def string(self, data: dict, key: str, where: str, default: Any = ...) -> str:
+        if key not in data:
+            if default is ...:
+                raise self.fail(f"{where}{key}", "a string (the key is missing)")
+            return default
+        value = data[key]
+        if not isinstance(value, str) or not value:
+            raise self.fail(f"{where}{key}", "a non-empty string", value)
+        return value
+
+    def names(self, data: dict, key: str, where: str, default: Any = ...) -> tuple[str, ...]:
+        if key not in data:
+            if default is ...:
+                raise self.fail(f"{where}{key}", "a list of names (the key is missing)")
+            return default
+        value = data[key]
+        if (
+            not isinstance(value, list)
+            or not value
+            or not all(isinstance(v, str) and v for v in value)
+        ):
+            raise self.fail(f"{where}{key}", "a non-empty list of names", value)
+        return tuple(value)
+
+    def pair(self, data: dict, key: str, where: str) -> tuple[float, float]:
+        value = data.get(key)
+        if (
+            not isinstance(value, list)
+            or len(value) != 2
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            or not value[0] < value[1]
+        ):
+            raise self.fail(f"{where}{key}", "[low, high] with low < high", value)
+        return float(value[0]), float(value[1])
+
+
+def _element_names(spec: mujoco.MjSpec) -> dict[str, set[str]]:
+    return {
+        "body": {b.name for b in spec.bodies if b.name},
+        "geom": {g.name for g in spec.geoms if g.name},
+        "joint": {j.name for j in spec.joints if j.name},
+        "site": {s.name for s in spec.sites if s.name},
+    }
+
+
+def _check_name(r: _Reader, names: dict[str, set[str]], kind: str, name: str, key: str) -> None:
+    if name not in names[kind]:
+        known = sorted(names[kind])
+        shown = ", ".join(known[:12]) + (" ..." if len(known) > 12 else "")
+        raise r.fail(key, f"the name of a {kind} in the MJCF ({shown})", name)
+
+
+def _parse_ref(r: _Reader, names: dict[str, set[str]], ref: Any, key: str) -> str:
+    """Check a marker reference (``joint:NAME``, ``geom:NAME:end`` ...)."""
+    expected = "body:NAME, joint:NAME, site:NAME, geom:NAME, geom:NAME:start or geom:NAME:end"
+    if not isinstance(ref, str):
+        raise r.fail(key, expected, ref)
+    parts = ref.split(":")
+    if parts[0] not in ("body", "joint", "site", "geom") or len(parts) not in (2, 3):
+        raise r.fail(key, expected, ref)
+    if len(parts) == 3 and (parts[0] != "geom" or parts[2] not in ("start", "end")):
+        raise r.fail(key, expected, ref)
+    _check_name(r, names, parts[0], parts[1], key)
+    return ref
+
+
+def load_body(path: str | os.PathLike, mjcf: str | os.PathLike | None = None) -> BodySpec:
+    """Parse and check the body file at ``path`` (its MJCF: ``mjcf``, else its ``mjcf`` key)."""
+    file = Path(path).expanduser().resolve()
+    if not file.is_file():
+        raise BodyFileError(f"{file}: no such body file")
+    stat = file.stat()
+    return _load_body(str(file), stat.st_mtime_ns, None if mjcf is None else os.fspath(mjcf))
+
+
+@functools.lru_cache(maxsize=32)
+def _load_body(path: str, _mtime: int, mjcf: str | None) -> BodySpec:
+    file = Path(path)
+    r = _Reader(file)
+    try:
+        data = tomllib.loads(file.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise BodyFileError(f"{file}: not valid TOML ({exc})") from None
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise r.fail(unknown[0], f"one of the keys {sorted(_TOP_KEYS)}")
+    if mjcf is None and "mjcf" not in data:
+        raise r.fail("mjcf", "the MJCF model file (or give it on the command line, --robot)")
+    model_ref = mjcf if mjcf is not None else r.string(data, "mjcf", "")
+    model_file = resolve_mjcf(model_ref, None if mjcf is not None else file.parent).resolve()
+    if not model_file.is_file():
+        raise r.fail("mjcf", "an MJCF file that exists", str(model_file))
+    try:
+        spec = mujoco.MjSpec.from_file(str(model_file))
+        spec.compile()
+    except Exception as exc:  # MuJoCo's parser and compiler errors
+        raise BodyFileError(f"{model_file}: MuJoCo cannot load this MJCF ({exc})") from None
+    names = _element_names(spec)
+
+    root = r.string(data, "root", "")
+    _check_name(r, names, "body", root, "root")
+    head = data.get("head")
+    if head is not None:
+        head = _parse_ref(r, names, head, "head")
+
+    params_table = r.table(data, "parameters", "", None)
+    if not params_table:
+        raise r.fail("parameters", "at least one [parameters.NAME] table")
+    parameters = []
+    edited: dict[str, str] = {}
+    for pname, p in params_table.items():
+        parameters.append(_parse_parameter(r, spec, names, pname, p, edited))
+
+    limbs_table = r.table(data, "limbs", "", None)
+    if not limbs_table:
+        raise r.fail("limbs", "at least one [limbs.NAME] table of markers")
+    limbs = []
+    for lname, markers in limbs_table.items():
+        if not isinstance(markers, dict) or len(markers) < 2:
+            raise r.fail(f"limbs.{lname}", "a table of at least two markers, the base first")
+        limbs.append(
+            (
+                lname,
+                tuple(
+                    (m, _parse_ref(r, names, ref, f"limbs.{lname}.{m}"))
+                    for m, ref in markers.items()
+                ),
+            )
+        )
+
+    mass = r.table(data, "mass", "", {"rule", "total"})
+    rule = mass.get("rule", "density")
+    if rule not in ("density", "total"):
+        raise r.fail("mass.rule", "'density' or 'total'", rule)
+    total: float | str | None = None
+    if rule == "total":
+        total = mass.get("total")
+        if total != "default":
+            total = r.number(mass, "total", "mass.", positive=True)
+    placement = r.table(data, "placement", "", {"keep_clearance"})
+    keep = placement.get("keep_clearance", False)
+    if not isinstance(keep, bool):
+        raise r.fail("placement.keep_clearance", "true or false", keep)
+
+    task = _parse_task(r, names, r.table(data, "task", "", _TASK_KEYS))
+    imitation = r.table(data, "imitation", "", {"markers", "absorbing"})
+    markers = r.names(imitation, "markers", "imitation.", None)
+    absorbing = imitation.get("absorbing", bool(task.healthy))
+    if not isinstance(absorbing, bool):
+        raise r.fail("imitation.absorbing", "true or false", absorbing)
+    name = r.string(data, "name", "", file.stem)
+    return BodySpec(
+        body_file=str(file),
+        mjcf_file=str(model_file),
+        name=name,
+        frame_skip=r.integer(data, "frame_skip", ""),
+        max_episode_steps=r.integer(data, "max_episode_steps", ""),
+        root=root,
+        head=head,
+        parameters=tuple(parameters),
+        limbs=tuple(limbs),
+        mass_rule=rule,
+        mass_total=total,
+        keep_clearance=keep,
+        task=task,
+        markers=markers,
+        absorbing=absorbing,
+    )
+
+
+def _parse_parameter(
+    r: _Reader,
+    spec: mujoco.MjSpec,
+    names: dict[str, set[str]],
+    pname: str,
+    p: Any,
+    edited: dict[str, str],
+) -> Parameter:
+    where = f"parameters.{pname}."
+    if not isinstance(p, dict):
+        raise r.fail(f"parameters.{pname}", "a table", p)
+    unknown = sorted(set(p) - _PARAM_KEYS)
+    if unknown:
+        raise r.fail(f"{where}{unknown[0]}", f"one of the keys {sorted(_PARAM_KEYS)}")
+    kinds = [k for k in ("lengthen", "scale") if k in p]
+    if len(kinds) != 1:
+        raise r.fail(f"parameters.{pname}", "exactly one of 'lengthen' or 'scale' (geom names)")
+    kind = kinds[0]
+    geoms = r.names(p, kind, where)
+    for g in geoms:
+        _check_name(r, names, "geom", g, f"{where}{kind}")
+        if g in edited:
+            raise r.fail(f"{where}{kind}", f"a geom no other parameter edits ({edited[g]} does)", g)
+        edited[g] = pname
+        if kind == "lengthen" and int(spec.geom(g).type) not in _LENGTH_TYPES:
+            raise r.fail(f"{where}lengthen", "capsule or cylinder geoms", g)
+    explicit = r.names(p, "move", where, None)
+    move = []
+    for g in geoms:
+        body = spec.geom(g).parent
+        children = {c.name for c in body.bodies}
+        if explicit is None:
+            move.append(tuple(sorted(children)))
+            continue
+        for b in explicit:
+            _check_name(r, names, "body", b, f"{where}move")
+        move.append(tuple(b for b in explicit if b in children))
+    missing = [] if explicit is None else [b for b in explicit if not any(b in m for m in move)]
+    if missing:
+        raise r.fail(f"{where}move", f"child bodies of the bodies of {list(geoms)}", missing[0])
+    lower, upper = r.pair(p, "bounds", where)
+    if kind == "lengthen":
+        model = spec.compile()
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, geoms[0])
+        natural = 2.0 * float(model.geom_size[gid, 1])
+        if lower <= 0:
+            raise r.fail(f"{where}bounds", "a positive lower bound (a length)", [lower, upper])
+    else:
+        natural = 1.0
+        if lower <= 0:
+            raise r.fail(f"{where}bounds", "a positive lower bound (a factor)", [lower, upper])
+    default = r.number(p, "default", where, natural, positive=True)
+    if not lower <= default <= upper:
+        raise r.fail(f"{where}default", f"a value inside bounds [{lower}, {upper}]", default)
+    unit = r.string(p, "unit", where, "m" if kind == "lengthen" else "x")
+    return Parameter(pname, kind, geoms, tuple(move), lower, upper, default, unit)
+
+
+def _parse_task(r: _Reader, names: dict[str, set[str]], t: dict) -> TaskSpec:
+    joint = r.string(t, "forward_joint", "task.")
+    _check_name(r, names, "joint", joint, "task.forward_joint")
+    healthy = []
+    entries = t.get("healthy", [])
+    if not isinstance(entries, list):
+        raise r.fail("task.healthy", "[[task.healthy]] tables", entries)
+    for i, h in enumerate(entries):
+        where = f"task.healthy[{i}]."
+        if not isinstance(h, dict) or set(h) - {"joint", "range", "scale_with_height"}:
+            raise r.fail(f"task.healthy[{i}]", "a table of joint, range, [scale_with_height]")
+        name = r.string(h, "joint", where)
+        _check_name(r, names, "joint", name, f"{where}joint")
+        low, high = r.pair(h, "range", where)
+        scale = h.get("scale_with_height", False)
+        if not isinstance(scale, bool):
+            raise r.fail(f"{where}scale_with_height", "true or false", scale)
+        healthy.append(HealthyRange(name, low, high, scale))
+    clip = t.get("clip_qvel")
+    return TaskSpec(
+        forward_joint=joint,
+        forward_reward_weight=r.number(t, "forward_reward_weight", "task.", 1.0),
+        ctrl_cost_weight=r.number(t, "ctrl_cost_weight", "task.", 1e-3),
+        healthy_reward=r.number(t, "healthy_reward", "task.", 0.0),
+        reset_noise_scale=r.number(t, "reset_noise_scale", "task.", 5e-3),
+        exclude_qpos=r.integer(t, "exclude_qpos", "task.", 1, minimum=0),
+        clip_qvel=None if clip is None else r.number(t, "clip_qvel", "task.", positive=True),
+        healthy=tuple(healthy),
+    )
+
+
+# ------------------------------------------------------------------------------ the robot
+def _lowest_point(model: mujoco.MjModel, data: mujoco.MjData) -> float:
+    """Height of the body's lowest point (geoms of bodies other than the world)."""
+    lowest = np.inf
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] == 0:
+            continue
+        z, kind = data.geom_xpos[g, 2], int(model.geom_type[g])
+        size = model.geom_size[g]
+        if kind in _LENGTH_TYPES:
+            axis_z = abs(data.geom_xmat[g].reshape(3, 3)[2, 2])
+            reach = size[1] * axis_z + size[0]
+        elif kind == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+            reach = size[0]
+        else:
+            reach = model.geom_rbound[g]
+        lowest = min(lowest, z - reach)
+    return float(lowest)
+
+
+class MjcfRobot(Robot):
+    """A robot from an MJCF file and a body file (see the module docstring)."""
+
+    def __init__(self, body: BodySpec) -> None:
+        self.body = body
+        self.name = body.name
+        self.frame_skip = body.frame_skip
+        ps = body.parameters
+        self.space = MorphologySpace(
+            names=tuple(p.name for p in ps),
+            defaults=tuple(p.default for p in ps),
+            lower=tuple(p.lower for p in ps),
+            upper=tuple(p.upper for p in ps),
+            units=tuple(p.unit for p in ps),
+        )
+        self.layout = MarkerLayout(
+            limbs=tuple(Limb(name, tuple(m for m, _ in markers)) for name, markers in body.limbs),
+            root_site="torso/root",
+            head_site=None if body.head is None else "torso/head",
+        )
+        self._template = mujoco.MjSpec.from_file(body.mjcf_file)
+        reference = self._template.copy().compile()
+        self._reference = reference
+        self._far = self._far_directions(reference)
+        self._default_total = float(reference.body_mass.sum())
+        data = mujoco.MjData(reference)
+        mujoco.mj_kinematics(reference, data)
+        self._default_clearance = _lowest_point(reference, data)
+        self._default_height = self.standing_height(reference)
+
+    @classmethod
+    def from_files(
+        cls, body: str | os.PathLike, mjcf: str | os.PathLike | None = None
+    ) -> MjcfRobot:
+        """The robot of body file ``body`` on MJCF ``mjcf`` (default: the file's ``mjcf``)."""
+        return cls(load_body(body, mjcf=mjcf))
+
+    def _far_directions(self, model: mujoco.MjModel) -> dict[str, np.ndarray]:
+        """Unit vector from the near to the far end of every capsule, in its body's frame.
+
+        The near end is the one closer to the body's first joint anchor (its origin when the
+        body has no joint): the end the segment hangs from.
+        """
+        out = {}
+        for g in range(model.ngeom):
+            if int(model.geom_type[g]) not in _LENGTH_TYPES:
+                continue
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+            if not name:
+                continue
+            body = model.geom_bodyid[g]
+            anchor = (
+                model.jnt_pos[model.body_jntadr[body]]
+                if model.body_jntnum[body] > 0
+                else np.zeros(3)
+            )
+            axis = np.zeros(3)
+            mujoco.mju_rotVecQuat(axis, np.array([0.0, 0.0, 1.0]), model.geom_quat[g])
+            centre = model.geom_pos[g]
+            out[name] = (
+                axis
+                if np.linalg.norm(centre + axis - anchor) >= np.linalg.norm(centre - axis - anchor)
+                else -axis
+            )
+        return out
+
+    # ----- geometry of a spec's geoms -----
+    @staticmethod
+    def _centre_half(geom: mujoco.MjsGeom) -> tuple[np.ndarray, float]:
+        ft = np.asarray(geom.fromto, dtype=np.float64)
+        if not np.isnan(ft[0]):
+            return (ft[:3] + ft[3:]) / 2, float(np.linalg.norm(ft[3:] - ft[:3]) / 2)
+        return np.asarray(geom.pos, dtype=np.float64).copy(), float(geom.size[1])
+
+    def _end(self, geom: mujoco.MjsGeom, which: str) -> np.ndarray:
+        centre, half = self._centre_half(geom)
+        if geom.name not in self._far:
+            raise BodyFileError(
+                f"{self.body.body_file}: geom {geom.name!r} is not a capsule or cylinder; "
+                f"expected one for geom:{geom.name}:{which}"
+            )
+        sign = 1.0 if which == "end" else -1.0
+        return centre + sign * half * self._far[geom.name]
+
+    def _lengthen(self, spec: mujoco.MjSpec, p: Parameter, value: float) -> None:
+        s = value / p.default
+        for name, moved in zip(p.geoms, p.move, strict=True):
+            geom = spec.geom(name)
+            near, far = self._end(geom, "start"), self._end(geom, "end")
+            gained = (far - near) * (s - 1.0)
+            new_far = far + gained
+            if not np.isnan(np.asarray(geom.fromto)[0]):
+                ft = np.asarray(geom.fromto, dtype=np.float64)
+                start_is_near = np.allclose(ft[:3], near)
+                geom.fromto = (
+                    np.concatenate([near, new_far]) if start_is_near else np.r_[new_far, near]
+                )
+            else:
+                geom.pos = (near + new_far) / 2
+                size = np.asarray(geom.size, dtype=np.float64).copy()
+                size[1] = np.linalg.norm(new_far - near) / 2
+                geom.size = size
+            for body in moved:
+                child = spec.body(body)
+                child.pos = np.asarray(child.pos) + gained
+
+    @staticmethod
+    def _scale(spec: mujoco.MjSpec, p: Parameter, value: float) -> None:
+        for name, moved in zip(p.geoms, p.move, strict=True):
+            geom = spec.geom(name)
+            geom.size = np.asarray(geom.size) * value
+            geom.pos = np.asarray(geom.pos) * value
+            ft = np.asarray(geom.fromto, dtype=np.float64)
+            if not np.isnan(ft[0]):
+                geom.fromto = ft * value
+            for body in moved:
+                child = spec.body(body)
+                child.pos = np.asarray(child.pos) * value
+
+    def _marker_pos(self, spec: mujoco.MjSpec, ref: str) -> tuple[mujoco.MjsBody, np.ndarray]:
+        kind, name, *end = ref.split(":")
+        if kind == "body":
+            return spec.body(name), np.zeros(3)
+        if kind == "joint":
+            joint = spec.joint(name)
+            return joint.parent, np.asarray(joint.pos, dtype=np.float64).copy()
+        if kind == "site":
+            site = spec.site(name)
+            return site.parent, np.asarray(site.pos, dtype=np.float64).copy()
+        geom = spec.geom(name)
+        pos = self._centre_half(geom)[0] if not end else self._end(geom, end[0])
+        return geom.parent, pos
+
+    def spec(self, xi: np.ndarray) -> mujoco.MjSpec:
+        spec = self._template.copy()
+        for p, value in zip(self.body.parameters, xi, strict=True):
+            if float(value) == p.default:
+                continue  # the MJCF's own geometry, untouched
+            if p.kind == "lengthen":
+                self._lengthen(spec, p, float(value))
+            else:
+                self._scale(spec, p, float(value) / p.default)
+        for limb, markers in self.body.limbs:
+            for marker, ref in markers:
+                body, pos = self._marker_pos(spec, ref)
+                body.add_site(name=f"{limb}/{marker}", pos=pos, size=[MARKER_SIZE])
+        spec.body(self.body.root).add_site(name="torso/root", pos=[0, 0, 0], size=[MARKER_SIZE])
+        if self.body.head is not None:
+            body, pos = self._marker_pos(spec, self.body.head)
+            body.add_site(name="torso/head", pos=pos, size=[MARKER_SIZE])
+        return spec
+
+    def build(self, xi: np.ndarray | None = None) -> mujoco.MjModel:
+        xi = (
+            self.space.default if xi is None else self.space.validate(xi, f"{self.name} morphology")
+        )
+        spec = self.spec(xi)
+        model = spec.compile()
+        if self.body.keep_clearance and not np.array_equal(xi, self.space.default):
+            data = mujoco.MjData(model)
+            mujoco.mj_kinematics(model, data)
+            dz = self._default_clearance - _lowest_point(model, data)
+            if abs(dz) > 1e-12:
+                self._raise_root(spec, dz)
+                model = spec.compile()
+        self.finalize(model, xi)
+        return model
+
+    def _raise_root(self, spec: mujoco.MjSpec, dz: float) -> None:
+        """Move the root body up by ``dz``; a vertical slide joint's reference moves with it,
+        so its coordinate still reads the root's height."""
+        root = spec.body(self.body.root)
+        while root.parent is not None and root.parent.name != "world":
+            root = root.parent
+        root.pos = np.asarray(root.pos) + [0.0, 0.0, dz]
+        for joint in root.joints:
+            axis = np.asarray(joint.axis, dtype=np.float64)
+            if joint.type == mujoco.mjtJoint.mjJNT_SLIDE and np.allclose(
+                axis / np.linalg.norm(axis), [0, 0, 1]
+            ):
+                joint.ref = joint.ref + dz
+
+    def finalize(self, model: mujoco.MjModel, xi: np.ndarray) -> None:
+        if self.body.mass_rule == "total":
+            total = self.body.mass_total
+            set_total_mass(model, self._default_total if total == "default" else float(total))
+
+    def standing_height(self, model: mujoco.MjModel) -> float:
+        """Height of the root body's origin above the body's lowest point at ``qpos0``."""
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.body.root)
+        return float(data.xpos[root, 2] - _lowest_point(model, data))
+
+    def height_ratio(self, model: mujoco.MjModel) -> float:
+        """Standing height of ``model`` over the reference body's (healthy ranges scale by it)."""
+        return self.standing_height(model) / self._default_height
