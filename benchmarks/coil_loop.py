@@ -17,6 +17,13 @@ goes. Beside it: Stable-Baselines3's plain SAC on ``HalfCheetah-v5``, same netwo
 timed for half its ``--peer-steps`` just before the coil run and half just after (a load that
 changes on a shared machine is bracketed).
 
+Each batch runs once per ``--compile`` setting (default ``off`` then ``on``): ``off`` is the eager
+reference path, ``on`` the fused learning step of ``coil/experiment/learner.py`` (critic + gradient
+penalty, ``g_inv``, rewards, SAC + prior in one ``torch.compile``-d function; the compile happens
+at the first SAC update, inside the window, and is reported apart as ``compile_s``: the steps/s
+figure excludes it, the loop being meant for runs of hours). What stays eager with ``on``: replay
+sampling (numpy), acting, the env, distances, BO, checkpoints.
+
 Targets (issue 6): steps/s ≥ 1.0 × SB3's plain SAC; ≤ 10 % of the wall time outside updates.
 
     python benchmarks/coil_loop.py [--batch 256 1024] [--episodes 3] [--profile] [--quick]
@@ -45,13 +52,14 @@ from _common import (
     time_interleaved,
 )
 
-import coil  # noqa: F401  (registers the environments)
 import coil.experiment.coimitation as coimitation
 from coil.demos.format import Demonstrations
+from coil.envs.registration import register_envs
 from coil.experiment.coimitation import CoImitation
 from coil.experiment.config import RunConfig
 from coil.experiment.tasks import SHIPPED_DEMOS
 
+register_envs()  # the coil/... Gymnasium ids
 TASK = "cheetah-2to3"
 LEARN = "_learn (all updates)"
 INSIDE = [
@@ -60,6 +68,7 @@ INSIDE = [
     "  rewarder.update_auxiliary (g_inv)",
     "  rewarder.reward",
     "  agent.update (SAC + prior)",
+    "  fused learning step (compiled)",
 ]
 OUTSIDE = [
     "env.step",
@@ -86,8 +95,9 @@ def load_demos(path: str | None, seed: int) -> Demonstrations:
     return record(env, lambda obs: rng.uniform(-1, 1, env.action_space.shape), 3, seed=seed)
 
 
-def make_config(batch: int, args: argparse.Namespace) -> RunConfig:
+def make_config(batch: int, args: argparse.Namespace, compile_: str = "off") -> RunConfig:
     config = RunConfig(task=TASK, method="coil", seed=args.seed, threads=args.threads)
+    config.compile = compile_
     s = config.schedule
     s.max_episode_steps = args.episode_steps
     s.total_steps = args.episodes * args.episode_steps
@@ -121,6 +131,8 @@ def instrument(run: CoImitation, sections: Sections, mark: dict) -> None:
         (run, "save_checkpoint", "save_checkpoint"),
     ]:
         sections.wrap(obj, attr, label)
+    if run._step is not None:
+        sections.wrap(run, "_step", INSIDE[5])
     learn = run._learn
 
     def timed_learn() -> None:
@@ -128,9 +140,11 @@ def instrument(run: CoImitation, sections: Sections, mark: dict) -> None:
         before = run.agent.num_updates
         learn()
         t1 = time.perf_counter()
-        if before == 0 and run.agent.num_updates > 0:  # the window opens at this step
-            sections.reset()
-            mark["t0"], mark["steps0"] = t0, run.state.steps - 1
+        if before == 0 and run.agent.num_updates > 0:  # the window opens after this step
+            sections.reset()  # (its first update compiles the fused step: reported apart)
+            mark["t0"], mark["steps0"] = t1, run.state.steps
+            mark["first_update_s"] = t1 - t0
+            return
         sections.add(LEARN, t1 - t0)
 
     run._learn = timed_learn
@@ -145,10 +159,15 @@ def instrument(run: CoImitation, sections: Sections, mark: dict) -> None:
     run._evaluate_and_log = final_evaluation
 
 
-def measure(batch: int, args: argparse.Namespace, work: Path, demos: Demonstrations) -> dict:
+def measure(
+    batch: int, args: argparse.Namespace, work: Path, demos: Demonstrations, compile_: str
+) -> dict:
     t_setup = time.perf_counter()
     run = CoImitation(
-        make_config(batch, args), work / f"coil-b{batch}", demos=demos, progress=False
+        make_config(batch, args, compile_),
+        work / f"coil-b{batch}-{compile_}",
+        demos=demos,
+        progress=False,
     )
     setup_s = time.perf_counter() - t_setup
     sections, mark = Sections(), {}
@@ -183,6 +202,9 @@ def measure(batch: int, args: argparse.Namespace, work: Path, demos: Demonstrati
     learn = sections.seconds.get(LEARN, 0.0)
     out = {
         "batch": batch,
+        "compile": compile_,
+        "compiled": run._step is not None and not run._step.failed,
+        "compile_s": mark.get("first_update_s", float("nan")),
         "steps": steps,
         "wall_s": wall,
         "steps_per_s": steps / wall,
@@ -229,6 +251,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-peers", action="store_true", help="skip SB3")
     parser.add_argument(
+        "--compile", nargs="+", default=["off", "on"], choices=["off", "on", "auto"]
+    )
+    parser.add_argument(
         "--eval-episodes",
         type=int,
         default=1,
@@ -272,31 +297,40 @@ def main() -> None:
                 peer = sb3_stepper(s)
                 peer.warm()
                 before = time_interleaved([peer], args.peer_steps // 2, args.peer_steps, warm=False)
-            r = measure(batch, args, Path(tmp), demos)
+            runs = [measure(batch, args, Path(tmp), demos, c) for c in args.compile]
             if peer is not None:
                 rest = args.peer_steps - args.peer_steps // 2
                 after = time_interleaved([peer], rest, args.peer_steps, warm=False)
                 b, a = before["SB3 SAC"], after["SB3 SAC"]
                 sb3 = (b.steps + a.steps) / (b.seconds + a.seconds)
-            q = ratio(r["steps_per_s"], sb3)
-            rows.append((batch, r, sb3, q))
-            details.append(r)
-            key = f"b{batch}"
-            figures[f"coil_steps_per_s_{key}"] = round(r["steps_per_s"], 1)
-            figures[f"sb3_steps_per_s_{key}"] = None if sb3 is None else round(sb3, 1)
-            figures[f"ratio_sb3_{key}"] = None if q is None else round(q, 3)
-            figures[f"outside_updates_share_{key}"] = round(r["outside_share"], 4)
-            figures[f"window_steps_{key}"] = r["steps"]
-            figures[f"bo_proposals_{key}"] = r["bo_proposals"]
-            for name in ("episode distances (exact W)", "optimizer.propose (BO)"):
-                c = r["sections"].calls.get(name, 0)
-                per = r["sections"].seconds.get(name, 0.0) / c if c else None
-                short = "distance" if "distance" in name else "bo_propose"
-                figures[f"{short}_s_per_call_{key}"] = None if per is None else round(per, 3)
-            figures[f"final_evaluation_s_{key}"] = round(r["final_s"], 2)
+            best = max(runs, key=lambda r: r["steps_per_s"])
+            for r in runs:
+                q = ratio(r["steps_per_s"], sb3)
+                rows.append((batch, r, sb3, q))
+                details.append(r)
+                # today's keys carry the eager run (compile off) when there is one
+                eager = r["compile"] == "off" or "off" not in args.compile
+                key = f"b{batch}" if eager else f"compiled_b{batch}"
+                if r is best:
+                    figures[f"best_ratio_sb3_b{batch}"] = None if q is None else round(q, 3)
+                    figures[f"best_compile_b{batch}"] = r["compile"]
+                figures[f"coil_steps_per_s_{key}"] = round(r["steps_per_s"], 1)
+                figures[f"sb3_steps_per_s_{key}"] = None if sb3 is None else round(sb3, 1)
+                figures[f"ratio_sb3_{key}"] = None if q is None else round(q, 3)
+                figures[f"outside_updates_share_{key}"] = round(r["outside_share"], 4)
+                figures[f"window_steps_{key}"] = r["steps"]
+                figures[f"bo_proposals_{key}"] = r["bo_proposals"]
+                figures[f"compile_s_{key}"] = round(r["compile_s"], 1)
+                for name in ("episode distances (exact W)", "optimizer.propose (BO)"):
+                    c = r["sections"].calls.get(name, 0)
+                    per = r["sections"].seconds.get(name, 0.0) / c if c else None
+                    short = "distance" if "distance" in name else "bo_propose"
+                    figures[f"{short}_s_per_call_{key}"] = None if per is None else round(per, 3)
+                figures[f"final_evaluation_s_{key}"] = round(r["final_s"], 2)
+            q = ratio(best["steps_per_s"], sb3)
             if q is not None:
                 met_speed = met_speed and q >= 1.0
-            met_share = met_share and r["outside_share"] <= 0.10
+            met_share = met_share and best["outside_share"] <= 0.10
     print(
         f"Whole loop, method coil on {TASK}: SAC {len(PAPER_HIDDEN)}×{PAPER_HIDDEN[0]}, SAIL "
         f"batch = SAC batch, BO, N_ξ {args.n_xi}, {args.episodes} episodes × "
@@ -304,17 +338,19 @@ def main() -> None:
         + (" (under cProfile: slower)" if args.profile else "")
     )
     print(
-        f"{'batch':>5s} {'window steps':>12s} {'steps/s':>8s} {'SB3 steps/s':>11s} "
-        f"{'/ SB3':>6s} {'outside updates':>15s}"
+        f"{'batch':>5s} {'compile':>8s} {'window steps':>12s} {'steps/s':>8s} "
+        f"{'SB3 steps/s':>11s} {'/ SB3':>6s} {'outside updates':>15s} {'compile s':>9s}"
     )
     for batch, r, sb3, q in rows:
+        tag = r["compile"] + ("" if r["compiled"] or r["compile"] == "off" else "(eager)")
         print(
-            f"{batch:5d} {r['steps']:12d} {r['steps_per_s']:8.1f} {fmt(sb3):>11s} "
-            f"{fmt(q, '.2f'):>6s} {r['outside_share']:15.1%}"
+            f"{batch:5d} {tag:>8s} {r['steps']:12d} {r['steps_per_s']:8.1f} {fmt(sb3):>11s} "
+            f"{fmt(q, '.2f'):>6s} {r['outside_share']:15.1%} {r['compile_s']:9.1f}"
         )
     for r in details:
         print(
-            f"\nb{r['batch']}: window {r['steps']} steps in {r['wall_s']:.1f} s "
+            f"\nb{r['batch']} compile {r['compile']}: window {r['steps']} steps in "
+            f"{r['wall_s']:.1f} s "
             f"({r['episodes']} episodes, {r['morphologies']} morphologies scored, "
             f"{r['bo_proposals']} BO proposals); untimed: set-up {r['setup_s']:.1f} s, "
             f"pre-training {r['pretrain_s']:.1f} s"
@@ -332,8 +368,13 @@ def main() -> None:
         if "profile" in r:
             print(f"  cProfile of run(), top {args.profile_top} by own time:")
             print(r["profile"])
-            figures[f"profile_top_b{r['batch']}"] = r["profile_rows"][:10]
-    figures["targets"] = "steps/s >= 1.0 x SB3 plain SAC; <= 10% of wall time outside updates"
+            figures[f"profile_top_{r['compile']}_b{r['batch']}"] = r["profile_rows"][:10]
+    figures["targets"] = (
+        "steps/s >= 1.0 x SB3 plain SAC; <= 10% of wall time outside updates (best compile row)"
+    )
+    figures["eager_parts"] = (
+        "replay sampling (numpy), agent.act, env step, exact distances, BO, checkpoints"
+    )
     figures["target_speed_met"] = None if args.no_peers else met_speed
     figures["target_outside_met"] = met_share
     print(

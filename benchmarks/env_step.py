@@ -15,8 +15,9 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import coil  # noqa: F401
+from coil.envs.registration import register_envs
 
+register_envs()  # the coil/... Gymnasium ids
 PAIRS = [
     ("coil/Cheetah3-v0", "HalfCheetah-v5"),
     ("coil/Cheetah2-v0", "HalfCheetah-v5"),

@@ -13,6 +13,11 @@ Stable-Baselines3's plain SAC on ``HalfCheetah-v5`` with the same networks and b
 The runners take turns of one episode (``time_interleaved``), so a changing load on a shared
 machine hits them alike.
 
+Rows: each method with ``compile: off`` (the eager reference path) and, for SAIL, ``compile: on``
+(``coil/experiment/learner.py``: critic + gradient penalty, ``g_inv``, rewards and SAC + prior as
+one ``torch.compile``-d function; its compile time falls in the untimed warm-up). GAIL stays
+eager (dropout masks are not written into the fused step).
+
 Target (issue 5): SAC + SAIL steps/s ≥ 1.0 × SB3's plain SAC at every batch size.
 
     python benchmarks/imitation_step.py [--batch 256 1024] [--steps 1000] [--quick]
@@ -42,14 +47,16 @@ from _common import (
     time_interleaved,
 )
 
-import coil  # noqa: F401  (registers the environments)
 from coil.demos.format import Demonstrations
+from coil.envs.registration import register_envs
 from coil.experiment.coimitation import CoImitation
 from coil.experiment.config import RunConfig
 from coil.experiment.tasks import SHIPPED_DEMOS
 
+register_envs()  # the coil/... Gymnasium ids
 TASK = "cheetah-2to3"
 METHODS = ("sail", "gail")
+COMPILED = ("sail",)  # methods the fused step covers
 
 
 def load_demos(path: str | None, seed: int) -> Demonstrations:
@@ -67,8 +74,11 @@ def load_demos(path: str | None, seed: int) -> Demonstrations:
     return record(env, lambda obs: rng.uniform(-1, 1, env.action_space.shape), 3, seed=seed)
 
 
-def make_config(method: str, batch: int, args: argparse.Namespace, total: int) -> RunConfig:
+def make_config(
+    method: str, batch: int, args: argparse.Namespace, total: int, compile_: str = "off"
+) -> RunConfig:
     config = RunConfig(task=TASK, method=method, seed=args.seed, threads=args.threads)
+    config.compile = compile_
     s = config.schedule
     s.total_steps = total
     s.max_episode_steps = args.episode_steps
@@ -120,18 +130,25 @@ class ImitationRun(Stepper):
     """A ``CoImitation`` whose episodes are run one by one; pieces timed while advancing."""
 
     def __init__(
-        self, method: str, batch: int, args: argparse.Namespace, work: Path, demos
+        self,
+        method: str,
+        batch: int,
+        args: argparse.Namespace,
+        work: Path,
+        demos,
+        compiled: bool = False,
     ) -> None:
-        self.method, self.batch, self.args = method, batch, args
-        self.name, self.env_id = f"SAC + {method.upper()}", "coil/Cheetah3-v0"
+        self.method, self.batch, self.args, self.compiled = method, batch, args, compiled
+        self.name = f"SAC + {method.upper()}" + (" compiled" if compiled else "")
+        self.env_id = "coil/Cheetah3-v0"
         # whole episodes: the warm-up ends on the first episode boundary past batch + warmup
         self.warm_steps = -(-(batch + args.warmup) // args.episode_steps) * args.episode_steps
         extra = args.profile_steps if args.profile else 0
         total = self.warm_steps + args.steps + extra + 2 * args.episode_steps
         t0 = time.perf_counter()
         self.run = CoImitation(
-            make_config(method, batch, args, total),
-            work / f"{method}-b{batch}",
+            make_config(method, batch, args, total, "on" if compiled else "off"),
+            work / f"{method}-b{batch}{'-compiled' if compiled else ''}",
             demos=demos,
             progress=False,
         )
@@ -179,6 +196,7 @@ def main() -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-peers", action="store_true", help="skip SB3")
+    parser.add_argument("--no-compile", action="store_true", help="skip the compiled rows")
     parser.add_argument(
         "--profile",
         action="store_true",
@@ -207,10 +225,16 @@ def main() -> None:
         f"{'batch':>5s} {'runner':18s} {'env':18s} {'steps/s':>8s} {'ms/step':>8s} {'/ SB3':>6s}"
     ]
     details = []
-    met = True
+    best: dict[int, float] = {}
     with tempfile.TemporaryDirectory(prefix="coil-imitation-bench-") as tmp:
         for batch in args.batch:
             runs = [ImitationRun(m, batch, args, Path(tmp), demos) for m in args.methods]
+            if not args.no_compile:
+                runs += [
+                    ImitationRun(m, batch, args, Path(tmp), demos, compiled=True)
+                    for m in args.methods
+                    if m in COMPILED
+                ]
             steppers: list[Stepper] = list(runs)
             sb3 = None
             if not args.no_peers:
@@ -225,6 +249,8 @@ def main() -> None:
                 t = timed[run.name]
                 r = {
                     "method": run.method,
+                    "compiled": run.compiled,
+                    "label": run.name,
                     "batch": batch,
                     "steps": t.steps,
                     "wall_s": t.seconds,
@@ -240,19 +266,19 @@ def main() -> None:
                 res.append(r)
             for r in res:
                 q = ratio(r["steps_per_s"], sb3)
-                label = f"SAC + {r['method'].upper()}"
+                label = r["label"]
                 lines.append(
                     f"{batch:5d} {label:18s} {'coil/Cheetah3-v0':18s} "
                     f"{r['steps_per_s']:8.1f} {1000 / r['steps_per_s']:8.2f} "
                     f"{fmt(q, '.2f'):>6s}"
                 )
-                key = f"{r['method']}_b{batch}"
+                key = f"{r['method']}{'_compiled' if r['compiled'] else ''}_b{batch}"
                 figures[f"{key}_steps_per_s"] = round(r["steps_per_s"], 1)
                 figures[f"{key}_ratio_sb3"] = None if q is None else round(q, 3)
                 learn = r["sections"].seconds.get("_learn (all updates)", 0.0)
                 figures[f"{key}_learn_share"] = round(learn / r["wall_s"], 3)
                 if r["method"] == "sail" and q is not None:
-                    met = met and q >= 1.0
+                    best[batch] = max(best.get(batch, 0.0), q)
                 details.append(r)
             if sb3 is not None:
                 lines.append(
@@ -267,15 +293,22 @@ def main() -> None:
     print("\n".join(lines))
     for r in details:
         print(
-            f"\n{r['method'].upper()} b{r['batch']}: {r['steps']} steps in {r['wall_s']:.2f} s, "
+            f"\n{r['label']} b{r['batch']}: {r['steps']} steps in {r['wall_s']:.2f} s, "
             f"{r['updates']} SAC updates (set-up + pre-training {r['setup_s']:.1f} s, untimed)"
         )
         print(r["sections"].table(r["wall_s"], r["names"]))
         if "profile" in r:
             print(f"  cProfile, {args.profile_steps} more steps, top by own time:")
             print(r["profile"])
-            figures[f"{r['method']}_b{r['batch']}_profile_top"] = r["profile_rows"][:8]
-    figures["target"] = "SAC + SAIL steps/s >= 1.0 x SB3 plain SAC at every batch"
+            tag = f"{r['method']}{'_compiled' if r['compiled'] else ''}_b{r['batch']}"
+            figures[f"{tag}_profile_top"] = r["profile_rows"][:8]
+    met = bool(best) and all(q >= 1.0 for q in best.values())
+    figures["target"] = (
+        "SAC + SAIL steps/s >= 1.0 x SB3 plain SAC at every batch (best of eager and compiled)"
+    )
+    figures["eager_parts"] = (
+        "GAIL (dropout); SAIL with compile on: nothing inside _learn (replay sampling is numpy)"
+    )
     figures["target_met"] = None if args.no_peers else met
     print(
         f"\ntarget (SAC + SAIL ≥ 1.0 × SB3 plain SAC, every batch): "

@@ -15,6 +15,12 @@
    machine hits them alike, and each one's process CPU time / wall time is shown (≈ 1 for one
    thread).
 
+Compiled rows (``coil SAC fp32 compiled``): the same agent, env and replay, the update done by
+``coil.experiment.learner.LearningStep`` (SAC's losses, ``torch.func`` gradients, functional Adam
+and the target update as one ``torch.compile``-d function; the loop's own code path with
+``compile: on`` for a method without a sampling-time rewarder). Its compile time is in the
+untimed warm-up. bf16 stays eager (the fused step is float32 only).
+
 Target (issue 8): at every batch size, coil's steps/s ≥ 1.0 × SBX's (and so ≥ 1.3 × SB3's).
 
     python benchmarks/sac_update.py [--batch 256 1024] [--steps 1500] [--quick]
@@ -49,11 +55,13 @@ from _common import (
     torch_op_profile,
 )
 
-import coil  # noqa: F401  (registers the environments)
-from coil.rl.loop import sac_update, train_sac
+from coil.envs.registration import register_envs
+from coil.experiment.learner import LearningStep
+from coil.rl.loop import env_step, reset_episode, sac_update, train_sac
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC, SACConfig
 
+register_envs()  # the coil/... Gymnasium ids
 OBS, ACT, XI = 17, 6, 6
 ENV_ID = "coil/Cheetah3-v0"
 PEER_ENV_ID = "HalfCheetah-v5"
@@ -176,6 +184,38 @@ class CoilSAC(Stepper):
         return self._train(n, 0, 0)
 
 
+class CoilSACCompiled(CoilSAC):
+    """coil's SAC with the compiled learning step: act, env step, store, sample, fused update."""
+
+    def __init__(self, s: PeerSettings, env_id: str = ENV_ID, mode: str = "default") -> None:
+        super().__init__(s, "float32", env_id)
+        self.name = "coil SAC fp32 compiled" + ("" if mode == "default" else " (autotune)")
+        self.step = LearningStep(self.agent, None, None, None, s.batch_size, s.batch_size, mode)
+        self.state = None
+
+    def _run(self, steps: int, random_steps: int, update_after: int) -> int:
+        if self.state is None:
+            seed = int(self.rng.integers(2**31))
+            self.state = reset_episode(self.env, seed, feature_fn=_no_features)
+        for i in range(steps):
+            self.state, term, trunc = env_step(
+                self.env, self.agent, self.buffer, self.state, self.rng, i < random_steps,
+                _no_features,
+            )  # fmt: skip
+            if len(self.buffer) >= update_after:
+                self.step(self.buffer.sample(self.settings.batch_size, device=self.agent.device))
+            if term or trunc:
+                self.state = reset_episode(self.env, None, feature_fn=_no_features)
+        return steps
+
+    def warm(self) -> None:
+        s = self.settings
+        self._run(s.learning_starts + s.warmup, s.learning_starts, s.learning_starts)
+
+    def advance(self, n: int) -> int:
+        return self._run(n, 0, 0)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--batch", type=int, nargs="+", default=[256, 1024])
@@ -201,6 +241,10 @@ def main() -> None:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-peers", action="store_true", help="skip SB3 and SBX")
+    parser.add_argument("--no-compile", action="store_true", help="skip the compiled row")
+    parser.add_argument(
+        "--autotune", action="store_true", help="add a max-autotune-no-cudagraphs compiled row"
+    )
     parser.add_argument("--no-train", action="store_true", help="update rates only")
     parser.add_argument(
         "--profile",
@@ -308,6 +352,10 @@ def main() -> None:
     for batch in args.batch:
         s = PeerSettings(batch, args.learning_starts, args.warmup, args.steps, seed=args.seed)
         steppers: list[Stepper] = [CoilSAC(s, dtype) for dtype in DTYPES]
+        if not args.no_compile:
+            steppers.append(CoilSACCompiled(s))
+            if args.autotune:
+                steppers.append(CoilSACCompiled(s, mode="max-autotune-no-cudagraphs"))
         if args.same_env:  # coil's SAC on the peers' env: no markers, no ξ
             same = CoilSAC(s, "float32", PEER_ENV_ID)
             same.name = "coil SAC fp32*"
@@ -340,22 +388,27 @@ def main() -> None:
             figures[f"train_cpu_per_wall_{key}_b{batch}"] = (
                 None if r.cpu_per_wall is None else round(r.cpu_per_wall, 2)
             )
-        ours = by["coil SAC fp32"]
-        for peer, value, need in (("sbx", sbx, 1.0), ("sb3", sb3, 1.3)):
+        ours = max(by["coil SAC fp32"], by.get("coil SAC fp32 compiled") or 0.0)
+        for peer, value, need in (("sbx", sbx, 1.2), ("sb3", sb3, 1.3)):
             q = ratio(ours, value)
+            figures[f"ratio_{peer}_fp32_eager_b{batch}"] = (
+                None if value is None else round(by["coil SAC fp32"] / value, 3)
+            )
             figures[f"ratio_{peer}_fp32_b{batch}"] = None if q is None else round(q, 3)
             figures[f"ratio_{peer}_bf16_b{batch}"] = (
                 None if value is None else round(by["coil SAC bf16"] / value, 3)
             )
-            if q is not None:
-                met = met and q >= need
+            met = False if q is None else met and q >= need  # a missing peer: not shown met
         if "SBX SAC" in notes:
             figures["sbx_note"] = notes["SBX SAC"]
-    figures["target"] = "coil fp32 steps/s >= 1.0 x SBX and >= 1.3 x SB3 at every batch"
+    figures["target"] = (
+        "coil fp32 steps/s (best of eager and compiled) >= 1.2 x SBX and >= 1.3 x SB3, every batch"
+    )
     figures["target_met"] = met if not args.no_peers else None
+    figures["eager_parts"] = "bf16 rows; the act/env/store part of each step (not learning)"
     if args.same_env:
         print("  coil SAC fp32*: coil's SAC on the peers' HalfCheetah-v5 (no markers, no ξ)")
-    print(f"target (fp32, every batch: ≥ 1.0 × SBX, ≥ 1.3 × SB3): {'met' if met else 'NOT met'}")
+    print(f"target (fp32, every batch: ≥ 1.2 × SBX, ≥ 1.3 × SB3): {'met' if met else 'NOT met'}")
     print(json.dumps(figures))
 
 

@@ -38,6 +38,7 @@ from coil.demos.format import Demonstrations
 from coil.envs.rollout import rescale_action
 from coil.errors import CoilError, IntegrityError, RunDirectoryError
 from coil.experiment.config import RunConfig
+from coil.experiment.learner import make_learning_step
 from coil.experiment.logger import RunLogger
 from coil.experiment.manifest import (
     CHECKPOINT_FORMAT,
@@ -191,6 +192,8 @@ class CoImitation:
             else float("nan")
         )
         self._last_losses: dict[str, float] = {}
+        self._step = make_learning_step(config, self.agent, self.rewarder, self.demo_feat,
+                                        self.demo_next)  # fmt: skip
 
     # ------------------------------------------------------------------ features
     def _phi(self, full: np.ndarray, absorbing: bool = False) -> np.ndarray:
@@ -361,20 +364,33 @@ class CoImitation:
             return
         device = self.agent.device
         drawn = self.replay.sample(max(batch_size, rewarder_batch), device=device)
-        losses: dict[str, float] = {}
+        fused = self._step(drawn) if self._step is not None and sac_on else None
+        if fused is not None:  # the whole step in one (compiled) call: coil/experiment/learner
+            r_info, info, reward = fused
+            if st.steps % 100 == 0:
+                self._last_losses = {
+                    **{f"rewarder/{k}": v for k, v in dict(r_info or {}).items()},
+                    **{f"sac/{k}": v for k, v in dict(info).items()},
+                    "sac/reward_mean": float(reward.mean()),
+                }
+            return
+        parts = []  # the rewarder's statistics: lazy mappings, read (synced) only when logged
         if rewarder_on:
             for k in range(cfg.rewarder.updates_per_step):
                 agent = drawn if k == 0 else self.replay.sample(rewarder_batch, device=device)
                 idx = torch.randint(0, len(self.demo_feat), (rewarder_batch,), device=device)
-                losses = self.rewarder.update(
-                    self.demo_feat[idx],
-                    self.demo_next[idx],
-                    agent["feat"][:rewarder_batch],
-                    agent["next_feat"][:rewarder_batch],
-                )
+                parts = [
+                    self.rewarder.update(
+                        self.demo_feat[idx],
+                        self.demo_next[idx],
+                        agent["feat"][:rewarder_batch],
+                        agent["next_feat"][:rewarder_batch],
+                    )
+                ]
             for _ in range(cfg.prior.inverse_updates_per_step):
-                losses.update(self.rewarder.update_auxiliary(drawn))
-        if not sac_on:
+                parts.append(self.rewarder.update_auxiliary(drawn))
+        losses = {k: v for part in parts for k, v in part.items()} if not sac_on else None
+        if losses is not None:
             self._last_losses = {f"rewarder/{k}": v for k, v in losses.items()}
             return
         extra_loss = self.rewarder.actor_extra_loss()
@@ -390,7 +406,7 @@ class CoImitation:
             info = self.agent.update(batch, actor_extra_loss=extra_loss)
         if st.steps % 100 == 0:  # reading losses syncs devices: do it sparingly
             self._last_losses = {
-                **{f"rewarder/{k}": v for k, v in losses.items()},
+                **{f"rewarder/{k}": v for part in parts for k, v in part.items()},
                 **{f"sac/{k}": v for k, v in dict(info).items()},
                 "sac/reward_mean": float(batch["reward"].mean()),
             }

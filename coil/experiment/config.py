@@ -96,6 +96,10 @@ class RunConfig:
     # for a busy core slow every update tens of times; raise it only on an idle many-core host.
     threads: int | None = 1
     replay_capacity: int = 1_500_000
+    # The learning step: "off" runs the eager reference path (bit-identical to earlier coil);
+    # "on" compiles it with torch.compile; "auto" compiles runs long enough to win back the
+    # compile time where the step covers the method (coil/experiment/learner.py).
+    compile: str = "auto"
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     sac: SACConfig = field(default_factory=SACConfig)
     rewarder: RewarderSettings = field(default_factory=RewarderSettings)
@@ -318,6 +322,7 @@ CONSTRAINTS: dict[str, tuple[Any, str]] = {
         f"an integer in [0, {MAX_SEED}]",
     ),
     "threads": _int_at_least(1, optional=True),
+    "compile": _one_of("auto", "on", "off"),
     "replay_capacity": _int_at_least(1),
     "schedule.total_steps": _int_at_least(1),
     "schedule.episodes_per_morphology": _int_at_least(1),

@@ -14,7 +14,7 @@ Typical loop (GAIL/SAIL)::
     rewarder = make_rewarder("sail", feat_dim, act_dim=A, xi_dim=X, device=dev)
     rewarder.set_demonstrations(demo_feat, demo_next)   # also fit_normalizer(...) if enabled
     batch = replay.sample(1024, reward_fn=rewarder.as_reward_fn())
-    stats = rewarder.update(e_feat, e_next, batch["feat"], batch["next_feat"])
+    stats = dict(rewarder.update(e_feat, e_next, batch["feat"], batch["next_feat"]))
     stats |= rewarder.update_auxiliary(batch)           # SAIL: inverse-dynamics step
     sac.update(batch, actor_extra_loss=rewarder.actor_extra_loss())
 """
@@ -71,6 +71,13 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, dropout: float = 0.0) 
         last = width
     layers.append(nn.Linear(last, out_dim))
     return nn.Sequential(*layers)
+
+
+def cuda_fused(device: torch.device | str) -> dict[str, Any]:
+    """``{"fused": True}`` on CUDA (step counts on the device, so the compiled learning step can
+    run as a CUDA graph), else ``{}``: CPU keeps torch's default Adam, whose results earlier
+    runs and checkpoints were made with."""
+    return {"fused": True} if torch.device(device).type == "cuda" else {}
 
 
 def as_float_tensor(x: ArrayLike, device: torch.device | str) -> Tensor:
@@ -211,7 +218,7 @@ class Rewarder(ABC):
         """Create networks (on ``self.device``) and optimisers."""
 
     @abstractmethod
-    def _update(self, expert_in: Tensor, agent_in: Tensor) -> dict[str, float]:
+    def _update(self, expert_in: Tensor, agent_in: Tensor) -> Mapping[str, float]:
         """One training step on rewarder inputs."""
 
     @abstractmethod
@@ -275,8 +282,10 @@ class Rewarder(ABC):
         expert_next: ArrayLike,
         agent_feat: ArrayLike,
         agent_next: ArrayLike,
-    ) -> dict[str, float]:
-        """One training step; batches of demonstration and imitator transitions ``(B, F)``."""
+    ) -> Mapping[str, float]:
+        """One training step; batches of demonstration and imitator transitions ``(B, F)``.
+
+        The statistics are read lazily (see :meth:`_metrics`)."""
         return self._update(
             self.inputs(expert_feat, expert_next), self.inputs(agent_feat, agent_next)
         )
@@ -295,7 +304,7 @@ class Rewarder(ABC):
 
         return reward_fn
 
-    def update_auxiliary(self, batch: Mapping[str, Tensor]) -> dict[str, float]:
+    def update_auxiliary(self, batch: Mapping[str, Tensor]) -> Mapping[str, float]:
         """Train anything that learns from the imitator's own replay batch (SAIL's g_inv)."""
         del batch
         return {}
@@ -356,12 +365,16 @@ class Rewarder(ABC):
             )
         return self.normalizer(x)
 
-    def _metrics(self, **values: Tensor | float) -> dict[str, float]:
-        """Collect scalar metrics with one device sync instead of one ``.item()`` each."""
-        vals = [
-            v.detach().float().reshape(())
-            if isinstance(v, Tensor)
-            else torch.tensor(float(v), device=self.device)
-            for v in values.values()
-        ]
-        return dict(zip(values, torch.stack(vals).tolist(), strict=True))
+    def _metrics(self, **values: Tensor | float) -> Mapping[str, float]:
+        """Scalar metrics as a lazy mapping: floats on first read, in one device transfer, so a
+        step whose metrics nobody reads costs no host sync."""
+        from coil.rl.sac import UpdateInfo
+
+        return UpdateInfo(
+            {
+                k: v.detach().reshape(())
+                if isinstance(v, Tensor)
+                else torch.tensor(float(v), device=self.device)
+                for k, v in values.items()
+            }
+        )

@@ -13,6 +13,7 @@ data ℓ = ±log 4 ≈ ±1.39) instead of growing without limit.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import torch
@@ -67,7 +68,7 @@ class GAIL(Rewarder):
         """Discriminator logit ℓ ``(B,)``; ψ = σ(ℓ) is P(demonstrator)."""
         return self.disc(inputs).squeeze(-1)
 
-    def _update(self, expert_in: Tensor, agent_in: Tensor) -> dict[str, float]:
+    def _update(self, expert_in: Tensor, agent_in: Tensor) -> Mapping[str, float]:
         c = self.config
         self.disc.train()
         le, la = self.logits(expert_in), self.logits(agent_in)

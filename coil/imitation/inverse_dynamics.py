@@ -21,7 +21,15 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from coil.imitation.base import ArrayLike, as_float_tensor, check_features, mlp, standardizer_stats
+from coil.imitation.base import (
+    ArrayLike,
+    as_float_tensor,
+    check_features,
+    cuda_fused,
+    mlp,
+    standardizer_stats,
+)
+from coil.rl.sac import UpdateInfo
 
 
 class InverseDynamics(nn.Module):
@@ -48,8 +56,9 @@ class InverseDynamics(nn.Module):
         self.register_buffer("in_std", torch.ones(in_dim))
         self.to(device)
         self.optimizer = torch.optim.Adam(
-            self.parameters(), lr=self.lr, betas=self.betas, weight_decay=self.weight_decay
-        )
+            self.parameters(), lr=self.lr, betas=self.betas, weight_decay=self.weight_decay,
+            **cuda_fused(self.device),
+        )  # fmt: skip
 
     @property
     def device(self) -> torch.device:
@@ -87,8 +96,10 @@ class InverseDynamics(nn.Module):
         self.optimizer.step()
         return loss.detach()
 
-    def update(self, batch: Mapping[str, Tensor]) -> dict[str, float]:
-        """One online MSE step on a replay batch (keys ``feat, next_feat, action`` and ``xi``)."""
+    def update(self, batch: Mapping[str, Tensor]) -> Mapping[str, float]:
+        """One online MSE step on a replay batch (keys ``feat, next_feat, action`` and ``xi``).
+
+        The loss stays a tensor until read (no host sync per step; the loop reads every 100)."""
         self.train()
         xi = batch.get("xi") if self.xi_dim else None
         loss = self._step(
@@ -97,7 +108,7 @@ class InverseDynamics(nn.Module):
             None if xi is None else as_float_tensor(xi, self.device),
             as_float_tensor(batch["action"], self.device),
         )
-        return {"inv_dyn_loss": float(loss)}
+        return UpdateInfo({"inv_dyn_loss": loss})
 
     def fit(
         self,

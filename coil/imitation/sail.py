@@ -48,6 +48,7 @@ from coil.imitation.base import (
     RewarderConfig,
     as_float_tensor,
     check_features,
+    cuda_fused,
     mlp,
     register_rewarder,
     seeded,
@@ -152,8 +153,9 @@ class SAIL(Rewarder):
         c = self.config
         self.critic: nn.Module = mlp(self.input_dim, c.hidden, 1).to(self.device)
         self.optimizer = torch.optim.Adam(
-            self.critic.parameters(), lr=c.lr, betas=c.betas, weight_decay=c.weight_decay
-        )
+            self.critic.parameters(), lr=c.lr, betas=c.betas, weight_decay=c.weight_decay,
+            **cuda_fused(self.device),
+        )  # fmt: skip
         self.vae = NextStateVAE(
             self.feat_dim, c.vae_latent, c.vae_hidden, c.vae_beta, c.vae_lr, self.device
         )
@@ -199,7 +201,7 @@ class SAIL(Rewarder):
             self._demo_mean_stale = False
         return self._demo_mean
 
-    def _update(self, expert_in: Tensor, agent_in: Tensor) -> dict[str, float]:
+    def _update(self, expert_in: Tensor, agent_in: Tensor) -> Mapping[str, float]:
         c = self.config
         se, sa = self.critic_values(expert_in), self.critic_values(agent_in)
         gp = gradient_penalty(self.critic, expert_in, agent_in, 1.0, self.generator)
@@ -253,7 +255,7 @@ class SAIL(Rewarder):
     def actor_extra_loss(self) -> ActorExtraLoss | None:
         return self.policy_prior_loss if self.g_inv is not None else None
 
-    def update_auxiliary(self, batch: Mapping[str, Tensor]) -> dict[str, float]:
+    def update_auxiliary(self, batch: Mapping[str, Tensor]) -> Mapping[str, float]:
         """One online inverse-dynamics step on the imitator's replay batch."""
         if self.g_inv is None or not self.config.online_inverse_dynamics:
             return {}
