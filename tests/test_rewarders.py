@@ -337,9 +337,9 @@ def test_registry_and_options() -> None:
     with pytest.raises(ValueError, match="gail, pwil, sail"):
         make_rewarder("airl", F)
     assert make_rewarder("GAIL", F, dropout=0.0, hidden=SMALL).config.dropout == 0.0
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match="unexpected keyword argument 'not_an_option'"):
         make_rewarder("gail", F, not_an_option=1)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="reward_standardize='median'; valid: .*'batch'"):
         make_rewarder("sail", F, reward_standardize="median")
     with pytest.raises(ValueError, match="shape"):
         make_rewarder("gail", F).reward(torch.zeros(3, F + 1), torch.zeros(3, F + 1))
