@@ -292,21 +292,7 @@ def test_resumed_tensorboard_scalars_equal_the_uninterrupted_runs(killed_and_res
     assert tb.keys() <= ta.keys()
     for key in tb:  # NaN (a diverged episode's distance) equals NaN here
         assert ta[key] == tb[key] or (np.isnan(ta[key]) and np.isnan(tb[key])), key
-    # Known loss (see the strict xfail below): only the last checkpointed step's scalars.
-    assert len({step for _, step in ta.keys() - tb.keys()}) <= 1
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="coimitation.py resumes with RunLogger(purge_step=st.steps): TensorBoard then hides "
-    "the scalars the killed run logged at that step (its last checkpointed episode), which the "
-    "resumed run never rewrites; purge_step=st.steps + 1 would keep them",
-)
-def test_resumed_tensorboard_keeps_the_last_checkpointed_episode(killed_and_resumed):
-    full, cut = killed_and_resumed
-    ta, tb = _tensorboard_scalars(full / "tensorboard"), _tensorboard_scalars(cut / "tensorboard")
-    assert ta.keys() == tb.keys()
+    assert ta.keys() == tb.keys()  # nothing the killed run checkpointed is hidden
 
 
 def test_each_episode_simulates_the_body_it_logs(demo_file, tmp_path):

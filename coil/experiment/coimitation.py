@@ -480,7 +480,8 @@ class CoImitation:
             record_run_start(self.dir, self.demos)
             self.pretrain()
         st = self.state  # bound after a resume replaced it
-        self.logger = RunLogger(self.dir, purge_step=st.steps if resume else None)
+        # purge what the killed run logged after its checkpoint (steps > st.steps), keep the rest
+        self.logger = RunLogger(self.dir, purge_step=st.steps + 1 if resume else None)
         self.logger.truncate_after(st.episodes)
         self._bar = tqdm(
             total=sched.total_steps,

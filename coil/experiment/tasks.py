@@ -91,7 +91,7 @@ def _mocap(preset: str) -> Callable[[], Demonstrations]:
         if directory:
             from coil.demos.mocap.presets import build_preset
 
-            return build_preset(preset, directory)
+            return build_preset(preset)  # reads COIL_CMU_DIR itself: errors name it
         path = SHIPPED_DEMOS / f"cmu_{preset}.npz"
         if not path.exists():
             raise FileNotFoundError(
