@@ -170,6 +170,7 @@ def measure(
         progress=False,
     )
     setup_s = time.perf_counter() - t_setup
+    learner = run._step  # the fused step (None: eager), before instrument() wraps it
     sections, mark = Sections(), {}
     instrument(run, sections, mark)
     pretrain = run.pretrain
@@ -203,7 +204,7 @@ def measure(
     out = {
         "batch": batch,
         "compile": compile_,
-        "compiled": run._step is not None and not run._step.failed,
+        "compiled": learner is not None and not learner.failed,
         "compile_s": mark.get("first_update_s", float("nan")),
         "steps": steps,
         "wall_s": wall,
