@@ -54,6 +54,11 @@ COMPILE_CHOICES = ("auto", "on", "off")
 #: about 30-60 s on this 2-core CPU (about 3 000 eager steps), the compiled step saves about a
 #: third of each step, so shorter runs (tests, smoke runs) would not win it back.
 AUTO_MIN_SAC_STEPS = 20_000
+#: On CPU ``auto`` compiles only up to this SAC batch: at 256 the compiled loop measured 1.05x the
+#: eager one (the step alone 1.24-1.45x); at 1024 the matrix products dominate and it measured
+#: 1.01x (benchmarks/coil_loop.py, one thread), not worth the compile time and the break with
+#: earlier eager figures.
+AUTO_MAX_CPU_BATCH = 256
 
 
 # ------------------------------------------------------------------------------ functional nets
@@ -557,8 +562,9 @@ def make_learning_step(
     ``off``: None. ``on``: compile; a configuration the step does not cover runs eagerly with a
     one-line note, a missing compiler or a failed compile is an error. ``auto``: compile where it
     was measured faster — runs of at least :data:`AUTO_MIN_SAC_STEPS` SAC steps that the step
-    covers, on CPU or CUDA — and otherwise run eagerly, with a one-line note when the compiler
-    is missing, fails or the configuration is not covered.
+    covers, on CUDA, or on CPU up to a SAC batch of :data:`AUTO_MAX_CPU_BATCH` — and otherwise
+    run eagerly, with a one-line note when the compiler is missing, fails or the configuration
+    is not covered.
     """
     choice = getattr(config, "compile", "off")
     if choice not in COMPILE_CHOICES:
@@ -569,6 +575,12 @@ def make_learning_step(
     sac_steps = sched.total_steps - max(sched.rewarder_warmup_steps, config.sac.batch_size)
     if choice == "auto" and sac_steps < AUTO_MIN_SAC_STEPS:
         return None  # compiling would cost more than it saves
+    if (
+        choice == "auto"
+        and agent.device.type == "cpu"
+        and config.sac.batch_size > AUTO_MAX_CPU_BATCH
+    ):
+        return None  # matmul-bound there: the compiled loop measured no faster (0.99-1.01x)
     sampling = rewarder.rewards_at_sampling_time
     counts = {"sac.updates_per_step": config.sac.updates_per_step}
     if sampling:
