@@ -104,6 +104,7 @@ def test_interrupted_sweep_resumes_without_repeating_finished_runs(finished, dem
     assert not (base / "s1" / "summary.json").exists()
     (base / "s2").mkdir()  # s2: started, killed before any checkpoint
     (base / "s2" / "episodes.csv").write_text("episode,steps\n1,40\n")
+    (base / "s2" / "notes.txt").write_text("a user's file: never deleted")
 
     specs = _specs(out, [0, 1, 2], demos)
     assert [s.status for s in specs] == ["done", "resume", "new"]
@@ -137,6 +138,7 @@ def test_interrupted_sweep_resumes_without_repeating_finished_runs(finished, dem
         assert [int(r["episode"]) for r in episodes] == list(range(1, 7)), seed
         assert int(episodes[-1]["steps"]) == 6 * EPISODE
     assert "resume: cheetah-2to3 sail s1" in (base / "s1" / "sweep.log").read_text()
+    assert (base / "s2" / "notes.txt").read_text() == "a user's file: never deleted"
     (row,) = _rows(out / "results.csv")
     assert row["seeds"] == "3"
 

@@ -344,20 +344,6 @@ def demo_config(steps: int | None = None, method: str = "coil", seed: int = 0) -
 
 
 # Files a finished or interrupted ``coil demo`` leaves in its directory: the only ones it removes.
-DEMO_FILES = (
-    "config.json",
-    "manifest.json",
-    "summary.json",
-    "final_morphology.json",
-    "policy.pt",
-    "episodes.csv",
-    "morphologies.csv",
-    "evaluations.csv",
-    "losses.csv",
-)
-DEMO_DIRS = ("checkpoint", "checkpoint.tmp", "checkpoint.old", "tensorboard")
-
-
 def _clear_previous_demo(out: Path) -> None:
     """Remove a previous demo's own files from ``out`` (the demo always starts fresh).
 
@@ -365,7 +351,7 @@ def _clear_previous_demo(out: Path) -> None:
     and only the files a run writes; anything else in it (a user's notes) is kept. A directory
     holding something else is refused.
     """
-    import shutil
+    from coil.experiment.manifest import clear_run_files
 
     if not out.exists():
         return
@@ -383,10 +369,7 @@ def _clear_previous_demo(out: Path) -> None:
             f"--out {out} holds a run that is not a coil demo (its config.json differs from "
             "the demo's); not replacing it (choose another --out)"
         )
-    for name in DEMO_FILES:
-        (out / name).unlink(missing_ok=True)
-    for name in DEMO_DIRS:
-        shutil.rmtree(out / name, ignore_errors=True)
+    clear_run_files(out)
     print(f"replaced the previous demo in {out} (other files there are kept)")
 
 

@@ -95,6 +95,34 @@ def npz_bytes(arrays: Mapping[str, Any]) -> bytes:
     return buf.getvalue()
 
 
+# --------------------------------------------------------------------------------- clearing
+#: What a run writes in its directory: the only names coil ever removes to start a run afresh.
+RUN_FILES = (
+    "config.json",
+    "manifest.json",
+    "summary.json",
+    "final_morphology.json",
+    "policy.pt",
+    "episodes.csv",
+    "morphologies.csv",
+    "evaluations.csv",
+    "losses.csv",
+)
+RUN_DIRS = ("checkpoint", "checkpoint.tmp", "checkpoint.old", "tensorboard")
+
+
+def clear_run_files(directory: str | os.PathLike) -> None:
+    """Remove a run's own files from ``directory`` so a run can start there afresh; anything
+    else (a user's notes, a sweep's log) is kept."""
+    import shutil
+
+    directory = Path(directory)
+    for name in RUN_FILES:
+        (directory / name).unlink(missing_ok=True)
+    for name in RUN_DIRS:
+        shutil.rmtree(directory / name, ignore_errors=True)
+
+
 # --------------------------------------------------------------------------------- reading
 def read_json_object(path: str | os.PathLike, what: str = "file") -> dict[str, Any]:
     """A JSON object from ``path``; anything else is a :class:`CoilError` naming the file."""

@@ -8,8 +8,9 @@ shared core only slow every run down.
 Resuming is by the run directories alone: a run with ``summary.json`` is finished and left alone;
 one with a checkpoint continues from it (``CoImitation.run(resume=True)``, with the config it was
 started with); anything else is started from scratch (a run killed before its first checkpoint
-has nothing to resume, so its partial files are removed). Re-running the same ``coil sweep``
-command after an interruption therefore repeats no finished work.
+has nothing to resume, so the files it wrote are removed; other files there are kept).
+Re-running the same ``coil sweep`` command after an interruption therefore repeats no finished
+work.
 
 On a cluster (``address``), every node needs coil installed and ``OUT`` on a filesystem they
 all see; the driver only schedules and reads the run directories.
@@ -26,7 +27,6 @@ import csv
 import json
 import math
 import os
-import shutil
 import sys
 import time
 import traceback
@@ -126,12 +126,13 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     torch.set_num_threads(1)
     from coil.demos.format import Demonstrations
     from coil.experiment.coimitation import CoImitation, load_run_config
+    from coil.experiment.manifest import clear_run_files
 
     status = spec.status
     if status == "done":
         return json.loads((spec.dir / "summary.json").read_text())
     if status == "new" and spec.dir.exists():
-        shutil.rmtree(spec.dir)  # killed before its first checkpoint: nothing to resume
+        clear_run_files(spec.dir)  # killed before its first checkpoint: nothing to resume
     spec.dir.mkdir(parents=True, exist_ok=True)
     config = load_run_config(spec.dir) if status == "resume" else RunConfig.from_dict(spec.config)
     config.threads = 1
