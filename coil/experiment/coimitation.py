@@ -57,6 +57,7 @@ from coil.experiment.manifest import (
 from coil.experiment.tasks import Method, Task, get_method, get_task
 from coil.imitation import make_rewarder
 from coil.markers import column_indices, is_position
+from coil.metrics.background import EpisodeDistances
 from coil.metrics.wasserstein import demonstrations_baseline, episode_distances, wasserstein
 from coil.morpho import make_optimizer
 from coil.rl.replay import ReplayBuffer
@@ -464,6 +465,46 @@ class CoImitation:
 
     # ------------------------------------------------------------------ the loop
     def run(self, resume: bool = False) -> dict[str, Any]:
+        """Algorithm 1 up to ``schedule.total_steps``: episodes on the current body ξ, its score
+        y(ξ) when its block ends, the next body from the optimiser; evaluations and checkpoints
+        on schedule; a final evaluation of the best body. Episode distances are computed on a
+        worker beside the learner and collected before anything needs them."""
+        self._prepare(resume)
+        st, sched = self.state, self.config.schedule
+        started = time.perf_counter() - st.wall_s
+        distances = EpisodeDistances(self.demo_positions, self.config.metric.ground)
+        try:
+            while st.steps < sched.total_steps:
+                xi = np.asarray(st.xi)
+                t0 = time.perf_counter()
+                result = self._run_episode(xi)
+                st.episodes += 1
+                self._queue_episode(result, xi, time.perf_counter() - t0, distances)
+                self._log_losses()
+                if self._block_complete(distances):
+                    self._log_distances(distances.collect())
+                    self._score_morphology(xi)
+                if st.episodes % sched.eval_every_episodes == 0:
+                    self._evaluate_and_log()
+                st.wall_s = time.perf_counter() - started
+                checkpoint = st.episodes % sched.checkpoint_every_episodes == 0
+                if checkpoint or st.steps >= sched.total_steps:
+                    self._log_distances(distances.collect())  # a checkpoint holds them all
+                    self.save_checkpoint()
+                else:
+                    self._log_distances(distances.collect(wait=False))
+            self._log_distances(distances.collect())
+            if st.episodes % sched.eval_every_episodes != 0:
+                self._evaluate_and_log()  # every run ends with an evaluation of its best ξ
+        finally:
+            distances.close()
+            self._bar.close()
+            self.logger.close()
+        return self.finish()
+
+    def _prepare(self, resume: bool) -> None:
+        """Validate, then load the checkpoint or start the run directory and pre-train; open the
+        logs and the progress bar."""
         cfg, sched = self.config, self.config.schedule
         cfg.validate()  # before anything is written
         if resume:
@@ -492,94 +533,85 @@ class CoImitation:
             smoothing=0.05,
             dynamic_ncols=True,
         )
-        started = time.perf_counter() - st.wall_s
-        try:
-            while st.steps < sched.total_steps:
-                xi = np.asarray(st.xi)
-                t0 = time.perf_counter()
-                result = self._run_episode(xi)
-                st.episodes += 1
-                distance = float("nan")
-                if result["diverged"] or len(result["positions"]) < 2:
-                    st.diverged_episodes += 1
-                else:
-                    distance = float(
-                        episode_distances(
-                            [result["positions"]], self.demo_positions, cfg.metric.ground
-                        )[0]
-                    )
-                    st.block_distances.append(distance)
-                elapsed = time.perf_counter() - t0
-                self.logger.row(
-                    "episodes",
-                    episode=st.episodes,
-                    steps=st.steps,
-                    morphology=len(st.history),
-                    distance=distance,
-                    env_return=result["return"],
-                    length=result["length"],
-                    diverged=int(result["diverged"]),
-                    steps_per_s=result["length"] / max(elapsed, 1e-9),
-                    **{f"xi_{n}": v for n, v in zip(self.space.names, xi, strict=True)},
-                )
-                self.logger.scalars(
-                    st.steps,
-                    "episode",
-                    {
-                        "distance": distance,
-                        "env_return": result["return"],
-                        "steps_per_s": result["length"] / max(elapsed, 1e-9),
-                    },
-                )
-                if any(k.startswith("sac/") for k in self._last_losses):
-                    self.logger.row(
-                        "losses",
-                        lenient=True,
-                        episode=st.episodes,
-                        steps=st.steps,
-                        **{k.replace("/", "_"): v for k, v in sorted(self._last_losses.items())},
-                    )
-                    self.logger.scalars(st.steps, "train", self._last_losses)
-                n_block = sched.episodes_per_morphology
-                if len(st.block_distances) >= n_block or (
-                    st.episodes % n_block == 0 and st.block_distances
-                ):
-                    y = float(np.mean(st.block_distances))
-                    st.history.append([list(map(float, xi)), y])
-                    self.logger.row(
-                        "morphologies",
-                        episode=st.episodes,
-                        steps=st.steps,
-                        index=len(st.history),
-                        y=y,
-                        **{f"xi_{n}": v for n, v in zip(self.space.names, xi, strict=True)},
-                    )
-                    self.logger.scalars(
-                        st.steps,
-                        "morphology",
-                        {"y": y, **dict(zip(self.space.names, map(float, xi), strict=True))},
-                    )
-                    st.block_distances = []
-                    st.xi = list(map(float, self._next_morphology()))
-                if st.episodes % sched.eval_every_episodes == 0:
-                    self._evaluate_and_log()
-                self._bar.set_postfix_str(
-                    f"ep {st.episodes} ξ[{' '.join(f'{v:.2g}' for v in st.xi)}] "
-                    f"dist {distance:.3f}",
-                    refresh=False,
-                )
-                st.wall_s = time.perf_counter() - started
-                if (
-                    st.episodes % sched.checkpoint_every_episodes == 0
-                    or st.steps >= sched.total_steps
-                ):
-                    self.save_checkpoint()
-            if st.episodes % sched.eval_every_episodes != 0:
-                self._evaluate_and_log()  # every run ends with an evaluation of its best ξ
-        finally:
-            self._bar.close()
-            self.logger.close()
-        return self.finish()
+
+    def _queue_episode(
+        self, result: dict[str, Any], xi: np.ndarray, elapsed: float, distances: EpisodeDistances
+    ) -> None:
+        """Queue a finished episode's distance; its log row waits for it."""
+        st = self.state
+        measured = not (result["diverged"] or len(result["positions"]) < 2)
+        if not measured:
+            st.diverged_episodes += 1
+        row = {
+            "episode": st.episodes,
+            "steps": st.steps,
+            "morphology": len(st.history),
+            "env_return": result["return"],
+            "length": result["length"],
+            "diverged": int(result["diverged"]),
+            "steps_per_s": result["length"] / max(elapsed, 1e-9),
+            **{f"xi_{n}": v for n, v in zip(self.space.names, xi, strict=True)},
+        }
+        distances.submit(row, result["positions"] if measured else None)
+
+    def _log_distances(self, ready: list[tuple[dict[str, Any], float]]) -> None:
+        """Log collected episodes (in order); their distances join the block's."""
+        for row, distance in ready:
+            if math.isfinite(distance):
+                self.state.block_distances.append(distance)
+            self.logger.row("episodes", **{**row, "distance": distance})
+            self.logger.scalars(
+                row["steps"],
+                "episode",
+                {
+                    "distance": distance,
+                    "env_return": row["env_return"],
+                    "steps_per_s": row["steps_per_s"],
+                },
+            )
+            xi = " ".join(f"{v:.2g}" for v in self.state.xi)
+            self._bar.set_postfix_str(
+                f"ep {row['episode']} ξ[{xi}] dist {distance:.3f}", refresh=False
+            )
+
+    def _log_losses(self) -> None:
+        st = self.state
+        if any(k.startswith("sac/") for k in self._last_losses):
+            self.logger.row(
+                "losses",
+                lenient=True,
+                episode=st.episodes,
+                steps=st.steps,
+                **{k.replace("/", "_"): v for k, v in sorted(self._last_losses.items())},
+            )
+            self.logger.scalars(st.steps, "train", self._last_losses)
+
+    def _block_complete(self, distances: EpisodeDistances) -> bool:
+        """``N_ξ`` measured episodes on this body, or ``N_ξ`` episodes with at least one measured
+        (diverged episodes do not count toward y)."""
+        st, n_block = self.state, self.config.schedule.episodes_per_morphology
+        measured = len(st.block_distances) + distances.measured
+        return measured >= n_block or (st.episodes % n_block == 0 and measured > 0)
+
+    def _score_morphology(self, xi: np.ndarray) -> None:
+        """y(ξ) = mean distance of the block's episodes into the history; propose the next ξ."""
+        st = self.state
+        y = float(np.mean(st.block_distances))
+        st.history.append([list(map(float, xi)), y])
+        names = self.space.names
+        self.logger.row(
+            "morphologies",
+            episode=st.episodes,
+            steps=st.steps,
+            index=len(st.history),
+            y=y,
+            **{f"xi_{n}": v for n, v in zip(names, xi, strict=True)},
+        )
+        self.logger.scalars(
+            st.steps, "morphology", {"y": y, **dict(zip(names, map(float, xi), strict=True))}
+        )
+        st.block_distances = []
+        st.xi = list(map(float, self._next_morphology()))
 
     def _evaluate_and_log(self) -> dict[str, Any]:
         st, sched = self.state, self.config.schedule
