@@ -216,8 +216,8 @@ def _assert_same_outputs(full: Path, cut: Path, n_episodes: int) -> None:
     import torch
 
     _assert_same_tree(
-        torch.load(full / "policy.pt", weights_only=False),
-        torch.load(cut / "policy.pt", weights_only=False),
+        torch.load(full / "policy.pt", weights_only=True),
+        torch.load(cut / "policy.pt", weights_only=True),
         "policy.pt",
     )
 
