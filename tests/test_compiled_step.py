@@ -138,11 +138,15 @@ def test_compiled_run_reproduces_itself_after_sigkill_and_resume(gait_demos, tmp
     writes the same outputs as the same run uninterrupted (the pattern of test_experiment)."""
     import json
     import os
-    import signal
     import subprocess
-    import time
 
-    from test_experiment import EPISODE, _assert_same_outputs, _train_cmd, tiny_config
+    from test_experiment import (
+        EPISODE,
+        _assert_same_outputs,
+        _train_cmd,
+        kill_after_checkpoint,
+        tiny_config,
+    )
 
     config = tiny_config("sail", steps=8 * EPISODE)
     config.compile = "on"
@@ -162,19 +166,8 @@ def test_compiled_run_reproduces_itself_after_sigkill_and_resume(gait_demos, tmp
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
-    deadline = time.time() + 900  # each process compiles the step once (tens of seconds)
-    while time.time() < deadline:
-        state = cut / "checkpoint" / "state.json"
-        if state.exists():
-            try:
-                episodes = json.loads(state.read_text())["loop"]["episodes"]
-            except (json.JSONDecodeError, KeyError):
-                episodes = 0
-            if episodes >= 4:
-                break
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    # each process compiles the step once (tens of seconds)
+    kill_after_checkpoint(proc, cut, episodes=4, timeout_s=900)
     assert not (cut / "summary.json").exists(), "the run finished before it was killed"
     subprocess.run(
         _train_cmd(gait_demos, config_file, cut, "sail", resume=True),

@@ -222,6 +222,24 @@ def _assert_same_outputs(full: Path, cut: Path, n_episodes: int) -> None:
     )
 
 
+def kill_after_checkpoint(proc, run_dir, episodes: int, timeout_s: float) -> None:
+    """SIGKILL ``proc`` once ``run_dir`` holds a checkpoint of at least ``episodes`` episodes
+    (or after ``timeout_s``)."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        state = run_dir / "checkpoint" / "state.json"
+        if state.exists():
+            try:
+                done = json.loads(state.read_text())["loop"]["episodes"]
+            except (json.JSONDecodeError, KeyError):
+                done = 0  # caught mid-write
+            if done >= episodes:
+                break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+
+
 @pytest.fixture(
     scope="module",
     params=[  # SAIL + BO; SAIL on the fixed body. One worker per pair under xdist.
@@ -251,19 +269,7 @@ def killed_and_resumed(request, gait_demos, tmp_path_factory) -> tuple[Path, Pat
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
-    deadline = time.time() + 300
-    while time.time() < deadline:  # kill once a mid-run checkpoint exists
-        state = cut / "checkpoint" / "state.json"
-        if state.exists():
-            try:
-                episodes = json.loads(state.read_text())["loop"]["episodes"]
-            except (json.JSONDecodeError, KeyError):
-                episodes = 0
-            if episodes >= 4:
-                break
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    kill_after_checkpoint(proc, cut, episodes=4, timeout_s=300)
     assert not (cut / "summary.json").exists(), "the run finished before it was killed"
     subprocess.run(
         _train_cmd(gait_demos, config_file, cut, method, resume=True),
