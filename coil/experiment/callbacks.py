@@ -1,0 +1,159 @@
+"""What happens around Algorithm 1 without being part of it: logs, checkpoints, the progress bar,
+timers. Each is a :class:`Callback`; the loop calls every hook of every callback in order.
+
+Hooks receive the loop (:class:`~coil.experiment.coimitation.CoImitation`) and read what they need
+from it (``loop.state``, ``loop.config``, ``loop.clock``). A hook that raises stops the run; the
+run's ``finally`` still closes every callback (:meth:`Callback.on_close`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any
+
+from tqdm.auto import tqdm
+
+if TYPE_CHECKING:
+    from coil.experiment.coimitation import CoImitation
+
+
+class Callback:
+    """Override the hooks you need; every hook is a no-op by default."""
+
+    def on_run_start(self, loop: CoImitation) -> None:
+        """After the run directory is ready (fresh or resumed), before the first episode."""
+
+    def on_step(self, loop: CoImitation) -> None:
+        """After every environment step and its learning step."""
+
+    def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
+        """When an episode's row (with its distance) is ready, in episode order."""
+
+    def on_morphology(self, loop: CoImitation, xi: list[float], y: float) -> None:
+        """When a body's block is scored: ``y(ξ)`` joined the history."""
+
+    def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
+        """After a periodic (or the final) evaluation of the best body."""
+
+    def on_losses(self, loop: CoImitation, losses: dict[str, float]) -> None:
+        """At an episode's end, with the latest losses read from the learning step."""
+
+    def on_checkpoint(self, loop: CoImitation) -> None:
+        """After a checkpoint was written."""
+
+    def on_close(self, loop: CoImitation) -> None:
+        """When the run stops, finished or not (flush files, close bars)."""
+
+
+class Callbacks(Callback):
+    """Several callbacks as one: each hook calls every callback's, in order."""
+
+    def __init__(self, callbacks: Sequence[Callback] = ()) -> None:
+        self.callbacks = list(callbacks)
+
+    def __iter__(self) -> Iterator[Callback]:
+        return iter(self.callbacks)
+
+    def on_run_start(self, loop: CoImitation) -> None:
+        for cb in self.callbacks:
+            cb.on_run_start(loop)
+
+    def on_step(self, loop: CoImitation) -> None:
+        for cb in self.callbacks:
+            cb.on_step(loop)
+
+    def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
+        for cb in self.callbacks:
+            cb.on_episode(loop, row)
+
+    def on_morphology(self, loop: CoImitation, xi: list[float], y: float) -> None:
+        for cb in self.callbacks:
+            cb.on_morphology(loop, xi, y)
+
+    def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
+        for cb in self.callbacks:
+            cb.on_evaluation(loop, result)
+
+    def on_losses(self, loop: CoImitation, losses: dict[str, float]) -> None:
+        for cb in self.callbacks:
+            cb.on_losses(loop, losses)
+
+    def on_checkpoint(self, loop: CoImitation) -> None:
+        for cb in self.callbacks:
+            cb.on_checkpoint(loop)
+
+    def on_close(self, loop: CoImitation) -> None:
+        for cb in self.callbacks:
+            cb.on_close(loop)
+
+
+class SectionClock:
+    """Wall time per named section of the loop (``learn``, ``env``, ``evaluate``, …).
+
+    The loop always keeps one (``loop.clock``): two ``perf_counter`` calls per section cost
+    well under a microsecond, so benchmarks and profiles read real runs, not patched ones.
+    """
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.started = time.perf_counter()
+
+    @contextmanager
+    def section(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.add(name, time.perf_counter() - t0)
+
+    def add(self, name: str, seconds: float) -> None:
+        self.seconds[name] = self.seconds.get(name, 0.0) + seconds
+
+    def reset(self) -> None:
+        self.seconds.clear()
+        self.started = time.perf_counter()
+
+    @property
+    def wall(self) -> float:
+        """Seconds since the clock started (or was reset)."""
+        return time.perf_counter() - self.started
+
+    def shares(self) -> dict[str, float]:
+        """Each section's share of the wall time since the start (or last reset)."""
+        wall = max(self.wall, 1e-12)
+        return {name: s / wall for name, s in sorted(self.seconds.items())}
+
+
+class ProgressBar(Callback):
+    """A tqdm bar over environment steps; its text shows the episode, the body and its distance."""
+
+    def __init__(self, enabled: bool = True) -> None:
+        self.enabled = enabled
+        self.bar: tqdm | None = None
+
+    def on_run_start(self, loop: CoImitation) -> None:
+        cfg = loop.config
+        self.bar = tqdm(
+            total=cfg.schedule.total_steps,
+            initial=loop.state.steps,
+            unit="step",
+            desc=f"{cfg.method} {cfg.task}",
+            disable=not self.enabled,
+            smoothing=0.05,
+            dynamic_ncols=True,
+        )
+
+    def on_step(self, loop: CoImitation) -> None:
+        self.bar.update(1)
+
+    def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
+        xi = " ".join(f"{v:.2g}" for v in loop.state.xi)
+        self.bar.set_postfix_str(
+            f"ep {row['episode']} ξ[{xi}] dist {row['distance']:.3f}", refresh=False
+        )
+
+    def on_close(self, loop: CoImitation) -> None:
+        if self.bar is not None:
+            self.bar.close()
