@@ -139,6 +139,31 @@ class RunConfig:
     def load(cls, path: str | Path) -> RunConfig:
         return cls.from_dict(read_config_file(path), where=str(path))
 
+    def rewarder_options(self) -> dict[str, Any]:
+        """Keyword arguments for the selected method's rewarder
+        (``make_rewarder(get_method(method).rewarder, feat_dim, **kw)``).
+
+        Seed- and device-free (the loop adds ``seed=``, ``device=`` and SAIL's ``act_dim``,
+        ``xi_dim``, ``vae_scaler``); ``batch_size`` only when set (None keeps the rewarder's own
+        default, GAIL 64). A new dict each call.
+        """
+        r = self.rewarder
+        kw: dict[str, Any] = {
+            "use_transitions": r.use_transitions,
+            "normalize_features": r.normalize_features,
+            "reward_scale": r.reward_scale,
+            **r.extra,
+        }
+        if r.batch_size is not None:
+            kw["batch_size"] = r.batch_size
+        return kw
+
+    def optimizer_options(self) -> dict[str, Any]:
+        """Keyword arguments for the selected method's morphology optimiser constructor
+        (``make_optimizer(get_method(method).optimizer, space, seed=seed, **kw)``); seed-free,
+        the loop adds ``seed=`` (and ``device=`` for ``qfunction``). A new dict each call."""
+        return dict(self.optimizer)
+
     def validate(self, check_device: bool = True) -> RunConfig:
         """Check every setting (see :data:`CONSTRAINTS`), the task, the method, the optimiser's
         options and (``check_device``) that the device exists here; returns ``self``."""
