@@ -5,8 +5,13 @@ mean, hyper-parameters by maximising the exact marginal likelihood with L-BFGS
 (``fit_gpytorch_mll``). Inputs are mapped to the unit cube and outputs standardised, so one set of
 kernel settings suits every robot. Only the most recent ``window`` (200) points are used: the
 policy keeps improving, so old distances describe a worse policy and deserve less trust. Next ξ =
-argmin of the lower confidence bound ``μ − β σ`` (β = 2); best ξ = argmin of the posterior mean.
-Everything runs in float64.
+argmin of the lower confidence bound ``μ − β σ`` (β = 2). Everything runs in float64.
+
+The recommended (best) ξ is, by ``recommend``: ``box`` (default, the paper's) the posterior-mean
+minimiser over the whole box, observed points included; ``tried`` the observed body with the
+lowest posterior mean (the standard recommendation under noise: with a handful of observations
+the box minimiser can be a corner no episode ever ran on); ``auto`` ``tried`` below
+``auto_threshold`` observations in the GP window, ``box`` from there on.
 """
 
 from __future__ import annotations
@@ -29,6 +34,9 @@ from coil.morpho.base import MorphologyOptimizer
 from coil.robots.morphology import MorphologySpace
 
 DTYPE = torch.float64
+RECOMMEND_RULES = ("box", "tried", "auto")
+# ``auto``: with fewer observations than this the GP's box minimiser is not trusted.
+AUTO_THRESHOLD = 60
 
 
 class BayesianOptimizer(MorphologyOptimizer):
@@ -40,6 +48,8 @@ class BayesianOptimizer(MorphologyOptimizer):
         num_restarts, raw_samples, maxiter: multi-start L-BFGS-B settings for minimising the
             acquisition and the posterior mean (fewer make it faster, e.g. in tests).
         fit_maxiter: cap on the hyper-parameter L-BFGS iterations (``None``: BoTorch's default).
+        recommend: the best-ξ rule, one of ``box``, ``tried``, ``auto`` (see the module text).
+        auto_threshold: observations from which ``auto`` recommends like ``box``.
     """
 
     name = "bo"
@@ -54,10 +64,14 @@ class BayesianOptimizer(MorphologyOptimizer):
         raw_samples: int = 512,
         maxiter: int = 200,
         fit_maxiter: int | None = None,
+        recommend: str = "box",
+        auto_threshold: int = AUTO_THRESHOLD,
     ) -> None:
         super().__init__(space, seed)
         if window < 1:
             raise ValueError(f"window must be >= 1, got {window}")
+        self.recommend = check_recommend(recommend)
+        self.auto_threshold = check_auto_threshold(auto_threshold)
         self.beta = float(beta)
         self.window = int(window)
         self.num_restarts = int(num_restarts)
@@ -104,8 +118,29 @@ class BayesianOptimizer(MorphologyOptimizer):
         acq = UpperConfidenceBound(model, beta=self.beta**2, maximize=False)
         return self._minimise(acq, seed=int(self.rng.integers(2**31 - 1)))
 
+    def rule(self, n: int) -> str:
+        """The rule (``box`` or ``tried``) the recommendation follows with ``n`` observations."""
+        if self.recommend != "auto":
+            return self.recommend
+        return "box" if min(n, self.window) >= self.auto_threshold else "tried"
+
     def _best(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Minimiser of the GP posterior mean; the observed points are candidates too."""
+        if self.rule(len(y)) == "tried":
+            return self.best_tried(x, y)
+        return self.best_box(x, y)
+
+    def best_tried(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The observed body (in the GP window) with the lowest posterior mean."""
+        model = self.fit(x, y)
+        acq = PosteriorMean(model, maximize=False)  # returns −μ
+        train_x = model.train_inputs[0]
+        with torch.no_grad():
+            values = acq(train_x.unsqueeze(1))
+        return x[-self.window :][int(torch.argmax(values))].copy()
+
+    def best_box(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Minimiser of the GP posterior mean over the box; the observed points are candidates
+        too."""
         model = self.fit(x, y)
         acq = PosteriorMean(model, maximize=False)  # returns −μ
         # A fixed seed: asking for the best must not shift the proposal sequence.
@@ -141,6 +176,8 @@ class BayesianOptimizer(MorphologyOptimizer):
             "raw_samples": self.raw_samples,
             "maxiter": self.maxiter,
             "fit_maxiter": self.fit_maxiter,
+            "recommend": self.recommend,
+            "auto_threshold": self.auto_threshold,
         }
 
     def _load_extra_state(self, state: dict[str, Any]) -> None:
@@ -150,4 +187,20 @@ class BayesianOptimizer(MorphologyOptimizer):
         self.raw_samples = int(state["raw_samples"])
         self.maxiter = int(state["maxiter"])
         self.fit_maxiter = None if state["fit_maxiter"] is None else int(state["fit_maxiter"])
+        # Checkpoints written before the option existed recommend like ``box``.
+        self.recommend = check_recommend(state.get("recommend", "box"))
+        self.auto_threshold = check_auto_threshold(state.get("auto_threshold", AUTO_THRESHOLD))
         self._cache = None
+
+
+def check_recommend(rule: str) -> str:
+    """``rule`` if it is a recommendation rule, else a ValueError naming the valid ones."""
+    if rule not in RECOMMEND_RULES:
+        raise ValueError(f"recommend is {rule!r}; expected one of {', '.join(RECOMMEND_RULES)}")
+    return rule
+
+
+def check_auto_threshold(value: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"auto_threshold is {value!r}; expected an integer >= 1")
+    return value

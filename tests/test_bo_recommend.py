@@ -1,0 +1,111 @@
+"""BO's recommended body: the box minimiser of the GP mean, or the best tried body (issue 16).
+
+With a handful of observations the GP mean's minimiser over the box can lie in a corner no
+episode ever ran on; ``recommend="tried"`` picks among the bodies actually tried instead.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from coil.morpho import make_optimizer
+from coil.morpho.bo import AUTO_THRESHOLD, BayesianOptimizer
+from coil.morpho.synthetic import box
+
+FAST = {"num_restarts": 4, "raw_samples": 64}
+
+
+def sloped_history(n: int = 6, seed: int = 0):
+    """Bodies tried in the middle of a 2-D box; y falls toward the untried (0, 0) corner."""
+    space = box(2)
+    rng = np.random.default_rng(seed)
+    u = 0.4 + 0.2 * rng.random((n, 2))
+    y = 3.0 * (u[:, 0] + u[:, 1])
+    return space, space.from_unit(u), y
+
+
+def tried_index(xi: np.ndarray, x: np.ndarray) -> int | None:
+    hits = [i for i, row in enumerate(x) if np.array_equal(row, xi)]
+    return hits[0] if hits else None
+
+
+def test_box_lies_in_an_untried_corner_tried_returns_a_tried_body():
+    space, x, y = sloped_history()
+    history = list(zip(x, y, strict=True))
+    xi_box = BayesianOptimizer(space, recommend="box", **FAST).best(history)
+    xi_tried = BayesianOptimizer(space, recommend="tried", **FAST).best(history)
+    # the box minimiser: the (0, 0) corner, far from every tried body (all in [0.4, 0.6]²)
+    np.testing.assert_allclose(space.to_unit(xi_box), [0.0, 0.0], atol=1e-6)
+    assert tried_index(xi_box, x) is None
+    # the tried minimiser: a tried body, here the one with the lowest y (2.435, index 1)
+    assert tried_index(xi_tried, x) == 1 == int(np.argmin(y))
+    np.testing.assert_allclose(y.min(), 2.4346, atol=1e-4)
+
+
+def test_tried_is_the_lowest_posterior_mean_not_the_lowest_y():
+    """Under noise the tried minimiser follows the GP mean: one lucky low y among high
+    neighbours does not win."""
+    space = box(2)
+    rng = np.random.default_rng(3)
+    u = rng.random((12, 2))
+    y = (u[:, 0] - 0.3) ** 2 + (u[:, 1] - 0.7) ** 2 + 0.3 * rng.standard_normal(12)
+    x = space.from_unit(u)
+    opt = BayesianOptimizer(space, recommend="tried", **FAST)
+    xi = opt.best(list(zip(x, y, strict=True)))
+    model = opt.fit(x, y)
+    with torch.no_grad():
+        mean = model.posterior(torch.as_tensor(u, dtype=torch.float64)).mean.squeeze(-1)
+    assert tried_index(xi, x) == int(torch.argmin(mean))
+
+
+def test_default_is_box_and_unchanged():
+    """The default recommendation is the paper's (box), the same numbers as ``best_box``."""
+    space, x, y = sloped_history()
+    opt = BayesianOptimizer(space, **FAST)
+    assert opt.recommend == "box"
+    history = list(zip(x, y, strict=True))
+    np.testing.assert_array_equal(opt.best(history), opt._inside(opt.best_box(x, y)))
+
+
+def test_auto_switches_on_the_number_of_observations():
+    space, x, y = sloped_history(n=6)
+    history = list(zip(x, y, strict=True))
+    below = BayesianOptimizer(space, recommend="auto", auto_threshold=7, **FAST)
+    at = BayesianOptimizer(space, recommend="auto", auto_threshold=6, **FAST)
+    assert below.rule(6) == "tried" and at.rule(6) == "box"
+    assert tried_index(below.best(history), x) == 1
+    assert tried_index(at.best(history), x) is None
+    assert BayesianOptimizer(space, recommend="auto").rule(AUTO_THRESHOLD) == "box"
+    # only the window counts: 500 observations in a window of 10 are 10 for the GP
+    assert BayesianOptimizer(space, recommend="auto", window=10).rule(500) == "tried"
+
+
+def test_unknown_rule_names_the_valid_ones():
+    space = box(2)
+    with pytest.raises(ValueError, match=r"recommend is 'best'; expected one of box, tried, auto"):
+        BayesianOptimizer(space, recommend="best")
+    with pytest.raises(ValueError, match="recommend is 'x'"):
+        make_optimizer("bo", space, recommend="x")
+    with pytest.raises(ValueError, match="auto_threshold is 0"):
+        BayesianOptimizer(space, auto_threshold=0)
+
+
+def test_state_dict_keeps_the_rule_and_old_states_mean_box():
+    space, x, y = sloped_history()
+    opt = BayesianOptimizer(space, recommend="auto", auto_threshold=9, **FAST)
+    state = json.loads(json.dumps(opt.state_dict()))
+    resumed = BayesianOptimizer(space, **FAST)
+    resumed.load_state_dict(state)
+    assert (resumed.recommend, resumed.auto_threshold) == ("auto", 9)
+    history = list(zip(x, y, strict=True))
+    np.testing.assert_array_equal(resumed.best(history), opt.best(history))
+    # a checkpoint from before the option: recommends like the box rule
+    for key in ("recommend", "auto_threshold"):
+        state.pop(key)
+    old = BayesianOptimizer(space, recommend="tried", **FAST)
+    old.load_state_dict(state)
+    assert (old.recommend, old.auto_threshold) == ("box", AUTO_THRESHOLD)
