@@ -9,6 +9,15 @@ Cases, all on seeded synthetic marker-like features (12 columns, gait-like perio
 
 "Plain POT" is ``ot.dist`` + ``ot.emd2`` with uniform weights, demonstrations as rows. Values must
 agree to 1e-6 relative. Output ends with one JSON line. ``--quick`` shrinks the problems (smoke).
+
+Same threads on both sides (``--threads``, default 1, stated in the output): coil builds the cost
+matrix with ``scipy``'s ``cdist`` (one thread) and solves with ``ot.emd2`` (POT's network simplex,
+one thread per problem), spreading a set of episodes over ``--threads`` worker threads
+(``episode_distances(workers=...)``; the run loop computes each training episode's distance on one
+worker thread). Plain POT's ``ot.dist`` is a BLAS matrix product, which would use every core: the
+BLAS/OpenMP pools are limited to ``--threads`` for the whole benchmark (``threadpoolctl``), and
+plain POT's episodes of the y(ξ) set go through a pool of ``--threads`` threads, as coil's do.
+The y(ξ) comparison is on the same ``--plain-episodes`` episodes for both.
 """
 
 from __future__ import annotations
@@ -18,10 +27,12 @@ import json
 import os
 import time
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import ot
 import torch
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from coil.metrics import episode_distances, morphology_distance, wasserstein
 from coil.morpho import BayesianOptimizer
@@ -67,7 +78,14 @@ def rel(a: float, b: float) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="10x smaller problems")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument(
+        "--threads",
+        "--workers",
+        dest="threads",
+        type=int,
+        default=1,
+        help="threads for coil and for plain POT alike (coil's workers; BLAS/OpenMP limit)",
+    )
     parser.add_argument("--ground", default="euclidean", choices=["euclidean", "sqeuclidean"])
     parser.add_argument(
         "--plain-episodes",
@@ -76,7 +94,10 @@ def main() -> None:
         help="episodes of the y(xi) set also timed with plain POT",
     )
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    threads = max(1, args.threads)
+    torch.set_num_threads(threads)
+    threadpool_limits(limits=threads)  # plain POT's ot.dist is a BLAS product
+    pools = sorted({p["num_threads"] for p in threadpool_info()})
     warnings.filterwarnings("ignore")
     frames = 100 if args.quick else 1000
     rng = np.random.default_rng(0)
@@ -87,8 +108,11 @@ def main() -> None:
     out: dict = {
         "bench": "wasserstein",
         "ground": g,
-        "workers": args.workers,
+        "workers": threads,
+        "threads": threads,
+        "blas_threads": pools,
         "cpus": os.cpu_count(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
         "frames_per_episode": frames,
         "features": N_FEATURES,
     }
@@ -108,17 +132,25 @@ def main() -> None:
         "rel_diff": rel(ours, plain),
     }
 
-    # y(xi): 20 episodes, parallel over episodes.
-    per_ep, t_y = timed(lambda: episode_distances(imitator, demos, g, workers=args.workers))
+    # y(xi): 20 episodes, parallel over episodes (threads workers); the same k episodes with
+    # plain POT over a pool of as many threads, and with coil again on just those k.
+    per_ep, t_y = timed(lambda: episode_distances(imitator, demos, g, workers=threads))
     y = morphology_distance(imitator[:1], demos, g)  # same code path; value check below
     assert rel(y, float(per_ep[0])) < 1e-12
     k = max(1, min(args.plain_episodes, len(imitator)))
-    plain_vals, t_plain_k = timed(lambda: [plain_pot(demo_stack, e, g) for e in imitator[:k]])
+    _, t_coil_k = timed(lambda: episode_distances(imitator[:k], demos, g, workers=threads))
+
+    def plain_set() -> list[float]:
+        with ThreadPoolExecutor(threads) as pool:
+            return list(pool.map(lambda e: plain_pot(demo_stack, e, g), imitator[:k]))
+
+    plain_vals, t_plain_k = timed(plain_set)
     worst = max(rel(float(a), b) for a, b in zip(per_ep[:k], plain_vals, strict=True))
     assert worst < 1e-6
     print(
         f"y(xi)    20 episodes: coil {t_y:.2f}s = {t_y / 20:.2f}s/episode "
-        f"(workers={args.workers}); plain POT {t_plain_k / k:.2f}s/episode over {k}; "
+        f"({threads} thread(s)); same {k} episodes, {threads} thread(s) each: coil "
+        f"{t_coil_k / k:.2f}s/episode, plain POT {t_plain_k / k:.2f}s/episode; "
         f"y = {per_ep.mean():.6f} (max rel diff {worst:.1e})"
     )
     out["y_xi"] = {
@@ -127,6 +159,9 @@ def main() -> None:
         "coil_s_per_episode": round(t_y / 20, 3),
         "plain_pot_s_per_episode": round(t_plain_k / k, 3),
         "plain_episodes": k,
+        "coil_s_per_episode_same_episodes": round(t_coil_k / k, 3),
+        "coil_over_plain_time": round(t_coil_k / t_plain_k, 3),
+        "threads": threads,
         "y": float(per_ep.mean()),
         "max_rel_diff": worst,
     }
@@ -158,6 +193,7 @@ def main() -> None:
         times.append(t)
     print(f"BO propose, 200 points, 6-D: median {np.median(times):.2f}s over 3 (target <= 3 s)")
     out["bo_propose_200x6_s"] = round(float(np.median(times)), 3)
+    print(f"threads: {threads} for coil and plain POT (BLAS/OpenMP pools limited to {pools})")
     print(json.dumps(out))
 
 
