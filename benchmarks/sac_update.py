@@ -22,6 +22,10 @@ and the target update as one ``torch.compile``-d function; the loop's own code p
 untimed warm-up. bf16 stays eager (the fused step is float32 only).
 
 Target (issue 8): at every batch size, coil's steps/s ≥ 1.0 × SBX's (and so ≥ 1.3 × SB3's).
+Target (issue 12, the one checked): coil fp32 (best of eager and compiled) ≥ 1.2 × SBX and
+≥ 1.3 × SB3 at every batch. A peer that is missing (SBX not importable, or ``--no-peers``) leaves
+the target NOT met, with the reason in the output (``target_reason``): a target is only shown met
+against the peers it names.
 
     python benchmarks/sac_update.py [--batch 256 1024] [--steps 1500] [--quick]
 
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import gymnasium as gym
@@ -335,6 +340,8 @@ def main() -> None:
                 figures[f"profile_top_{dtype}_b{batch}"] = rows[:8]
 
     if args.no_train:
+        figures["target_met"] = False
+        figures["target_reason"] = "training throughput not measured (--no-train)"
         print(json.dumps(figures))
         return
 
@@ -349,6 +356,9 @@ def main() -> None:
         f"{'cpu/wall':>8s} {'/ SBX':>6s} {'/ SB3':>6s}  note"
     )
     met = True
+    reasons: list[str] = []
+    if args.no_peers:
+        reasons.append("peers not run (--no-peers): SB3 and SBX missing")
     for batch in args.batch:
         s = PeerSettings(batch, args.learning_starts, args.warmup, args.steps, seed=args.seed)
         steppers: list[Stepper] = [CoilSAC(s, dtype) for dtype in DTYPES]
@@ -362,7 +372,10 @@ def main() -> None:
             steppers.append(same)
         notes = {}
         if not args.no_peers:
-            steppers.append(sb3_stepper(s, PEER_ENV_ID))
+            try:
+                steppers.append(sb3_stepper(s, PEER_ENV_ID))
+            except ImportError as exc:
+                notes["SB3 SAC"] = f"stable_baselines3 not importable ({exc}); pip install sb3"
             sbx = sbx_stepper(s, PEER_ENV_ID)
             if sbx is None:
                 notes["SBX SAC"] = sbx_available()
@@ -370,8 +383,8 @@ def main() -> None:
                 steppers.append(sbx)
         timed = time_interleaved(steppers, args.steps, args.chunk)
         results = list(timed.values())
-        if "SBX SAC" in notes:
-            results.append(PeerResult("SBX SAC", PEER_ENV_ID, note=notes["SBX SAC"]))
+        for name, note in notes.items():
+            results.append(PeerResult(name, PEER_ENV_ID, note=note))
         by = {r.name: r.steps_per_s for r in results}
         sbx, sb3 = by.get("SBX SAC"), by.get("SB3 SAC")
         for r in results:
@@ -398,17 +411,30 @@ def main() -> None:
             figures[f"ratio_{peer}_bf16_b{batch}"] = (
                 None if value is None else round(by["coil SAC bf16"] / value, 3)
             )
-            met = False if q is None else met and q >= need  # a missing peer: not shown met
+            if q is None:  # a missing peer: the target is not met, and the output says why
+                met = False
+                if not args.no_peers:
+                    why = notes.get(f"{peer.upper()} SAC", "no figure")
+                    reasons.append(f"{peer.upper()} missing at batch {batch}: {why}")
+            else:
+                met = met and q >= need
+                if q < need:
+                    reasons.append(f"b{batch}: {q:.2f} x {peer.upper()} < {need}")
         if "SBX SAC" in notes:
             figures["sbx_note"] = notes["SBX SAC"]
     figures["target"] = (
         "coil fp32 steps/s (best of eager and compiled) >= 1.2 x SBX and >= 1.3 x SB3, every batch"
     )
-    figures["target_met"] = met if not args.no_peers else None
+    figures["target_met"] = met
+    figures["target_reason"] = "; ".join(reasons) if reasons else None
+    figures["load_avg_1min"] = round(os.getloadavg()[0], 2)
     figures["eager_parts"] = "bf16 rows; the act/env/store part of each step (not learning)"
     if args.same_env:
         print("  coil SAC fp32*: coil's SAC on the peers' HalfCheetah-v5 (no markers, no ξ)")
-    print(f"target (fp32, every batch: ≥ 1.2 × SBX, ≥ 1.3 × SB3): {'met' if met else 'NOT met'}")
+    print(
+        f"target (fp32, every batch: ≥ 1.2 × SBX, ≥ 1.3 × SB3): {'met' if met else 'NOT met'}"
+        + (f" ({'; '.join(reasons)})" if reasons else "")
+    )
     print(json.dumps(figures))
 
 
