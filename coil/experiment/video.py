@@ -15,38 +15,65 @@ stick figure's other markers are grey.
 Both panels show the same simulated time (demonstration frames are picked by time, so different
 control steps line up) at the same scale (the stick panel spans what the camera sees at the
 body's distance). Frames stream to MP4 (H.264) and GIF through imageio-ffmpeg, so memory does not
-grow with the video's length.
+grow with the video's length. (Matplotlib's ``FFMpegWriter`` would do the same but redraws the
+whole figure once per output file and frame — ``grab_frame`` is a ``savefig`` — while here each
+frame is blitted once and its pixels go to both streams.)
+
+The run is read through :class:`~coil.experiment.rundir.RunDir`: its config, its policy
+(``policy.pt``, or the checkpoint's agent while it runs) and its best body
+(:func:`best_morphology`); no training loop is built.
 """
 
 from __future__ import annotations
 
+import contextlib
 import itertools
-import json
 import math
 import os
-from collections.abc import Iterator, Sequence
+import textwrap
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
 import mujoco
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-import coil
 from coil.demos.format import Demonstrations
 from coil.demos.plot import _groups, _limbs, _vector, chains
 from coil.envs import make
 from coil.envs.base import DEFAULT_CAMERA
 from coil.envs.rollout import UnitActions, rollout
+from coil.errors import IntegrityError
 from coil.experiment.config import RunConfig
-from coil.experiment.tasks import get_task
+from coil.experiment.rundir import RunDir
+from coil.experiment.tasks import Task, get_task
 from coil.markers import AXES
 from coil.rl.sac import SAC
+from coil.robots.morphology import MorphologySpace
 
-EXPERTS = Path(coil.__file__).resolve().parent / "data" / "experts"  # shipped SAC experts
+EXPERTS = Path(__file__).resolve().parents[1] / "data" / "experts"  # shipped SAC experts
 GIF_MAX_FPS = 25.0  # GIF delays are in 1/100 s and browsers slow down delays under 2/100 s
+DEMONSTRATORS = ("auto", "body", "markers")
+# imageio-ffmpeg's settings per output format; a GIF gets a palette per frame and loops.
+ENCODERS = {
+    "mp4": {"codec": "libx264", "pix_fmt_out": "yuv420p", "quality": 7, "macro_block_size": 16},
+    "gif": {
+        "codec": "gif",
+        "pix_fmt_out": "pal8",
+        "quality": None,
+        "macro_block_size": 1,
+        "output_params": [
+            "-filter_complex",
+            "split[a][b];[a]palettegen=stats_mode=single[p];[b][p]paletteuse=new=1",
+            "-loop",
+            "0",
+        ],
+    },
+}
 
 
 class RendererUnavailable(RuntimeError):
@@ -63,38 +90,28 @@ class Imitator:
     names: tuple[str, ...]
 
 
-def best_morphology(
-    run_dir: Path, config: RunConfig, names: Sequence[str], demos: Demonstrations | None = None
-) -> np.ndarray:
-    """``final_morphology.json`` when the run finished, else the checkpoint's best so far."""
-    final = run_dir / "final_morphology.json"
-    if final.exists():
-        values = json.loads(final.read_text())
-        missing = [n for n in names if n not in values]
-        if missing:
-            raise ValueError(f"{final} lacks parameters {missing} of this task's body")
-        return np.array([float(values[n]) for n in names])
-    from coil.experiment.coimitation import CoImitation
+def best_morphology(run: RunDir, space: MorphologySpace) -> np.ndarray:
+    """The run's best body ξ: ``final_morphology.json`` once it finished; while it runs, the body
+    of its last evaluation (the loop evaluates its best body so far and logs it as the ``xi_*``
+    columns of ``evaluations.csv``); before its first evaluation, the default body."""
+    final = run.final_morphology(space.names)
+    if final is not None:
+        return final
+    evaluations = run.table("evaluations")
+    if not evaluations:
+        return space.default
+    last = evaluations[-1]
+    columns = [f"xi_{name}" for name in space.names]
+    missing = [c for c in columns if not last.get(c)]
+    if missing:
+        raise IntegrityError(f"{run / 'evaluations.csv'} lacks {missing} of this task's body")
+    return np.array([float(last[c]) for c in columns])
 
-    run = CoImitation(config, run_dir, demos=demos, progress=False)
-    run.load_checkpoint()
-    return np.asarray(run.best_morphology(), dtype=np.float64)
 
-
-def load_imitator(
-    run_dir: str | os.PathLike, names: Sequence[str], demos: Demonstrations | None = None
-) -> Imitator:
+def load_imitator(run: RunDir, space: MorphologySpace, config: RunConfig | None = None) -> Imitator:
     """The run's policy (``policy.pt``, else the checkpoint's agent) and best morphology."""
-    run_dir = Path(run_dir)
-    config = _load_config(run_dir)
-    policy = run_dir / "policy.pt"
-    if not policy.exists():
-        policy = run_dir / "checkpoint" / "agent.pt"
-    if not policy.exists():
-        raise FileNotFoundError(f"{run_dir} has no policy.pt and no checkpoint/agent.pt yet")
-    agent = SAC.load(policy, device="cpu")
-    xi = best_morphology(run_dir, config, names, demos)
-    return Imitator(config, agent, xi, tuple(names))
+    config = config if config is not None else run.config()
+    return Imitator(config, run.agent("cpu"), best_morphology(run, space), tuple(space.names))
 
 
 def shared_markers(
@@ -233,6 +250,7 @@ class TrackingCamera:
                 f" {exc}. Install EGL (Debian: libegl1 libgl1) or OSMesa and set MUJOCO_GL"
             ) from exc
         # Software OpenGL (EGL on llvmpipe) spends most of a frame on shadows: off by default.
+        self.shadows = shadows
         self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(shadows)
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
@@ -290,67 +308,38 @@ def imitator_frames(
 
 
 class _Writers:
-    """MP4 and GIF streams (imageio-ffmpeg); frames go to both, the GIF at a capped rate."""
+    """MP4 and GIF streams (imageio-ffmpeg, :data:`ENCODERS`); every frame goes to the MP4, every
+    ``gif_every``-th to the GIF (its rate capped at :data:`GIF_MAX_FPS`)."""
 
     def __init__(
         self, out: Path, size: tuple[int, int], fps: float, formats: Sequence[str]
     ) -> None:
         import imageio_ffmpeg
 
-        self.paths: list[Path] = []
-        self.streams = []
+        unknown = [f for f in formats if f not in ENCODERS]
+        if unknown:
+            raise ValueError(f"unknown video format {unknown[0]!r}; expected mp4 or gif")
         self.gif_every = max(1, math.ceil(fps / GIF_MAX_FPS))
+        self.paths = [out.with_suffix(f".{fmt}") for fmt in formats]
+        self.streams = []
         self.count = 0
-        for fmt in formats:
-            path = out.with_suffix(f".{fmt}")
-            if fmt == "mp4":
-                gen = imageio_ffmpeg.write_frames(
-                    str(path),
-                    size,
-                    fps=fps,
-                    codec="libx264",
-                    pix_fmt_out="yuv420p",
-                    quality=7,
-                    macro_block_size=16,
-                    ffmpeg_log_level="error",
-                )
-                every = 1
-            elif fmt == "gif":
-                palette = "split[a][b];[a]palettegen=stats_mode=single[p];[b][p]paletteuse=new=1"
-                gen = imageio_ffmpeg.write_frames(
-                    str(path),
-                    size,
-                    fps=fps / self.gif_every,
-                    codec="gif",
-                    pix_fmt_out="pal8",
-                    quality=None,
-                    macro_block_size=1,
-                    ffmpeg_log_level="error",
-                    output_params=["-filter_complex", palette, "-loop", "0"],
-                )
-                every = self.gif_every
-            else:
-                raise ValueError(f"unknown video format {fmt!r}; expected mp4 or gif")
-            gen.send(None)
-            self.streams.append((gen, every))
-            self.paths.append(path)
+        for fmt, path in zip(formats, self.paths, strict=True):
+            every = self.gif_every if fmt == "gif" else 1
+            stream = imageio_ffmpeg.write_frames(
+                str(path), size, fps=fps / every, ffmpeg_log_level="error", **ENCODERS[fmt]
+            )
+            stream.send(None)
+            self.streams.append((stream, every))
 
     def write(self, frame: np.ndarray) -> None:
-        for gen, every in self.streams:
+        for stream, every in self.streams:
             if self.count % every == 0:
-                gen.send(np.ascontiguousarray(frame))
+                stream.send(np.ascontiguousarray(frame))
         self.count += 1
 
     def close(self) -> None:
-        for gen, _ in self.streams:
-            gen.close()
-
-
-def _load_config(run_dir: Path) -> RunConfig:
-    path = run_dir / "config.json"
-    if not path.exists():
-        raise FileNotFoundError(f"{run_dir} is not a run directory (no config.json)")
-    return RunConfig.load(path)
+        for stream, _ in self.streams:
+            stream.close()
 
 
 class RenderPanel:
@@ -442,6 +431,141 @@ class ExpertReplay:
         self.env.close()
 
 
+@dataclass(frozen=True)
+class Matched:
+    """The markers both bodies share (:func:`shared_markers`), a colour each, and their
+    position columns in the imitator's and the demonstrations' feature tables."""
+
+    keys: list[str]
+    colours: dict[str, tuple[float, float, float, float]]
+    imitator_columns: dict[str, list[int]]
+    demo_columns: dict[str, list[int]]
+
+    @classmethod
+    def between(
+        cls, imitator_names: Sequence[str], demos: Demonstrations, markers: Sequence[str] | None
+    ) -> Matched:
+        keys = shared_markers(imitator_names, demos.feature_names, markers)
+        return cls(
+            keys,
+            marker_colours(keys),
+            _marker_columns(imitator_names, keys),
+            _marker_columns(demos.feature_names, keys),
+        )
+
+    def on_imitator(self, features: np.ndarray) -> np.ndarray | None:
+        """World positions ``(len(keys), 3)`` of the matched markers in imitator features."""
+        return _positions(features, self.keys, self.imitator_columns)
+
+    def on_demonstrator(self, frame: np.ndarray) -> np.ndarray | None:
+        """The same in one recorded demonstration frame."""
+        return _positions(frame, self.keys, self.demo_columns)
+
+
+def _positions(row: np.ndarray, keys: list[str], columns: dict[str, list[int]]):
+    return np.stack([row[columns[k]] for k in keys]) if keys else None
+
+
+class ReplayPanel:
+    """The demonstrator's re-simulated body (:class:`ExpertReplay`) with the recorded markers."""
+
+    def __init__(self, ax, replay: ExpertReplay, camera: TrackingCamera, matched: Matched) -> None:
+        self.replay, self.matched = replay, matched
+        who = _demonstrator_name(replay.demos)
+        self.panel = RenderPanel(
+            ax,
+            camera,
+            matched.keys,
+            matched.colours,
+            f"demonstrator {who}: its expert policy replayed\n(dots: the recorded markers)",
+        )
+
+    @property
+    def artists(self) -> list:
+        return self.panel.artists
+
+    def show(self, episode: int, t: int) -> None:
+        self.replay.seek(episode, t)
+        recorded = self.replay.demos.episodes[episode][t]
+        self.panel.show(self.replay.base.data, self.matched.on_demonstrator(recorded))
+
+
+class StickFigurePanel(StickPanel):
+    """The demonstrator as a stick figure of its recorded markers, captioned."""
+
+    def __init__(self, ax, demos: Demonstrations, matched: Matched, width_m: float) -> None:
+        super().__init__(ax, demos, matched.colours, width_m)
+        ax.text(
+            0.5,
+            0.98,
+            f"demonstrator: {_demonstrator_name(demos)}\n(its markers from the demonstration file)",
+            transform=ax.transAxes,
+            ha="center",
+            va="top",
+            fontsize=6,
+        )
+
+    def show(self, episode: int, t: int) -> None:
+        self.draw(episode, t)
+
+
+def _demonstrator_name(demos: Demonstrations) -> str:
+    return demos.provenance.get("body") or demos.provenance.get("source", "demonstrator")
+
+
+class SideBySide:
+    """The video's figure: the imitator (left) beside the demonstrator (``right``, built on the
+    right axes), a clock, and a legend of the matched markers. Each frame redraws only its
+    moving artists (blitting) over the static background drawn once."""
+
+    def __init__(
+        self,
+        size: int,
+        camera: TrackingCamera,
+        caption: str,
+        matched: Matched,
+        right: Callable[[Axes], ReplayPanel | StickFigurePanel],
+    ) -> None:
+        self.fig = Figure(figsize=(2 * size / 100, size / 100), dpi=100)
+        self.canvas = FigureCanvasAgg(self.fig)
+        left_ax = self.fig.add_axes((0.0, 0.0, 0.5, 1.0))
+        self.left = RenderPanel(left_ax, camera, matched.keys, matched.colours, caption)
+        self.clock = left_ax.text(
+            0.02, 0.02, "", transform=left_ax.transAxes, fontsize=7, color="white"
+        )
+        self.right = right(right_ax := self.fig.add_axes((0.5, 0.0, 0.5, 1.0)))
+        legend = self._legend(right_ax, matched.keys)
+        # Drawn in this order over the static background, the legend last (on top).
+        self.animated = [*self.left.artists, self.clock, *self.right.artists, *legend]
+        for artist in self.animated:
+            artist.set_animated(True)
+        self.canvas.draw()
+        self.background = self.canvas.copy_from_bbox(self.fig.bbox)
+
+    def _legend(self, ax: Axes, keys: list[str]) -> list:
+        if not keys:
+            return []
+        return [
+            ax.legend(
+                handles=[self.left.marks[k] for k in keys],
+                labels=keys,
+                loc="lower center",
+                fontsize=5,
+                ncols=min(4, len(keys)),
+                title="same colour = matched marker",
+                title_fontsize=5,
+                framealpha=0.6,
+            )
+        ]
+
+    def frame(self) -> np.ndarray:
+        """The figure's pixels ``(size, 2 size, 3)`` with the artists as they are now."""
+        self.canvas.restore_region(self.background)
+        for artist in self.animated:
+            self.fig.draw_artist(artist)
+        return np.asarray(self.canvas.buffer_rgba())[..., :3]
+
+
 def render_video(
     run_dir: str | os.PathLike,
     out: str | os.PathLike | None = None,
@@ -472,143 +596,121 @@ def render_video(
     Returns ``{"files", "frames", "gif_frames", "fps", "morphology", "demonstrator",
     "replay_max_error"}``.
     """
-    if size % 16:
-        raise ValueError(f"size is {size}; it must be a multiple of 16 (video encoders need it)")
-    if episodes < 1 or (frames is not None and frames < 1):
-        raise ValueError("episodes and frames must be at least 1")
-    if demonstrator not in ("auto", "body", "markers"):
-        raise ValueError(f"demonstrator is {demonstrator!r}; expected auto, body or markers")
-    run_dir = Path(run_dir)
-    out = Path(out) if out is not None else run_dir / "video"
-    if out.suffix in (".mp4", ".gif"):
-        out = out.with_suffix("")
-    config = _load_config(run_dir)
+    _check_options(size, episodes, frames, demonstrator)
+    run = RunDir(run_dir)
+    out = _out_prefix(run, out)
+    config = run.config()
     task = get_task(config.task)
-    if isinstance(demos, str | os.PathLike):
-        demos = Demonstrations.load(demos)
-    demos = demos if demos is not None else task.demos()
-    policy = ExpertReplay.policy_for(demos) if demonstrator != "markers" else None
-    if demonstrator == "body" and policy is None:
-        raise ValueError(
-            "the demonstrations were not recorded by a shipped expert policy "
-            f"(provenance: {demos.provenance.get('source')!r}); use markers"
-        )
-    max_steps = config.schedule.max_episode_steps
-    env = task.make_env(**({"max_episode_steps": max_steps} if max_steps else {}))
+    demos = _demonstrations(task, demos)
+    expert = _expert_policy(demos, demonstrator)
+    env = _imitator_env(task, config)
     base = env.unwrapped
-    imitator = load_imitator(run_dir, base.robot.space.names, demos)
-    keys = shared_markers(base.feature_names, demos.feature_names, task.markers)
-    colours = marker_colours(keys)
-    columns = _marker_columns(base.feature_names, keys)
-    demo_columns = _marker_columns(demos.feature_names, keys)
-    fps = 1.0 / base.dt
+    imitator = load_imitator(run, base.robot.space, config)
+    matched = Matched.between(base.feature_names, demos, task.markers)
     out.parent.mkdir(parents=True, exist_ok=True)
-
     base.set_morphology(imitator.xi)
     env.reset(seed=seed)
-    closing: list = [env]
-    try:
-        camera = TrackingCamera(base.model, size, shadows)
-        closing.append(camera)
-        replay = None
-        if policy is not None:
-            replay = ExpertReplay(demos, policy)
-            closing.append(replay)
-            replay.seek(0, 0)
-            closing.append(replay_camera := TrackingCamera(replay.base.model, size, shadows))
-        fig = Figure(figsize=(2 * size / 100, size / 100), dpi=100)
-        canvas = FigureCanvasAgg(fig)
-        left = RenderPanel(
-            fig.add_axes((0.0, 0.0, 0.5, 1.0)),
-            camera,
-            keys,
-            colours,
-            f"imitator {base.robot.name} ({config.method}, seed {config.seed}), best "
-            f"morphology\n{_wrap(base.robot.space.describe(imitator.xi))}",
-        )
-        clock = left.image.axes.text(
-            0.02, 0.02, "", transform=left.image.axes.transAxes, fontsize=7, color="white"
-        )
-        right_ax = fig.add_axes((0.5, 0.0, 0.5, 1.0))
-        who = demos.provenance.get("body") or demos.provenance.get("source", "demonstrator")
-        if replay is not None:
-            right = RenderPanel(
-                right_ax,
-                replay_camera,
-                keys,
-                colours,
-                f"demonstrator {who}: its expert policy replayed\n(dots: the recorded markers)",
-            )
-        else:
-            right = StickPanel(right_ax, demos, colours, camera.width_m)
-            right_ax.text(
-                0.5,
-                0.98,
-                f"demonstrator: {who}\n(its markers from the demonstration file)",
-                transform=right_ax.transAxes,
-                ha="center",
-                va="top",
-                fontsize=6,
-            )
-        legend = None
-        if keys:
-            legend = right_ax.legend(
-                handles=[left.marks[k] for k in keys],
-                labels=keys,
-                loc="lower center",
-                fontsize=5,
-                ncols=min(4, len(keys)),
-                title="same colour = matched marker",
-                title_fontsize=5,
-                framealpha=0.6,
-            )
-        # Drawn in this order over the static background, the legend last (on top).
-        animated = [*left.artists, clock, *right.artists, *([legend] if legend else [])]
-        for artist in animated:
-            artist.set_animated(True)
-        canvas.draw()
-        background = canvas.copy_from_bbox(fig.bbox)
-        writers = _Writers(out, (2 * size, size), fps, formats)
-        closing.append(writers)
+    with contextlib.ExitStack() as stack:
+        stack.callback(env.close)
+        camera = stack.enter_context(contextlib.closing(TrackingCamera(base.model, size, shadows)))
+        replay = ExpertReplay(demos, expert) if expert is not None else None
+        right = _demonstrator_panel(stack, replay, demos, matched, camera)
+        caption = _imitator_caption(base.robot, imitator)
+        scene = SideBySide(size, camera, caption, matched, right)
+        writers = _Writers(out, (2 * size, size), 1.0 / base.dt, formats)
+        stack.enter_context(contextlib.closing(writers))
         written = 0
         for ep, step, features in imitator_frames(env, imitator, episodes, frames, seed):
-            left.show(base.data, np.stack([features[columns[k]] for k in keys]) if keys else None)
-            d_ep = (ep if demo_episode is None else demo_episode) % len(demos.episodes)
-            recorded = demos.episodes[d_ep]
-            t = int(round(step * base.dt / demos.dt)) % len(recorded)
-            if replay is not None:
-                replay.seek(d_ep, t)
-                marks = np.stack([recorded[t, demo_columns[k]] for k in keys]) if keys else None
-                right.show(replay.base.data, marks)
-            else:
-                right.draw(d_ep, t)
-            clock.set_text(f"episode {ep + 1}  t = {step * base.dt:.2f} s")
-            canvas.restore_region(background)
-            for artist in animated:
-                fig.draw_artist(artist)
-            writers.write(np.asarray(canvas.buffer_rgba())[..., :3])
+            scene.left.show(base.data, matched.on_imitator(features))
+            scene.right.show(*demo_frame(demos, ep, step * base.dt, demo_episode))
+            scene.clock.set_text(f"episode {ep + 1}  t = {step * base.dt:.2f} s")
+            writers.write(scene.frame())
             written += 1
-    finally:
-        for thing in reversed(closing):
-            thing.close()
     return {
         "files": [str(p) for p in writers.paths],
         "frames": written,
         "gif_frames": math.ceil(written / writers.gif_every) if "gif" in formats else 0,
-        "fps": fps,
+        "fps": 1.0 / base.dt,
         "morphology": dict(zip(imitator.names, map(float, imitator.xi), strict=True)),
         "demonstrator": "body" if replay is not None else "markers",
         "replay_max_error": replay.max_error if replay is not None else None,
     }
 
 
-def _wrap(text: str, width: int = 48) -> str:
-    """Break a space-separated description into lines of about ``width`` characters."""
-    lines, line = [], ""
-    for word in text.split():
-        if line and len(line) + 1 + len(word) > width:
-            lines.append(line)
-            line = word
-        else:
-            line = f"{line} {word}".strip()
-    return "\n".join([*lines, line])
+def _demonstrator_panel(
+    stack: contextlib.ExitStack,
+    replay: ExpertReplay | None,
+    demos: Demonstrations,
+    matched: Matched,
+    camera: TrackingCamera,
+) -> Callable[[Axes], ReplayPanel | StickFigurePanel]:
+    """What the right panel shows: the replayed expert (its own camera, closed with ``stack``)
+    or a stick figure as wide as the imitator's camera sees."""
+    if replay is None:
+        return lambda ax: StickFigurePanel(ax, demos, matched, camera.width_m)
+    stack.enter_context(contextlib.closing(replay))
+    replay.seek(0, 0)
+    size, shadows = camera.renderer.height, camera.shadows
+    replay_camera = stack.enter_context(
+        contextlib.closing(TrackingCamera(replay.base.model, size, shadows))
+    )
+    return lambda ax: ReplayPanel(ax, replay, replay_camera, matched)
+
+
+def _check_options(size: int, episodes: int, frames: int | None, demonstrator: str) -> None:
+    if size % 16:
+        raise ValueError(f"size is {size}; it must be a multiple of 16 (video encoders need it)")
+    if episodes < 1 or (frames is not None and frames < 1):
+        raise ValueError("episodes and frames must be at least 1")
+    if demonstrator not in DEMONSTRATORS:
+        raise ValueError(
+            f"demonstrator is {demonstrator!r}; expected {', '.join(DEMONSTRATORS[:-1])} or "
+            f"{DEMONSTRATORS[-1]}"
+        )
+
+
+def _out_prefix(run: RunDir, out: str | os.PathLike | None) -> Path:
+    """``out`` without a video suffix; default ``RUN_DIR/video``."""
+    out = Path(out) if out is not None else run / "video"
+    return out.with_suffix("") if out.suffix in (".mp4", ".gif") else out
+
+
+def _demonstrations(task: Task, demos: Demonstrations | str | os.PathLike | None):
+    if isinstance(demos, str | os.PathLike):
+        return Demonstrations.load(demos)
+    return demos if demos is not None else task.demos()
+
+
+def _expert_policy(demos: Demonstrations, demonstrator: str) -> Path | None:
+    """The shipped expert to replay (``body``, or ``auto`` where there is one), else None."""
+    policy = ExpertReplay.policy_for(demos) if demonstrator != "markers" else None
+    if demonstrator == "body" and policy is None:
+        raise ValueError(
+            "the demonstrations were not recorded by a shipped expert policy "
+            f"(provenance: {demos.provenance.get('source')!r}); use markers"
+        )
+    return policy
+
+
+def _imitator_env(task: Task, config: RunConfig) -> gym.Env:
+    """The task's environment with the run's episode limit."""
+    limit = config.schedule.max_episode_steps
+    return task.make_env(**({"max_episode_steps": limit} if limit else {}))
+
+
+def _imitator_caption(robot, imitator: Imitator, width: int = 48) -> str:
+    config = imitator.config
+    body = textwrap.fill(
+        robot.space.describe(imitator.xi), width, break_long_words=False, break_on_hyphens=False
+    )
+    return f"imitator {robot.name} ({config.method}, seed {config.seed}), best morphology\n{body}"
+
+
+def demo_frame(
+    demos: Demonstrations, episode: int, time_s: float, demo_episode: int | None = None
+) -> tuple[int, int]:
+    """The demonstration ``(episode, frame)`` shown beside imitator ``episode`` at ``time_s``:
+    the same simulated time (a shorter demonstration loops); episode ``demo_episode`` if given,
+    else the imitator's (cycling through the file's)."""
+    d_ep = (episode if demo_episode is None else demo_episode) % len(demos.episodes)
+    return d_ep, int(round(time_s / demos.dt)) % len(demos.episodes[d_ep])
