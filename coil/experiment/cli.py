@@ -22,10 +22,10 @@ from coil.errors import ConfigError, IntegrityError, RunDirectoryError
 from coil.experiment.config import (
     MAX_SEED,
     RunConfig,
-    apply_overrides,
     check_device,
     parse_set_arguments,
     read_config_file,
+    settings_help,
 )
 from coil.experiment.tasks import METHODS, TASKS
 
@@ -106,14 +106,33 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+_SETTINGS = "(settings: filled in when help is printed)"
+
+
+class _SettingsHelp(argparse.RawDescriptionHelpFormatter):
+    """Help whose epilog is the list of settings (:func:`settings_help`), made only when help is
+    printed: it imports every component to read their types and docstrings."""
+
+    def add_text(self, text):
+        super().add_text(settings_help() if text == _SETTINGS else text)
+
+
 def add_experiment_parsers(subparsers) -> None:
-    t = subparsers.add_parser("train", help="co-imitation run: a method on a task (Algorithm 1)")
+    t = subparsers.add_parser(
+        "train",
+        help="co-imitation run: a method on a task (Algorithm 1)",
+        epilog=_SETTINGS,
+        formatter_class=_SettingsHelp,
+    )
     _common(t)
     t.add_argument("--method", default=None, help=f"one of: {', '.join(METHODS)} (default coil)")
     t.set_defaults(func=_train)
 
     i = subparsers.add_parser(
-        "imitate", help="imitation only, default morphology (no adaptation baseline)"
+        "imitate",
+        help="imitation only, default morphology (no adaptation baseline)",
+        epilog=_SETTINGS,
+        formatter_class=_SettingsHelp,
     )
     _common(i)
     i.add_argument(
@@ -181,11 +200,11 @@ def _resume_config(args: argparse.Namespace, method_option: str) -> RunConfig:
     applied = []
     if args.steps is not None and args.steps != config.schedule.total_steps:
         applied.append(f"--steps {args.steps} (was {config.schedule.total_steps})")
-        config.schedule.total_steps = args.steps
+        config = config.with_overrides({"schedule.total_steps": args.steps})
     if args.device is not None and args.device != config.device:
         check_device(args.device, "--device")
         applied.append(f"--device {args.device} (was {config.device})")
-        config.device = args.device
+        config = config.replace(device=args.device)
     config.validate()
     if applied:
         print(f"resuming {args.resume}: applying {', '.join(applied)}")
@@ -198,9 +217,9 @@ def build_config(args: argparse.Namespace, method: str | None) -> RunConfig:
     if args.resume:
         return _resume_config(args, method_option)
     file = read_config_file(args.config) if args.config else {}
-    config = RunConfig.from_dict(file, where=args.config) if args.config else RunConfig()
+    typed: dict = {}  # the typed options, applied to the file's settings before it is read
     if args.task is not None:
-        config.task = args.task
+        typed["task"] = args.task
     if args.robot is not None and args.body is None:
         raise ConfigError("--robot MJCF needs --body BODY.toml (a registered robot is a --task)")
     if args.body is not None:
@@ -210,24 +229,27 @@ def build_config(args: argparse.Namespace, method: str | None) -> RunConfig:
             raise ConfigError("give either --task or --body (a robot given by files), not both")
         if args.demos is None:
             raise ConfigError(f"--body {args.body}: a robot given by files needs --demos FILE.npz")
-        config.task = body_task_name(args.body, args.robot)
+        typed["task"] = body_task_name(args.body, args.robot)
     if method is not None:
-        config.method = method
+        typed["method"] = method
     elif method_option == "rewarder":  # imitate: a method without morphology adaptation
-        config.method = file.get("method", "sail")
-        if config.method in METHODS and METHODS[config.method].adapts_morphology:
+        typed["method"] = file.get("method", "sail")
+        if typed["method"] in METHODS and METHODS[typed["method"]].adapts_morphology:
             raise ConfigError(
-                f"{args.config}: method {config.method!r} adapts the morphology; coil imitate "
+                f"{args.config}: method {typed['method']!r} adapts the morphology; coil imitate "
                 "runs sail, gail or pwil on the default body (use coil train, or --rewarder)"
             )
+    if isinstance(file, dict):  # the method decides where an old file's optimizer/extra go
+        file = {**file, **typed}
+    config = RunConfig.from_dict(file, where=args.config) if args.config else RunConfig()
     if args.seed is not None:
-        config.seed = args.seed
+        typed["seed"] = args.seed
     if args.steps is not None:
-        config.schedule.total_steps = args.steps
+        typed["schedule.total_steps"] = args.steps
     if args.device is not None:
         check_device(args.device, "--device")
-        config.device = args.device
-    apply_overrides(config, parse_set_arguments(args.set))
+        typed["device"] = args.device
+    config = config.with_overrides({**typed, **parse_set_arguments(args.set)})
     return config.validate()
 
 
@@ -322,24 +344,28 @@ def demo_config(steps: int | None = None, method: str = "coil", seed: int = 0) -
     1000 steps, 2 episodes per morphology (4 random warm-up bodies, then 2 from BO), batch 256,
     2 × 128 networks, SAIL prior pre-trained on 5 000 random steps, 2 evaluation episodes.
     """
-    config = RunConfig(task="cheetah-2to3", method=method, seed=seed)
-    s = config.schedule
-    s.total_steps = steps or 12_000
-    s.episodes_per_morphology = 2
-    s.random_action_steps = 2_000
-    s.rewarder_warmup_steps = 3_000
-    s.morphology_warmup_steps = 8_000
-    s.eval_every_episodes = 8
-    s.eval_episodes = 2
-    s.checkpoint_every_episodes = 4
-    config.sac.batch_size = 256
-    config.sac.hidden_sizes = (128, 128)
-    config.rewarder.batch_size = 256
-    config.prior.pretrain_steps = 5_000
-    config.prior.vae_epochs = 30
-    config.prior.inverse_epochs = 10
-    if config.method in ("coil", "coil-gail", "coil-pwil"):  # the BO methods
-        config.optimizer = {"num_restarts": 4, "raw_samples": 128}
+    overrides: dict = {
+        "task": "cheetah-2to3",
+        "method": method,
+        "seed": seed,
+        "schedule.total_steps": steps or 12_000,
+        "schedule.episodes_per_morphology": 2,
+        "schedule.random_action_steps": 2_000,
+        "schedule.rewarder_warmup_steps": 3_000,
+        "schedule.morphology_warmup_steps": 8_000,
+        "schedule.eval_every_episodes": 8,
+        "schedule.eval_episodes": 2,
+        "schedule.checkpoint_every_episodes": 4,
+        "sac.batch_size": 256,
+        "sac.hidden_sizes": (128, 128),
+        "rewarder.batch_size": 256,
+        "prior.pretrain_steps": 5_000,
+        "prior.vae_epochs": 30,
+        "prior.inverse_epochs": 10,
+    }
+    if method in ("coil", "coil-gail", "coil-pwil"):  # the BO methods
+        overrides.update({"bo.num_restarts": 4, "bo.raw_samples": 128})
+    config = RunConfig().with_overrides(overrides)
     return config
 
 
@@ -411,7 +437,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     run_dir = Path(args.run_dir)
     config = load_run_config(run_dir)
     if args.device is not None:
-        config.device = check_device(args.device, "--device")
+        config = config.replace(device=check_device(args.device, "--device"))
     config.validate()
     demos = run_demonstrations(run_dir, args.demos)
     run = CoImitation(config, run_dir, demos=demos, progress=False)

@@ -1,16 +1,49 @@
 """Typed run configuration: defaults from the paper's appendix, overridable from file or CLI.
 
-Every setting is a dataclass field. A JSON file or ``--set section.key=value`` pairs override them;
-an unknown key fails with the list of valid keys, and values are converted to the field's type
-(``--set sac.batch_size=256``, ``--set rewarder.gradient_penalty=true``).
+One :class:`RunConfig` is composed of sections, each a dataclass::
+
+    {"task": "cheetah-2to3", "method": "coil", "seed": 0, "device": "cpu", "threads": 1,
+     "replay_capacity": 1500000, "compile": "auto",
+     "schedule": {...},            # ScheduleConfig: when each phase of Algorithm 1 starts
+     "sac": {...},                 # coil.rl.sac.SACConfig
+     "rewarder": {...},            # RewarderSettings: options every rewarder shares
+     "prior": {...}, "metric": {...},
+     "gail": {...}, "sail": {...}, "pwil": {...},     # each rewarder's own options
+     "bo": {...}, "hillclimb": {...}, "cmaes": {...}, "qfunction": {...}}  # each optimiser's
+
+A rewarder's section holds the fields of its config dataclass (``GAILConfig``, ``SAILConfig``,
+``PWILConfig``) other than the shared :class:`coil.imitation.base.RewarderConfig` ones (those are
+``rewarder.*``) and those the ``prior`` section owns (``vae_scaler``). An optimiser's section holds
+its constructor's keyword options (types and defaults from the signature, help from its
+docstring's ``Args:``), without ``space``, ``seed``, ``device`` and non-JSON values. Both are
+derived from the registries, so a new rewarder or optimiser file gets its section with no edit
+here. Only the selected method's sections reach the run: :meth:`RunConfig.rewarder_options` and
+:meth:`RunConfig.optimizer_options`.
+
+A JSON (or TOML) file or ``--set section.key=value`` pairs override the defaults; an unknown key
+fails with the list of valid keys. Old files (``"optimizer": {...}``,
+``"rewarder": {"extra": {...}}``, as in docs/results/*/config.json) load onto the selected
+method's sections. Overrides make a new config (:meth:`RunConfig.with_overrides`,
+:meth:`RunConfig.replace`); nothing here changes a caller's config.
+
+Parsing and ``--help`` come from **jsonargparse** (chosen over tyro): it is argparse underneath,
+so it fits the existing ``coil`` sub-commands, and with ``exit_on_error=False`` it raises an
+exception we turn into coil's one-line errors, where tyro prints its own multi-line report and
+exits; its nested keys are our dotted keys with underscores kept (``--sac.batch_size``, what
+``--set sac.batch_size=...`` already said; tyro hyphenates and takes lists as several tokens); it
+loads whole nested dicts (``parse_object``, for config.json files and the old-format mapping);
+and it reads field help from Google-style ``Args:``/``Attributes:`` docstrings, the style coil's
+components already use. ``--set a.b=c`` is translated onto its ``--a.b c`` arguments.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import json
 import math
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -20,14 +53,29 @@ from typing import Any
 from coil.errors import ConfigError
 from coil.rl.sac import SACConfig
 
+# Whether the sections and RunConfig are frozen dataclasses. Off until the callers that assign to
+# a config (coil/experiment/sweep.py, benchmarks/) use ``with_overrides``/``replace`` instead.
+FROZEN = False
 
-@dataclass
+
+@dataclass(frozen=FROZEN)
 class ScheduleConfig:
     """When each part of Algorithm 1 starts (environment steps) and how often things happen.
 
     Defaults are the authors' schedule (DESIGN §4b): random actions for the first 10 000 steps,
     rewarder-only warm-up until 20 000 steps, then SAC updates; morphologies drawn uniformly
     from the bounds for the first 60 000 steps, then the optimiser takes over.
+
+    Args:
+        total_steps: environment steps of the whole run (paper: 1.5 M).
+        episodes_per_morphology: episodes each morphology is trained for (N_ξ).
+        random_action_steps: steps of uniformly random actions at the start.
+        rewarder_warmup_steps: steps until SAC starts updating (only the rewarder trains before).
+        morphology_warmup_steps: steps of uniformly drawn morphologies before the optimiser.
+        eval_every_episodes: episodes between two evaluations.
+        eval_episodes: deterministic episodes per evaluation.
+        checkpoint_every_episodes: episodes between two checkpoints.
+        max_episode_steps: episode length cap; none = the task's (1000 cheetah, 300 humanoid).
     """
 
     total_steps: int = 1_500_000
@@ -41,13 +89,18 @@ class ScheduleConfig:
     max_episode_steps: int | None = None  # None: the task's (1000 cheetah, 300 humanoid)
 
 
-@dataclass
+@dataclass(frozen=FROZEN)
 class RewarderSettings:
-    """Rewarder options shared by GAIL, SAIL and PWIL (specific ones go in ``extra``).
+    """Rewarder options shared by GAIL, SAIL and PWIL (each one's own are in its section).
 
-    ``batch_size`` ``None`` keeps the rewarder's own default (SAIL and PWIL 1024, GAIL 64 as in
-    the authors' code); ``updates_per_step`` rewarder updates per environment step, each on a
-    fresh imitator batch after the first.
+    Args:
+        batch_size: batch of each rewarder update; none keeps the rewarder's own default
+            (SAIL and PWIL 1024, GAIL 64 as in the authors' code).
+        updates_per_step: rewarder updates per environment step, each on a fresh imitator batch
+            after the first.
+        use_transitions: score (φ(s), φ(s')) instead of φ(s') alone (paper: false).
+        normalize_features: standardise the rewarder's inputs with the demonstrations' mean/std.
+        reward_scale: a constant multiplier applied to every reward.
     """
 
     batch_size: int | None = None
@@ -55,10 +108,9 @@ class RewarderSettings:
     use_transitions: bool = False
     normalize_features: bool = False
     reward_scale: float = 1.0
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
-@dataclass
+@dataclass(frozen=FROZEN)
 class PriorSettings:
     """SAIL's policy prior: pre-training budget and weight (the authors' settings).
 
@@ -66,6 +118,15 @@ class PriorSettings:
     ``inverse_epochs``; then the policy's mean is pulled toward the prior's actions on those
     states for ``policy_epochs`` at ``policy_batch_size``. In the loop, ``g_inv`` takes
     ``inverse_updates_per_step`` steps on the imitator's replay batch per environment step.
+
+    Args:
+        vae_scaler: weight of the prior's term in the policy loss (SAIL's ``vae_scaler``).
+        pretrain_steps: random-action steps collected to pre-train the prior.
+        vae_epochs: epochs of the next-state VAE on the demonstrations.
+        inverse_epochs: epochs of the inverse-dynamics model g_inv on the pre-training steps.
+        policy_epochs: epochs pulling the policy's mean toward the prior's actions.
+        policy_batch_size: batch of those policy epochs.
+        inverse_updates_per_step: g_inv updates per environment step in the loop.
     """
 
     vae_scaler: float = 1.0
@@ -77,17 +138,114 @@ class PriorSettings:
     inverse_updates_per_step: int = 1
 
 
-@dataclass
+@dataclass(frozen=FROZEN)
 class MetricSettings:
-    """How distances are measured: ground cost and the position features' flavour."""
+    """How distances are measured: ground cost and the position features' flavour.
+
+    Args:
+        ground: ground cost of W: euclidean (W1, the paper's definition) or sqeuclidean (W2²,
+            the authors' code).
+        positions: position features: norm, rel or abs.
+        velocities: velocity features: rel, abs or none.
+    """
 
     ground: str = "euclidean"  # W1, the paper's definition; "sqeuclidean" = the authors' code
     positions: str = "norm"
     velocities: str = "rel"
 
 
-@dataclass
-class RunConfig:
+# ------------------------------------------------------------------------ component sections
+_PLAIN = (bool, int, float, str)
+# Keyword arguments the run supplies itself, never a setting of an optimiser's section.
+_SUPPLIED = ("self", "space", "seed", "device")
+
+
+def _is_plain(hint: Any) -> bool:
+    """A type a JSON file and ``--set`` can spell: bool/int/float/str, optional, or tuples."""
+    if hint in _PLAIN:
+        return True
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        rest = [a for a in args if a is not type(None)]
+        return len(rest) == 1 and _is_plain(rest[0])
+    if origin is tuple:
+        return all(a is Ellipsis or a in _PLAIN for a in args)
+    return False
+
+
+def _param_docs(obj: Any) -> dict[str, str]:
+    """``name: description`` of a Google-style ``Args:`` section (``a, b: ...`` gives both)."""
+    import docstring_parser
+
+    out: dict[str, str] = {}
+    for p in docstring_parser.parse(inspect.getdoc(obj) or "").params:
+        for name in p.arg_name.split(","):
+            out[name.strip()] = " ".join((p.description or "").split())
+    return out
+
+
+def _section(name: str, fields_: list[tuple[str, Any, Any]], doc: str, docs: dict) -> type:
+    """A frozen dataclass named ``name`` with ``(field, type, default)`` and an ``Args:`` doc."""
+    args = "".join(f"\n    {f}: {docs[f]}" for f, _, _ in fields_ if docs.get(f))
+    cls = dataclasses.make_dataclass(
+        name,
+        [(f, hint, field(default=default)) for f, hint, default in fields_],
+        frozen=True,
+        namespace={"__doc__": doc + (f"\n\nArgs:{args}\n" if args else "")},
+    )
+    cls.__module__ = __name__
+    return cls
+
+
+@functools.cache
+def rewarder_sections() -> dict[str, type]:
+    """Rewarder name → its section: its config's own fields (not the shared or prior ones)."""
+    from coil.imitation.base import _REGISTRY, RewarderConfig
+
+    shared = {f.name for f in dataclasses.fields(RewarderConfig)}
+    owned = shared | {f.name for f in dataclasses.fields(PriorSettings)}
+    out = {}
+    for name, cls in sorted(_REGISTRY.items()):
+        config_cls = cls.config_cls
+        hints = typing.get_type_hints(config_cls)
+        default = config_cls()
+        fields_ = [
+            (f.name, hints[f.name], getattr(default, f.name))
+            for f in dataclasses.fields(config_cls)
+            if f.name not in owned and _is_plain(hints[f.name])
+        ]
+        if fields_:
+            doc = (inspect.getdoc(config_cls) or f"{name} options.").split("\n\n")[0]
+            out[name] = _section(f"{config_cls.__name__}Section", fields_, doc, {})
+    return out
+
+
+@functools.cache
+def optimizer_sections() -> dict[str, type]:
+    """Optimiser name → its section: its constructor's keyword options."""
+    from coil.morpho import OPTIMIZERS
+
+    out = {}
+    for name, cls in sorted(OPTIMIZERS.items()):
+        hints = typing.get_type_hints(cls.__init__)
+        params = inspect.signature(cls.__init__).parameters.values()
+        fields_ = [
+            (p.name, hints[p.name], p.default)
+            for p in params
+            if p.name not in _SUPPLIED
+            and p.default is not inspect.Parameter.empty
+            and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+            and _is_plain(hints.get(p.name))
+        ]
+        if fields_:
+            doc = (inspect.getdoc(cls) or f"{name} options.").split("\n\n")[0]
+            out[name] = _section(f"{cls.__name__}Config", fields_, doc, _param_docs(cls))
+    return out
+
+
+# --------------------------------------------------------------------------------- RunConfig
+@dataclass(frozen=FROZEN)
+class _RunConfigBase:
     task: str = "cheetah-2to3"
     method: str = "coil"
     seed: int = 0
@@ -105,8 +263,71 @@ class RunConfig:
     rewarder: RewarderSettings = field(default_factory=RewarderSettings)
     prior: PriorSettings = field(default_factory=PriorSettings)
     metric: MetricSettings = field(default_factory=MetricSettings)
-    optimizer: dict[str, Any] = field(default_factory=dict)
 
+    # -- what the run reads -------------------------------------------------------------------
+    def rewarder_options(self) -> dict[str, Any]:
+        """Keyword arguments for the selected method's rewarder
+        (``make_rewarder(get_method(method).rewarder, feat_dim, **kw)``).
+
+        The shared ``rewarder.*`` options (``batch_size`` only when set: None keeps the
+        rewarder's own default, GAIL 64) and the rewarder's own section. Seed- and device-free:
+        the loop adds ``seed=``, ``device=`` and SAIL's ``act_dim``, ``xi_dim`` and
+        ``vae_scaler`` (``prior.vae_scaler``). A new dict each call.
+        """
+        from coil.experiment.tasks import get_method
+
+        r = self.rewarder
+        kw: dict[str, Any] = {
+            "use_transitions": r.use_transitions,
+            "normalize_features": r.normalize_features,
+            "reward_scale": r.reward_scale,
+        }
+        section = getattr(self, get_method(self.method).rewarder, None)
+        if section is not None:
+            kw.update(dataclasses.asdict(section))
+        if r.batch_size is not None:
+            kw["batch_size"] = r.batch_size
+        return kw
+
+    def optimizer_options(self) -> dict[str, Any]:
+        """Keyword arguments for the selected method's morphology optimiser constructor
+        (``make_optimizer(get_method(method).optimizer, space, seed=seed, **kw)``); seed-free,
+        the loop adds ``seed=`` (and ``device=`` for ``qfunction``). A new dict each call."""
+        from coil.experiment.tasks import get_method
+
+        section = getattr(self, get_method(self.method).optimizer, None)
+        return {} if section is None else dataclasses.asdict(section)
+
+    # -- new configs from this one --------------------------------------------------------------
+    def with_overrides(self, overrides: dict[str, Any]) -> RunConfig:
+        """A new config with dotted keys set (``{"sac.batch_size": 256, "bo.window": "30"}``).
+
+        String values are parsed as on the command line (``"true"``, ``"none"``, ``"64,64"``,
+        ``"1e5"``); other values are taken as they are. Old keys (``optimizer.<name>``,
+        ``rewarder.extra.<name>``) go to the selected method's sections. An unknown key lists
+        the valid ones; a value of the wrong type or outside :data:`CONSTRAINTS` is refused.
+        This config is left unchanged.
+        """
+        method = overrides.get("method", self.method)
+        flat = _flatten(_migrate(_nest(overrides), method if isinstance(method, str) else ""))
+        _check_keys(flat)
+        base = self.to_dict()
+        argv: list[str] = []
+        hints = _key_types()
+        for key, value in flat.items():
+            if isinstance(value, str) and hints[key] is not str:
+                argv += [f"--cfg.{key}", _cli_value(value, hints[key])]
+            else:
+                _set_nested(base, key, value)
+        config = _parse(base, argv, flat)
+        _check_constraints(config, flat)
+        return config
+
+    def replace(self, **changes: Any) -> RunConfig:
+        """``dataclasses.replace`` of the top-level fields (``config.replace(seed=3)``)."""
+        return dataclasses.replace(self, **changes)
+
+    # -- files ----------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["sac"] = self.sac.to_dict()
@@ -114,20 +335,22 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str | None = None) -> RunConfig:
-        """A config from a (nested) dict; ``where`` (a file name) prefixes any error."""
+        """A config from a (nested) dict, old format included; ``where`` (a file name)
+        prefixes any error."""
         if not isinstance(d, dict):
             raise ConfigError(
                 f"{where or 'configuration'}: expected a JSON object of settings, "
                 f"got {type(d).__name__}"
             )
-        config = cls()
         try:
-            apply_overrides(config, _flatten(d))
+            method = d.get("method", _RunConfigBase.method)
+            return RunConfig().with_overrides(
+                _flatten(_migrate(d, method if isinstance(method, str) else ""))
+            )
         except ValueError as exc:
             if where is None:
                 raise
             raise ConfigError(f"{where}: {exc}") from None
-        return config
 
     def save(self, path: str | Path) -> None:
         """Write ``path`` atomically (a temporary file, then a rename)."""
@@ -139,166 +362,263 @@ class RunConfig:
     def load(cls, path: str | Path) -> RunConfig:
         return cls.from_dict(read_config_file(path), where=str(path))
 
-    def rewarder_options(self) -> dict[str, Any]:
-        """Keyword arguments for the selected method's rewarder
-        (``make_rewarder(get_method(method).rewarder, feat_dim, **kw)``).
-
-        Seed- and device-free (the loop adds ``seed=``, ``device=`` and SAIL's ``act_dim``,
-        ``xi_dim``, ``vae_scaler``); ``batch_size`` only when set (None keeps the rewarder's own
-        default, GAIL 64). A new dict each call.
-        """
-        r = self.rewarder
-        kw: dict[str, Any] = {
-            "use_transitions": r.use_transitions,
-            "normalize_features": r.normalize_features,
-            "reward_scale": r.reward_scale,
-            **r.extra,
-        }
-        if r.batch_size is not None:
-            kw["batch_size"] = r.batch_size
-        return kw
-
-    def optimizer_options(self) -> dict[str, Any]:
-        """Keyword arguments for the selected method's morphology optimiser constructor
-        (``make_optimizer(get_method(method).optimizer, space, seed=seed, **kw)``); seed-free,
-        the loop adds ``seed=`` (and ``device=`` for ``qfunction``). A new dict each call."""
-        return dict(self.optimizer)
-
     def validate(self, check_device: bool = True) -> RunConfig:
-        """Check every setting (see :data:`CONSTRAINTS`), the task, the method, the optimiser's
+        """Check every setting (see :data:`CONSTRAINTS`), the task, the method, the rewarder's
         options and (``check_device``) that the device exists here; returns ``self``."""
         validate_config(self, check_device=check_device)
         return self
 
 
-def read_config_file(path: str | Path) -> dict[str, Any]:
-    """The JSON object of a ``--config`` file (or a run's ``config.json``), unconverted."""
-    path = Path(path)
-    if path.is_dir():
-        raise ConfigError(f"{path} is a directory; expected a JSON file of settings")
+_CORE_DOC = """One run of Algorithm 1: a method on a task, and every setting it uses.
+
+Args:
+    task: the task (coil train --task), or MJCF::BODY.toml for a robot given by files.
+    method: the method: a rewarder and a morphology optimiser (coil train --method).
+    seed: random seed of the run (environments, networks, optimiser).
+    device: torch device: cpu, cuda or cuda:N, mps.
+    threads: torch threads on CPU (1 is fastest for small networks; none = torch's default).
+    replay_capacity: transitions the replay buffer holds.
+    compile: the learning step: off (eager reference path), on (torch.compile) or auto.
+"""
+
+
+def _sections() -> list[tuple[str, type, Any]]:
+    sections = {**rewarder_sections(), **optimizer_sections()}
+    core = {f.name for f in dataclasses.fields(_RunConfigBase)}
+    clash = sorted(core & set(sections))
+    if clash:
+        raise RuntimeError(f"a component is named like a RunConfig field: {clash}")
+    return [(name, cls, field(default_factory=cls)) for name, cls in sections.items()]
+
+
+RunConfig = dataclasses.make_dataclass(
+    "RunConfig",
+    _sections(),
+    bases=(_RunConfigBase,),
+    frozen=FROZEN,
+    namespace={"__doc__": _CORE_DOC},
+)
+RunConfig.__module__ = __name__
+if typing.TYPE_CHECKING:  # the sections are added from the registries above
+    RunConfig = _RunConfigBase  # noqa: F811
+
+
+# --------------------------------------------------------------------------------- parsing
+@functools.cache
+def _parser():
+    """The jsonargparse parser of a RunConfig under ``cfg`` (built once)."""
+    import warnings
+
+    from jsonargparse import ArgumentParser
+
+    parser = ArgumentParser(exit_on_error=False, prog="coil")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        parser.add_class_arguments(RunConfig, "cfg", as_group=True)
+    return parser
+
+
+def _parse(base: dict[str, Any], argv: list[str], given: dict[str, Any]) -> RunConfig:
+    """A RunConfig from nested values ``base`` then command-line ``argv`` (library-parsed)."""
+    from jsonargparse import ArgumentError
+
+    parser = _parser()
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such configuration file") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a text (JSON) file") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{path}: not valid JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(
-            f"{path}: expected a JSON object of settings, got a {type(data).__name__}"
-        )
-    return data
+        ns = parser.parse_object({"cfg": base})
+        if argv:
+            ns = parser.parse_args(argv, namespace=ns)
+        return parser.instantiate(ns).cfg
+    except ArgumentError as exc:
+        raise _type_error(str(exc), given) from None
+    except (TypeError, ValueError) as exc:  # a component config's own check
+        raise ConfigError(" ".join(str(exc).split())) from None
+
+
+def _type_error(message: str, given: dict[str, Any]) -> ConfigError:
+    """The library's (multi-line) error as coil's one line: key, expected type, value."""
+    match = re.search(r'key "cfg\.([\w.]+)"', message)
+    if match and match.group(1) in given:
+        key = match.group(1)
+        return ConfigError(f"{key}: expected {_describe(_key_types()[key])}, got {given[key]!r}")
+    return ConfigError(f"invalid settings: {' '.join(message.split())[:300]}")
+
+
+def _describe(hint: Any) -> str:
+    if hint is bool:
+        return "true or false"
+    if hint in _PLAIN:
+        return hint.__name__
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        rest = [a for a in args if a is not type(None)]
+        return f"{_describe(rest[0])} or none"
+    if origin is tuple:
+        return "a list of " + ", ".join(_describe(a) for a in args if a is not Ellipsis)
+    return str(hint)
+
+
+def _cli_value(text: str, hint: Any) -> str:
+    """A ``--set`` string in the library's (YAML) spelling: none → null, 1e5 → 100000 for an
+    integer, 64,64 → [64,64] for a list, yes/on/1 → true for a flag."""
+    text = text.strip()
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        if text.lower() in ("none", "null"):
+            return "null"
+        hint = next(a for a in args if a is not type(None))
+        origin = typing.get_origin(hint)
+    if hint is bool:
+        low = text.lower()
+        if low in ("true", "1", "yes", "on"):
+            return "true"
+        if low in ("false", "0", "no", "off"):
+            return "false"
+        return json.dumps(text)  # a string: refused as not a bool
+    if hint is int:
+        try:
+            number = float(text)  # accepts "1e5" and "100_000"
+        except ValueError:
+            return json.dumps(text)
+        return str(int(number)) if number.is_integer() else text
+    if origin is tuple and not text.startswith("["):
+        items = [v.strip() for v in text.replace("(", "").replace(")", "").split(",")]
+        return "[" + ",".join(v for v in items if v) + "]"
+    return text
+
+
+@functools.cache
+def _key_types() -> dict[str, Any]:
+    """Dotted key → field type, for every settable key."""
+    out: dict[str, Any] = {}
+
+    def walk(cls: type, prefix: str) -> None:
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            hint = hints[f.name]
+            if dataclasses.is_dataclass(hint):
+                walk(hint, f"{prefix}{f.name}.")
+            else:
+                out[f"{prefix}{f.name}"] = hint
+
+    walk(RunConfig, "")
+    return out
+
+
+def valid_keys(obj: Any = None, prefix: str = "") -> list[str]:
+    """Every settable dotted key of a :class:`RunConfig`."""
+    return list(_key_types())
+
+
+def _check_keys(flat: dict[str, Any]) -> None:
+    keys = _key_types()
+    for key in flat:
+        if key not in keys:
+            raise ConfigError(f"unknown configuration key {key!r}; valid keys: {', '.join(keys)}")
+
+
+def _check_constraints(config: RunConfig, keys: typing.Iterable[str]) -> None:
+    for key in keys:
+        if key in CONSTRAINTS:
+            check_setting(key, _get(config, key))
+
+
+def _nest(flat: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        _set_nested(out, key, value)
+    return out
+
+
+def _set_nested(d: dict[str, Any], key: str, value: Any) -> None:
+    parts = key.split(".")
+    for part in parts[:-1]:
+        if not isinstance(d.get(part), dict):
+            d[part] = {}
+        d = d[part]
+    d[parts[-1]] = value
 
 
 def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in d.items():
         name = f"{prefix}{key}"
-        if isinstance(value, dict) and key not in ("optimizer", "extra"):
+        if isinstance(value, dict):
             out.update(_flatten(value, name + "."))
         else:
             out[name] = value
     return out
 
 
-def valid_keys(obj: Any = None, prefix: str = "") -> list[str]:
-    """Every settable dotted key of a :class:`RunConfig`."""
-    obj = RunConfig() if obj is None else obj
-    keys = []
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        if dataclasses.is_dataclass(value):
-            keys.extend(valid_keys(value, f"{prefix}{f.name}."))
-        else:
-            keys.append(f"{prefix}{f.name}")
-    return keys
-
-
-def _convert(value: Any, hint: Any, key: str) -> Any:
-    """Turn a CLI string or JSON value into the field's type."""
-    origin = typing.get_origin(hint)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(hint) if a is not type(None)]
-        if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
-            return None
-        return _convert(value, args[0], key)
-    if hint is bool:
-        if isinstance(value, bool):
-            return value
-        if isinstance(value, str) and value.lower() in ("true", "1", "yes", "on"):
-            return True
-        if isinstance(value, str) and value.lower() in ("false", "0", "no", "off"):
-            return False
-        raise ConfigError(f"{key}: expected true or false, got {value!r}")
-    if hint in (int, float, str):
+def _json_object(value: Any, key: str) -> dict[str, Any]:
+    if isinstance(value, str):
         try:
-            if hint is int:
-                number = float(value)  # accepts "1e5" and "100_000"
-                if not number.is_integer():
-                    raise ValueError
-                return int(number)
-            return hint(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{key}: expected {hint.__name__}, got {value!r}") from None
-    if origin is tuple:
-        if isinstance(value, str):
-            value = [v for v in value.replace("(", "").replace(")", "").split(",") if v.strip()]
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{key}: expected a list, got {value!r}")
-        inner = typing.get_args(hint)[0]
-        return tuple(_convert(v, inner, key) for v in value)
-    if origin is dict or hint is dict:
-        if isinstance(value, str):
-            try:
-                value = json.loads(value)
-            except json.JSONDecodeError:
-                raise ConfigError(f"{key}: expected a JSON object, got {value!r}") from None
-        if not isinstance(value, dict):
-            raise ConfigError(f"{key}: expected a JSON object, got {value!r}")
-        return value
+            value = json.loads(value)
+        except json.JSONDecodeError:
+            raise ConfigError(f"{key}: expected a JSON object, got {value!r}") from None
+    if not isinstance(value, dict):
+        raise ConfigError(f"{key} must be a JSON object, got {value!r}")
     return value
 
 
+def _migrate(d: dict[str, Any], method: str) -> dict[str, Any]:
+    """Old-format settings onto the typed sections of ``method`` (a new dict).
+
+    ``"optimizer": {...}`` goes to the method's optimiser's section and
+    ``"rewarder": {"extra": {...}}`` to its rewarder's section (``vae_scaler`` to ``prior``,
+    the shared options to ``rewarder``); a key that section lacks lists the valid ones.
+    """
+    from coil.experiment.tasks import METHODS
+
+    rewarder = d.get("rewarder")
+    if "optimizer" not in d and not (isinstance(rewarder, dict) and "extra" in rewarder):
+        return d
+    d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in d.items()}
+    if method not in METHODS:
+        raise ConfigError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    if "optimizer" in d:
+        name = METHODS[method].optimizer
+        options = _json_object(d.pop("optimizer"), "optimizer")
+        section = optimizer_sections().get(name)
+        valid = [f.name for f in dataclasses.fields(section)] if section else []
+        for key, value in options.items():
+            if key not in valid:
+                raise ConfigError(
+                    f"optimizer.{key} is not an option of the {name!r} optimiser; valid: "
+                    f"{', '.join(valid) or '(none)'} (set as {name}.<option>)"
+                )
+            d.setdefault(name, {})[key] = value
+    if isinstance(d.get("rewarder"), dict) and "extra" in d["rewarder"]:
+        name = METHODS[method].rewarder
+        options = _json_object(d["rewarder"].pop("extra"), "rewarder.extra")
+        section = rewarder_sections().get(name)
+        own = [f.name for f in dataclasses.fields(section)] if section else []
+        shared = [f.name for f in dataclasses.fields(RewarderSettings)]
+        for key, value in options.items():
+            if key in own:
+                d.setdefault(name, {})[key] = value
+            elif key in shared:
+                d["rewarder"][key] = value
+            elif key == "vae_scaler":
+                d.setdefault("prior", {})[key] = value
+            else:
+                raise ConfigError(
+                    f"rewarder.extra.{key} is not an option of the {name!r} rewarder; valid: "
+                    f"{', '.join(own + shared)} (set as {name}.<option> or rewarder.<option>)"
+                )
+    return d
+
+
 def apply_overrides(config: RunConfig, overrides: dict[str, Any]) -> RunConfig:
-    """Set dotted keys on ``config`` in place; unknown keys list the valid ones."""
-    keys = valid_keys(config)
-    for key, value in overrides.items():
-        head, _, rest = key.partition(".")
-        if (
-            key not in keys
-            and not (head in ("optimizer",) and rest)
-            and not (key.startswith("rewarder.extra.") and len(key.split(".")) == 3)
-        ):
-            raise ConfigError(
-                f"unknown configuration key {key!r}; valid keys: {', '.join(keys)} "
-                "(and optimizer.<name>, rewarder.extra.<name>)"
-            )
-        target: Any = config
-        parts = key.split(".")
-        for part in parts[:-1]:
-            target = target[part] if isinstance(target, dict) else getattr(target, part)
-        last = parts[-1]
-        if isinstance(target, dict):
-            target[last] = _parse_loose(value)
-            continue
-        hints = typing.get_type_hints(type(target))
-        converted = _convert(value, hints[last], key)
-        check_setting(key, converted)
-        setattr(target, last, converted)
-    return config
+    """``config.with_overrides(overrides)``, also copied onto ``config`` in place.
 
-
-def _parse_loose(value: Any) -> Any:
-    """Free-form values (optimizer/rewarder extras): JSON if it parses, else the string."""
-    if not isinstance(value, str):
-        return value
-    try:
-        return json.loads(value)
-    except json.JSONDecodeError:
-        return value
+    Deprecated: the in-place copy serves callers not yet converted (coil/experiment/sweep.py
+    ignores the return value); new code uses :meth:`RunConfig.with_overrides`.
+    """
+    new = config.with_overrides(overrides)
+    if not FROZEN:
+        for f in dataclasses.fields(new):
+            setattr(config, f.name, getattr(new, f.name))
+    return new
 
 
 def parse_set_arguments(pairs: list[str] | None) -> dict[str, str]:
@@ -309,6 +629,57 @@ def parse_set_arguments(pairs: list[str] | None) -> dict[str, str]:
             raise ConfigError(f"--set expects key=value, got {pair!r}")
         out[key.strip()] = value.strip()
     return out
+
+
+def settings_help() -> str:
+    """Every setting with its type, default and description, as the library parsed them."""
+    parser = _parser()
+    types_ = _key_types()
+    defaults = _flatten(RunConfig().to_dict())
+    lines = [
+        "settings (--set KEY=VALUE, repeatable; or the same keys nested in a --config "
+        "JSON/TOML file):"
+    ]
+    for action in parser._actions:
+        key = action.dest.removeprefix("cfg.")
+        if key not in types_:
+            continue
+        text = " ".join((action.help or "").split())
+        lines.append(
+            f"  {key}={_describe(types_[key]).upper().replace(' ', '_')}"
+            f"  (default {json.dumps(defaults[key])})" + (f"  {text}" if text else "")
+        )
+    return "\n".join(lines)
+
+
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """The JSON (or, for ``.toml``, TOML) object of a ``--config`` file or a run's
+    ``config.json``, unconverted."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path} is a directory; expected a JSON file of settings")
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such configuration file") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text (JSON) file") from None
+    if path.suffix.lower() == ".toml":
+        import tomllib
+
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{path}: expected a JSON object of settings, got a {type(data).__name__}"
+        )
+    return data
 
 
 # --------------------------------------------------------------------------------- validation
@@ -442,24 +813,6 @@ def check_device(device: str, name: str = "device") -> str:
     raise ConfigError(f"{what} is not supported; expected {allowed}")
 
 
-def _check_options(name: str, cls: Any, options: dict[str, Any], key: str) -> None:
-    """Refuse keyword options ``cls`` does not take (instead of a TypeError mid-run)."""
-    params = inspect.signature(cls).parameters
-    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        return
-    accepted = [
-        n
-        for n, p in params.items()
-        if n not in ("space", "self", "seed") and p.kind is not p.VAR_POSITIONAL
-    ]
-    unknown = sorted(set(options) - set(accepted))
-    if unknown:
-        raise ConfigError(
-            f"{key}.{unknown[0]} is not an option of the {name!r} optimiser; valid: "
-            f"{', '.join(accepted) or '(none)'}"
-        )
-
-
 def validate_config(config: RunConfig, check_device: bool = True) -> None:
     """Every check of :meth:`RunConfig.validate`."""
     from coil.experiment.tasks import METHODS, get_task
@@ -476,15 +829,17 @@ def validate_config(config: RunConfig, check_device: bool = True) -> None:
         value = _get(config, key)
         if value is not _MISSING:
             check_setting(key, value)
-    if not isinstance(config.optimizer, dict):
-        raise ConfigError(f"optimizer must be a JSON object, got {config.optimizer!r}")
-    if not isinstance(config.rewarder.extra, dict):
-        raise ConfigError(f"rewarder.extra must be a JSON object, got {config.rewarder.extra!r}")
-    from coil.morpho import OPTIMIZERS
+    from coil.imitation.base import _REGISTRY
 
-    opt = METHODS[config.method].optimizer
-    if opt in OPTIMIZERS:
-        _check_options(opt, OPTIMIZERS[opt], config.optimizer, "optimizer")
+    rewarder = METHODS[config.method].rewarder
+    if rewarder in _REGISTRY:  # the rewarder config's own checks (GAIL's dropout range, ...)
+        config_cls = _REGISTRY[rewarder].config_cls
+        names = {f.name for f in dataclasses.fields(config_cls)}
+        options = {k: v for k, v in config.rewarder_options().items() if k in names}
+        try:
+            config_cls(**options)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{rewarder}: {' '.join(str(exc).split())}") from None
     if check_device:
         _check_device(config.device)
     elif not isinstance(config.device, str) or not config.device:
