@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import gymnasium as gym
@@ -88,6 +89,7 @@ def main() -> None:
                 f"{key}_morphology_change_ms": round(ms, 3),
             }
         )
+    figures["load_avg_1min"] = round(os.getloadavg()[0], 2)
     print(json.dumps(figures))
 
 
