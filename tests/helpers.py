@@ -39,5 +39,5 @@ def record_gait_demos(path: Path) -> Path:
 def tiny_run(run_dir: Path, method: str, seed: int, demos: Path, steps: int | None = None) -> dict:
     """A finished tiny run of ``method`` in ``run_dir``; returns its summary."""
     config = tiny_config(method) if steps is None else tiny_config(method, steps)
-    config.seed = seed
+    config = config.replace(seed=seed)
     return CoImitation(config, run_dir, Demonstrations.load(demos), progress=False).run()

@@ -48,6 +48,7 @@ def draw(seed: int, absorbing: bool) -> dict[str, torch.Tensor]:
     if absorbing:
         b["next_absorbing"] = (torch.rand(n, generator=g) < 0.2).float()
         b["absorbing"] = b["next_absorbing"] * (torch.rand(n, generator=g) < 0.5).float()
+    b["step_reward"] = b["env_reward"].clone()  # what PWIL stores; the fused step reads it
     b["reward"] = b["env_reward"]
     return b
 
@@ -69,7 +70,7 @@ def eager_step(agent, rewarder, drawn):
         batch["reward"] = rewarder.reward(batch["feat"], batch["next_feat"]).reshape(-1)
         extra = rewarder.actor_extra_loss()
     else:
-        batch["reward"], extra = batch["env_reward"], None
+        batch["reward"], extra = batch["step_reward"], None
     info = agent.update(batch, actor_extra_loss=extra)
     return r_stats, dict(info), batch["reward"]
 
@@ -149,7 +150,7 @@ def test_compiled_run_reproduces_itself_after_sigkill_and_resume(gait_demos, tmp
     )
 
     config = tiny_config("sail", steps=8 * EPISODE)
-    config.compile = "on"
+    config = config.replace(compile="on")
     config_file = tmp_path / "tiny.json"
     config.save(config_file)
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}

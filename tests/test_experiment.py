@@ -47,16 +47,19 @@ def tiny_config(method: str, steps: int = 6 * EPISODE) -> RunConfig:
         "prior.pretrain_steps": 80,
         "prior.vae_epochs": 2,
         "prior.inverse_epochs": 1,
-        "rewarder.extra.hidden": "[16, 16]",
     }
-    if METHODS[method].optimizer == "bo":
-        overrides["optimizer"] = '{"num_restarts": 2, "raw_samples": 16, "maxiter": 20}'
-    if METHODS[method].optimizer == "qfunction":
-        overrides["optimizer"] = '{"n_particles": 8, "n_iters": 4, "epsilon_steps": 100}'
-    if METHODS[method].rewarder == "pwil":
-        overrides.pop("rewarder.extra.hidden")
-        overrides["rewarder.extra.episode_length"] = EPISODE
-    return apply_overrides(config, overrides)
+    rewarder, optimizer = METHODS[method].rewarder, METHODS[method].optimizer
+    if rewarder == "pwil":
+        overrides["pwil.episode_length"] = EPISODE
+    else:
+        overrides[f"{rewarder}.hidden"] = "[16, 16]"
+    if optimizer == "bo":
+        overrides.update({"bo.num_restarts": 2, "bo.raw_samples": 16, "bo.maxiter": 20})
+    if optimizer == "qfunction":
+        overrides.update(
+            {"qfunction.n_particles": 8, "qfunction.n_iters": 4, "qfunction.epsilon_steps": 100}
+        )
+    return config.with_overrides(overrides)
 
 
 @pytest.fixture
@@ -84,8 +87,8 @@ def test_every_method_completes_with_finite_metrics(method, demo_file, tmp_path)
     proposed: list[np.ndarray] = []
     propose = run.optimizer.propose
 
-    def recording_propose(history):
-        xi = propose(history)
+    def recording_propose(history, ctx=None):
+        xi = propose(history, ctx)
         proposed.append(np.array(xi, dtype=np.float64))
         return xi
 

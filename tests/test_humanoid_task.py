@@ -9,7 +9,7 @@ import torch
 
 from coil.demos.format import Demonstrations
 from coil.experiment.coimitation import CoImitation
-from coil.experiment.config import RunConfig, apply_overrides
+from coil.experiment.config import RunConfig
 from coil.experiment.logger import read_table
 from coil.experiment.tasks import SHIPPED_DEMOS, TASKS
 
@@ -18,9 +18,8 @@ EPISODE = 40  # random actions topple the humanoid in ~20-30 steps: most episode
 
 def humanoid_config(method: str = "coil", steps: int = 6 * EPISODE) -> RunConfig:
     config = RunConfig(task="humanoid-jog", method=method, seed=1)
-    bo = {"optimizer": '{"num_restarts": 2, "raw_samples": 16, "maxiter": 20}'}
-    return apply_overrides(
-        config,
+    bo = {"bo.num_restarts": 2, "bo.raw_samples": 16, "bo.maxiter": 20}
+    return config.with_overrides(
         {
             **(bo if method == "coil" else {}),
             "schedule.total_steps": steps,
@@ -40,8 +39,8 @@ def humanoid_config(method: str = "coil", steps: int = 6 * EPISODE) -> RunConfig
             "prior.inverse_epochs": 2,
             "prior.policy_epochs": 20,
             "prior.policy_batch_size": 64,
-            "rewarder.extra.hidden": "[16, 16]",
-        },
+            "sail.hidden": "[16, 16]",
+        }
     )
 
 
@@ -112,7 +111,8 @@ def test_policy_prior_pretraining_pulls_the_mean_toward_the_prior(tmp_path, monk
     config = humanoid_config("sail")
     run = CoImitation(config, tmp_path / "run", progress=False)
     obs, feats, _, xis, _ = run._random_transitions(config.prior.pretrain_steps)
-    run.config.prior.policy_epochs = 0  # first the prior alone, to measure the policy before
+    # first the prior alone, to measure the policy before
+    run.config = run.config.with_overrides({"prior.policy_epochs": 0})
     run.pretrain()
     targets = run.rewarder.prior_actions(feats, torch.as_tensor(xis))
 

@@ -28,7 +28,7 @@ import pytest
 import torch
 
 from coil.experiment.coimitation import CoImitation, LoopState
-from coil.experiment.config import RunConfig, apply_overrides
+from coil.experiment.config import RunConfig
 from coil.imitation import Rewarder, make_rewarder
 from coil.metrics.wasserstein import wasserstein
 from coil.rl.replay import ReplayBuffer
@@ -176,8 +176,7 @@ def build_rewarder(
 def loop_config(rewarder: Rewarder) -> RunConfig:
     """The settings ``_learn`` reads, as a real run's configuration: one update of each kind per
     step, SAC from the first full batch on."""
-    return apply_overrides(
-        RunConfig(task="cheetah-2to3", method="sail"),
+    return RunConfig(task="cheetah-2to3", method="sail").with_overrides(
         {
             "sac.batch_size": BATCH,
             "rewarder.batch_size": rewarder.config.batch_size,

@@ -88,8 +88,7 @@ def test_interrupted_sweep_resumes_without_repeating_finished_runs(finished, dem
     shutil.copytree(finished[0] / TASK / "sail" / "s0", base / "s0")  # finished before
     before = {p: p.stat().st_mtime_ns for p in (base / "s0").rglob("*") if p.is_file()}
 
-    config = tiny_config("sail")  # s1: interrupted after its third episode's checkpoint
-    config.seed = 1
+    config = tiny_config("sail").replace(seed=1)  # s1: interrupted after its third checkpoint
     run = CoImitation(config, base / "s1", Demonstrations.load(demos), progress=False)
     save = run.save_checkpoint
 
