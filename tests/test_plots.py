@@ -11,14 +11,18 @@ import pytest
 from matplotlib.collections import PolyCollection
 
 from coil.cli import main
+from coil.errors import IntegrityError
+from coil.experiment.manifest import Manifest
 from coil.experiment.plots import (
     distance_figure,
     find_runs,
     load_runs,
     mean_std_over_seeds,
+    method_colour,
     morphology_figure,
     plot_runs,
 )
+from coil.experiment.tasks import METHODS
 
 pytestmark = pytest.mark.xdist_group("tiny_runs")
 
@@ -120,10 +124,33 @@ def test_runs_of_different_tasks_are_not_mixed(runs, tmp_path):
     config = json.loads((other / "config.json").read_text())
     config["task"] = "cheetah-3to2"
     (other / "config.json").write_text(json.dumps(config))
+    manifest = Manifest.read(other)  # a run of the other task, as coil would have written it
+    manifest.record("config.json")
+    manifest.write()
     with pytest.raises(ValueError, match=r"different tasks \(cheetah-2to3, cheetah-3to2\)"):
         plot_runs([runs / "coil-rs" / "s0", other], tmp_path / "mixed")
     assert main(["plot", str(runs / "coil-rs" / "s0"), str(other), "-o", str(tmp_path / "m")]) == 2
     assert not list(tmp_path.glob("m*"))
+
+
+def test_a_changed_config_json_is_refused(runs, tmp_path):
+    """The figures read a run's files as it wrote them (checked against its manifest)."""
+    other = tmp_path / "other"
+    shutil.copytree(runs / "sail" / "s0", other)
+    config = json.loads((other / "config.json").read_text())
+    config["task"] = "cheetah-3to2"
+    (other / "config.json").write_text(json.dumps(config))
+    with pytest.raises(IntegrityError, match="config.json"):
+        plot_runs([other], tmp_path / "changed")
+
+
+def test_method_colours_follow_the_registry():
+    """A colour per registered method, all different, stable across figures; an unregistered
+    name still gets one (from its name)."""
+    colours = [method_colour(m) for m in METHODS]
+    assert len(set(colours)) == len(METHODS)
+    assert method_colour("coil") == colours[0]
+    assert method_colour("my-method") == method_colour("my-method")
 
 
 def test_mean_std_over_seeds_aligns_different_steps():

@@ -11,43 +11,50 @@
 Runs are grouped by (task, method); runs of different tasks never share a panel, because their
 distances live in different feature spaces. Functions return Matplotlib figures (drawn on the Agg
 canvas, no display needed) so callers and tests can inspect them; :func:`save_figure` writes PNG
-and PDF.
+and PDF. A method's colour is its place in the method registry (:func:`method_colour`), the same
+in every figure; a new method needs no edit here.
 """
 
 from __future__ import annotations
 
-import csv
 import functools
-import json
 import math
 import os
-from collections.abc import Iterable, Sequence
+import zlib
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib import colormaps
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import EngFormatter
 
+from coil.experiment.logger import read_table
+from coil.experiment.rundir import RunDir
+from coil.experiment.tasks import METHODS, TASKS, get_task
 from coil.robots.morphology import MorphologySpace
 
 METRICS = ("distance_stacked", "distance_mean")
-# Fixed colours so a method looks the same in every figure (CoIL blue and SAIL green, as in
-# the paper's Fig. 5–6).
-METHOD_COLOURS = {
-    "coil": "C0",
-    "sail": "C2",
-    "gail": "C3",
-    "coil-gail": "C4",
-    "coil-pwil": "C5",
-    "coil-rs": "C1",
-    "coil-cmaes": "C6",
-    "qfunc": "C8",
-    "pwil": "C9",
-}
 UNIT_TEXT = {"m": "m", "x": "× default"}
+ENV_STEPS = "environment steps"
+SEED_STYLES = ("-", "--", ":", "-.")  # line style per seed of a method
+
+
+def method_colour(method: str) -> tuple[float, float, float, float]:
+    """A method's colour in every figure: its place in the registry (:data:`METHODS`, the paper's
+    method first) on Matplotlib's qualitative cycle (``tab10``, ``tab20`` past ten methods). A
+    name the registry does not know (a run of an older coil) gets a colour from its name."""
+    names = list(METHODS)
+    cmap = colormaps["tab10" if len(names) <= 10 else "tab20"]
+    index = names.index(method) if method in METHODS else zlib.crc32(method.encode())
+    return cmap(index % cmap.N)
+
+
+METHOD_COLOURS = {name: method_colour(name) for name in METHODS}
 
 
 @dataclass
@@ -64,6 +71,7 @@ class RunRecord:
     evaluations: dict[str, np.ndarray] = field(default_factory=dict)
     morphologies: dict[str, np.ndarray] = field(default_factory=dict)
     episodes: dict[str, np.ndarray] = field(default_factory=dict)
+    time_limit: int | None = None  # the run's schedule.max_episode_steps (None: its task's)
 
     @property
     def finished(self) -> bool:
@@ -85,46 +93,39 @@ def _finite(x: Any) -> bool:
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
     """A CSV table as float columns (blank cells become NaN); missing file → empty."""
-    if not path.exists():
-        return {}
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        return {}
-    header, body = rows[0], [r for r in rows[1:] if r]
-    out = {}
-    for k, name in enumerate(header):
-        values = []
-        for r in body:
-            try:
-                values.append(float(r[k]) if k < len(r) and r[k] != "" else math.nan)
-            except ValueError:
-                values.append(math.nan)
-        out[name] = np.asarray(values, dtype=np.float64)
-    return out
+    return _float_columns(read_table(path)) if path.exists() else {}
+
+
+def _float_columns(rows: list[dict[str, str]]) -> dict[str, np.ndarray]:
+    """Table rows (``RunDir.table``) as float columns; a blank or non-numeric cell is NaN."""
+
+    def number(cell: str | None) -> float:
+        try:
+            return float(cell) if cell not in (None, "") else math.nan
+        except ValueError:
+            return math.nan
+
+    columns = list(rows[0]) if rows else []
+    return {c: np.array([number(r.get(c)) for r in rows], dtype=np.float64) for c in columns}
 
 
 def load_run(path: str | os.PathLike) -> RunRecord:
-    """Read a run directory's config, summary and metric tables."""
-    path = Path(path)
-    config_file = path / "config.json"
-    if not config_file.exists():
-        raise FileNotFoundError(f"{path} is not a run directory (no config.json)")
-    config = json.loads(config_file.read_text())
-    summary_file = path / "summary.json"
-    summary = json.loads(summary_file.read_text()) if summary_file.exists() else None
-    metric = config.get("metric", {})
+    """Read a run directory's config, summary and metric tables (config and summary verified
+    against the run's manifest)."""
+    run = RunDir(path)
+    config = run.config()
     return RunRecord(
-        path=path,
-        task=config["task"],
-        method=config["method"],
-        seed=int(config["seed"]),
-        ground=metric.get("ground", "euclidean"),
-        positions=metric.get("positions", "norm"),
-        summary=summary,
-        evaluations=_read_csv(path / "evaluations.csv"),
-        morphologies=_read_csv(path / "morphologies.csv"),
-        episodes=_read_csv(path / "episodes.csv"),
+        path=run.path,
+        task=config.task,
+        method=config.method,
+        seed=config.seed,
+        ground=config.metric.ground,
+        positions=config.metric.positions,
+        summary=run.summary(),
+        evaluations=_float_columns(run.table("evaluations")),
+        morphologies=_float_columns(run.table("morphologies")),
+        episodes=_float_columns(run.table("episodes")),
+        time_limit=config.schedule.max_episode_steps,
     )
 
 
@@ -229,36 +230,12 @@ def distance_figure(
     if metric not in METRICS:
         raise ValueError(f"metric is {metric!r}; expected one of {', '.join(METRICS)}")
     task = check_one_task(runs)
-    costs = {(r.ground, r.positions) for r in runs}
-    if len(costs) > 1:
-        raise ValueError(
-            f"runs measure distance differently ({sorted(costs)}: ground cost, "
-            "position features): they cannot share an axis"
-        )
-    ground, positions = costs.pop()
+    ground, positions = _one_distance(runs)
     fig = _new_figure((7.0, 4.2))
     ax = fig.add_subplot()
-    for k, ((_, method), group) in enumerate(group_runs(runs).items()):
-        curves = [
-            (r.evaluations.get("steps", np.array([])), r.evaluations.get(metric, np.array([])))
-            for r in group
-        ]
-        steps, mean, std = mean_std_over_seeds(curves)
-        if not len(steps):
-            continue
-        colour = METHOD_COLOURS.get(method, f"C{(k + 3) % 10}")
-        seeds = len(group)
-        ax.plot(
-            steps,
-            mean,
-            color=colour,
-            lw=1.8,
-            marker="o" if len(steps) < 15 else None,
-            ms=3,
-            label=f"{method} ({seeds} seed{'s' if seeds != 1 else ''})",
-        )
-        if seeds > 1:
-            ax.fill_between(steps, mean - std, mean + std, color=colour, alpha=0.2, lw=0)
+    _method_lines(
+        ax, runs, lambda r: (_column(r.evaluations, "steps"), _column(r.evaluations, metric)), 1.8
+    )
     baselines = [r.baseline for r in runs if math.isfinite(r.baseline)]
     if baselines:
         ax.axhline(
@@ -268,33 +245,69 @@ def distance_figure(
             lw=1.4,
             label="demonstrations (between episodes)",
         )
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel(distance_label(ground, positions))
-    ax.xaxis.set_major_formatter(EngFormatter(sep=""))
-    ax.set_ylim(bottom=0)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-    which = (
-        "all evaluation frames stacked"
-        if metric == "distance_stacked"
-        else "mean over evaluation episodes"
-    )
-    ax.set_title(
+    which = {
+        "distance_stacked": "all evaluation frames stacked",
+        "distance_mean": "mean over evaluation episodes",
+    }[metric]
+    _steps_axes(
+        ax,
+        distance_label(ground, positions),
         title or f"{task}: distance to the demonstrations\n({which}; mean ± std over seeds)",
-        fontsize=10,
     )
     return fig
 
 
+def _one_distance(runs: Sequence[RunRecord]) -> tuple[str, str]:
+    """The ground cost and position features all ``runs`` measure their distance with."""
+    costs = {(r.ground, r.positions) for r in runs}
+    if len(costs) > 1:
+        raise ValueError(
+            f"runs measure distance differently ({sorted(costs)}: ground cost, "
+            "position features): they cannot share an axis"
+        )
+    return costs.pop()
+
+
+def _column(table: dict[str, np.ndarray], name: str) -> np.ndarray:
+    return table.get(name, np.array([]))
+
+
+def _method_lines(
+    ax: Axes,
+    runs: Sequence[RunRecord],
+    curve: Callable[[RunRecord], tuple[np.ndarray, np.ndarray]],
+    lw: float,
+) -> None:
+    """One line per method: the mean over its seeds of ``curve(run)`` (steps, values), ± the
+    std shaded where it has more than one seed; markers on a short line."""
+    for (_, method), group in group_runs(runs).items():
+        steps, mean, std = mean_std_over_seeds([curve(r) for r in group])
+        if not len(steps):
+            continue
+        colour, seeds = method_colour(method), len(group)
+        label = f"{method} ({seeds} seed{'s' if seeds != 1 else ''})"
+        marker = "o" if len(steps) < 15 else None
+        ax.plot(steps, mean, color=colour, lw=lw, marker=marker, ms=3, label=label)
+        if seeds > 1:
+            ax.fill_between(steps, mean - std, mean + std, color=colour, alpha=0.2, lw=0)
+
+
+def _steps_axes(ax: Axes, ylabel: str, title: str) -> None:
+    """Label a quantity-vs-environment-steps axes: from 0, grid, legend, title."""
+    ax.set_xlabel(ENV_STEPS)
+    ax.set_ylabel(ylabel)
+    ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(title, fontsize=10)
+
+
 def _time_limit(run: RunRecord) -> int | None:
     """The run's episode time limit: its ``schedule.max_episode_steps`` or its task's."""
-    config = json.loads((run.path / "config.json").read_text())
-    limit = config.get("schedule", {}).get("max_episode_steps")
-    if limit is not None:
-        return int(limit)
+    if run.time_limit is not None:
+        return int(run.time_limit)
     import gymnasium as gym
-
-    from coil.experiment.tasks import TASKS
 
     try:
         return gym.spec(TASKS[run.task].env_id).max_episode_steps
@@ -320,38 +333,24 @@ def episode_length_figure(
     task = check_one_task(runs)
     fig = _new_figure((7.0, 3.6))
     ax = fig.add_subplot()
-    for k, ((_, method), group) in enumerate(group_runs(runs).items()):
-        curves = [
-            (
-                r.episodes.get("steps", np.array([])),
-                moving_mean(r.episodes.get("length", []), window),
-            )
-            for r in group
-        ]
-        steps, mean, std = mean_std_over_seeds(curves)
-        if not len(steps):
-            continue
-        colour = METHOD_COLOURS.get(method, f"C{(k + 3) % 10}")
-        ax.plot(steps, mean, color=colour, lw=1.5, label=f"{method} ({len(group)} seed(s))")
-        if len(group) > 1:
-            ax.fill_between(steps, mean - std, mean + std, color=colour, alpha=0.2, lw=0)
+    _method_lines(
+        ax,
+        runs,
+        lambda r: (
+            _column(r.episodes, "steps"),
+            moving_mean(_column(r.episodes, "length"), window),
+        ),
+        1.5,
+    )
     if max_length is not None:
         ax.axhline(max_length, color="k", ls=":", lw=1.2, label=f"time limit ({max_length})")
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel(f"episode length (mean of {window})")
-    ax.xaxis.set_major_formatter(EngFormatter(sep=""))
-    ax.set_ylim(bottom=0)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-    ax.set_title(f"{task}: training episode length", fontsize=10)
+    _steps_axes(ax, f"episode length (mean of {window})", f"{task}: training episode length")
     return fig
 
 
 @functools.lru_cache(maxsize=8)
 def task_space(task: str) -> MorphologySpace:
     """The imitator's morphology space of ``task`` (names, units, bounds, defaults)."""
-    from coil.experiment.tasks import get_task
-
     env = get_task(task).make_env()
     try:
         return env.unwrapped.robot.space
@@ -367,49 +366,55 @@ def morphology_figure(runs: Sequence[RunRecord], title: str | None = None) -> Fi
     """
     task = check_one_task(runs)
     space = task_space(task)
-    n = space.dim
-    cols = min(3, n)
-    rows = math.ceil(n / cols)
-    fig = _new_figure((3.6 * cols, 2.6 * rows + 0.4))
-    axes = np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).ravel()
-    styles = ("-", "--", ":", "-.")
+    fig, axes = parameter_panels(space, (3.6, 2.6), 0.4)
     groups = group_runs(runs)
-    for i, (name, unit) in enumerate(zip(space.names, space.units, strict=True)):
-        ax = axes[i]
-        for k, ((_, method), group) in enumerate(groups.items()):
-            colour = METHOD_COLOURS.get(method, f"C{(k + 3) % 10}")
+    for i, ax in enumerate(axes):
+        for (_, method), group in groups.items():
             for j, r in enumerate(group):
-                steps = r.morphologies.get("steps", np.array([]))
-                values = r.morphologies.get(f"xi_{name}", np.array([]))
-                if not len(steps):
-                    continue
-                x = np.concatenate([[0.0], steps])
-                y = np.concatenate([values[:1], values])
-                ax.plot(
-                    x,
-                    y,
-                    drawstyle="steps-pre",
-                    color=colour,
-                    ls=styles[j % len(styles)],
-                    lw=1.3,
-                    label=f"{method} s{r.seed}",
-                )
+                style = SEED_STYLES[j % len(SEED_STYLES)]
+                _morphology_line(ax, r, space.names[i], method_colour(method), style)
         ax.axhline(space.defaults[i], color="0.5", ls=":", lw=1.0, label="default")
-        span = space.upper[i] - space.lower[i]
-        ax.set_ylim(space.lower[i] - 0.03 * span, space.upper[i] + 0.03 * span)
-        ax.set_ylabel(f"{name} ({UNIT_TEXT.get(unit, unit)})")
-        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
-        ax.grid(alpha=0.3)
-    for ax in axes[n:]:
-        ax.set_visible(False)
-    for ax in axes[max(0, n - cols) : n]:
-        ax.set_xlabel("environment steps")
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=min(6, len(labels)), fontsize=8)
     fig.suptitle(
         title or f"{task}: morphology parameters over training (one line per seed)", fontsize=11
     )
     return fig
+
+
+def parameter_panels(
+    space: MorphologySpace, panel: tuple[float, float], legend_inches: float
+) -> tuple[Figure, list[Axes]]:
+    """A figure of one panel (``panel`` inches) per morphology parameter, three to a row, sharing
+    the steps axis: each labelled with its parameter and unit, limited to its bounds (3 % margin);
+    ``legend_inches`` below for a legend."""
+    n = space.dim
+    cols = min(3, n)
+    rows = math.ceil(n / cols)
+    fig = _new_figure((panel[0] * cols, panel[1] * rows + legend_inches))
+    axes = list(np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).ravel())
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    for ax in axes[max(0, n - cols) : n]:
+        ax.set_xlabel(ENV_STEPS)
+    for i, (ax, name, unit) in enumerate(zip(axes, space.names, space.units, strict=False)):
+        span = space.upper[i] - space.lower[i]
+        ax.set_ylim(space.lower[i] - 0.03 * span, space.upper[i] + 0.03 * span)
+        ax.set_ylabel(f"{name} ({UNIT_TEXT.get(unit, unit)})")
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+        ax.grid(alpha=0.3)
+    return fig, axes[:n]
+
+
+def _morphology_line(ax: Axes, run: RunRecord, name: str, colour, style: str) -> None:
+    """Parameter ``name`` of ``run``'s bodies over steps, each held until its block ended."""
+    steps, values = _column(run.morphologies, "steps"), _column(run.morphologies, f"xi_{name}")
+    if not len(steps):
+        return
+    x = np.concatenate([[0.0], steps])
+    y = np.concatenate([values[:1], values])
+    label = f"{run.method} s{run.seed}"
+    ax.plot(x, y, drawstyle="steps-pre", color=colour, ls=style, lw=1.3, label=label)
 
 
 def save_figure(fig: Figure, prefix: str | os.PathLike, dpi: int = 150) -> list[Path]:
@@ -435,21 +440,17 @@ def plot_runs(
     out_prefix: str | os.PathLike | None = None,
     metric: str = "distance_stacked",
 ) -> list[Path]:
-    """The distance figure (and, where a method adapts the body, the morphology figure) of the
-    runs in ``paths`` (one task), saved as ``PREFIX_distance`` and ``PREFIX_morphology``
-    (PNG + PDF). Returns the files written."""
-    from coil.experiment.tasks import METHODS
-
+    """The distance figure (and, where a method adapts the body, the morphology figure; on a
+    terminating task, the episode-length figure) of the runs in ``paths`` (one task), saved as
+    ``PREFIX_distance``, ``PREFIX_morphology`` and ``PREFIX_episode_length`` (PNG + PDF).
+    Returns the files written."""
     runs = load_runs(paths)
-    check_one_task(runs)
+    task = check_one_task(runs)
     prefix = Path(out_prefix) if out_prefix is not None else default_prefix(runs)
     written = save_figure(distance_figure(runs, metric), f"{prefix}_distance")
     adapting = [r for r in runs if r.method not in METHODS or METHODS[r.method].adapts_morphology]
     if adapting:
         written += save_figure(morphology_figure(adapting), f"{prefix}_morphology")
-    from coil.experiment.tasks import TASKS
-
-    task = runs[0].task
     if task in TASKS and TASKS[task].absorbing:  # episodes end early: show whether they last
         limits = {_time_limit(r) for r in runs} - {None}
         written += save_figure(

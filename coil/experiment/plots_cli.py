@@ -11,6 +11,12 @@ from coil.experiment.tasks import METHODS, TASKS
 
 
 def add_plot_parsers(subparsers) -> None:
+    _add_plot(subparsers)
+    _add_video(subparsers)
+    _add_sweep(subparsers)
+
+
+def _add_plot(subparsers) -> None:
     p = subparsers.add_parser(
         "plot",
         help="figures of runs: distance vs steps (mean ± std over seeds), morphology",
@@ -37,6 +43,8 @@ def add_plot_parsers(subparsers) -> None:
     )
     p.set_defaults(func=_plot)
 
+
+def _add_video(subparsers) -> None:
     v = subparsers.add_parser(
         "video",
         help="MP4 + GIF of a run's imitator at its best morphology beside the demonstrator",
@@ -76,6 +84,8 @@ def add_plot_parsers(subparsers) -> None:
     )
     v.set_defaults(func=_video)
 
+
+def _add_sweep(subparsers) -> None:
     s = subparsers.add_parser(
         "sweep",
         help="every task × method × seed as Ray tasks; resumable; results table",
@@ -156,23 +166,22 @@ def _size(text: str) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from coil.experiment.manifest import verify_run
-    from coil.experiment.plots import find_runs, plot_runs
+    from coil.experiment.plots import plot_runs
 
-    for run in find_runs(args.runs):  # what the figures read, as the runs wrote it
-        verify_run(run, ["config.json", "summary.json"])
+    # The runs' config.json and summary.json are verified as they are read.
     for path in plot_runs(args.runs, args.out, args.metric):
         print(path)
     return 0
 
 
 def _video(args: argparse.Namespace) -> int:
-    from coil.experiment.coimitation import load_run_config
-    from coil.experiment.manifest import run_demonstrations, verify_run
+    from coil.experiment.manifest import run_demonstrations
+    from coil.experiment.rundir import RunDir
     from coil.experiment.video import RendererUnavailable, render_video
 
-    load_run_config(args.run_dir)  # a run directory, its config.json as it was written
-    verify_run(args.run_dir, ["policy.pt"])
+    run = RunDir(args.run_dir)
+    run.config()  # a run directory, its config.json as it was written
+    run.policy_path()  # policy.pt (or the checkpoint's agent) as it was written
     demos = run_demonstrations(args.run_dir, args.demos)  # the recorded file, checked
     try:
         result = render_video(

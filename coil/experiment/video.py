@@ -133,7 +133,8 @@ def marker_colours(keys: Sequence[str]) -> dict[str, tuple[float, float, float, 
 
 
 class StickPanel:
-    """Draws demonstration frames as a stick figure into an axes, reusing its artists.
+    """Draws demonstration frames as a stick figure into an axes (captioned with the
+    demonstrator), reusing its artists.
 
     Coordinates are taken relative to the figure's torso (x) so the axes limits never change:
     the figure can be blitted over a static background. Ticks on the ground line move with the
@@ -177,6 +178,15 @@ class StickPanel:
         ax.set_aspect("equal", adjustable="box")
         ax.set_xticks([])
         ax.set_yticks([])
+        ax.text(
+            0.5,
+            0.98,
+            f"demonstrator: {_demonstrator_name(demos)}\n(its markers from the demonstration file)",
+            transform=ax.transAxes,
+            ha="center",
+            va="top",
+            fontsize=6,
+        )
 
     @property
     def artists(self) -> list:
@@ -198,7 +208,7 @@ class StickPanel:
             self._cache[episode] = (limb_chains, flavour, head, float(np.median(bases_z)))
         return self._cache[episode]
 
-    def draw(self, episode: int, t: int) -> None:
+    def show(self, episode: int, t: int) -> None:
         """Put frame ``t`` of demonstration ``episode`` into the artists (not yet drawn)."""
         limb_chains, flavour, head, z_mid = self._episode(episode)
         bases = np.stack([c[t, 0] for c in limb_chains.values()])
@@ -229,11 +239,6 @@ class StickPanel:
         tick_x = np.repeat(xs, 3)
         tick_z = np.tile([-z_mid, -z_mid - 0.06, np.nan], len(xs))
         self.ticks.set_data(tick_x, tick_z if on_ground else np.full_like(tick_z, np.nan))
-
-
-def _marker_columns(names: Sequence[str], keys: Sequence[str]) -> dict[str, list[int]]:
-    index = {n: i for i, n in enumerate(names)}
-    return {k: [index[f"{k}/pos_abs/{a}"] for a in AXES] for k in keys}
 
 
 class TrackingCamera:
@@ -446,11 +451,13 @@ class Matched:
         cls, imitator_names: Sequence[str], demos: Demonstrations, markers: Sequence[str] | None
     ) -> Matched:
         keys = shared_markers(imitator_names, demos.feature_names, markers)
+
+        def columns(names: Sequence[str]) -> dict[str, list[int]]:
+            index = {n: i for i, n in enumerate(names)}
+            return {k: [index[f"{k}/pos_abs/{a}"] for a in AXES] for k in keys}
+
         return cls(
-            keys,
-            marker_colours(keys),
-            _marker_columns(imitator_names, keys),
-            _marker_columns(demos.feature_names, keys),
+            keys, marker_colours(keys), columns(imitator_names), columns(demos.feature_names)
         )
 
     def on_imitator(self, features: np.ndarray) -> np.ndarray | None:
@@ -490,25 +497,6 @@ class ReplayPanel:
         self.panel.show(self.replay.base.data, self.matched.on_demonstrator(recorded))
 
 
-class StickFigurePanel(StickPanel):
-    """The demonstrator as a stick figure of its recorded markers, captioned."""
-
-    def __init__(self, ax, demos: Demonstrations, matched: Matched, width_m: float) -> None:
-        super().__init__(ax, demos, matched.colours, width_m)
-        ax.text(
-            0.5,
-            0.98,
-            f"demonstrator: {_demonstrator_name(demos)}\n(its markers from the demonstration file)",
-            transform=ax.transAxes,
-            ha="center",
-            va="top",
-            fontsize=6,
-        )
-
-    def show(self, episode: int, t: int) -> None:
-        self.draw(episode, t)
-
-
 def _demonstrator_name(demos: Demonstrations) -> str:
     return demos.provenance.get("body") or demos.provenance.get("source", "demonstrator")
 
@@ -524,7 +512,7 @@ class SideBySide:
         camera: TrackingCamera,
         caption: str,
         matched: Matched,
-        right: Callable[[Axes], ReplayPanel | StickFigurePanel],
+        right: Callable[[Axes], ReplayPanel | StickPanel],
     ) -> None:
         self.fig = Figure(figsize=(2 * size / 100, size / 100), dpi=100)
         self.canvas = FigureCanvasAgg(self.fig)
@@ -598,7 +586,6 @@ def render_video(
     """
     _check_options(size, episodes, frames, demonstrator)
     run = RunDir(run_dir)
-    out = _out_prefix(run, out)
     config = run.config()
     task = get_task(config.task)
     demos = _demonstrations(task, demos)
@@ -607,7 +594,7 @@ def render_video(
     base = env.unwrapped
     imitator = load_imitator(run, base.robot.space, config)
     matched = Matched.between(base.feature_names, demos, task.markers)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out = _out_prefix(run, out)
     base.set_morphology(imitator.xi)
     env.reset(seed=seed)
     with contextlib.ExitStack() as stack:
@@ -619,18 +606,22 @@ def render_video(
         scene = SideBySide(size, camera, caption, matched, right)
         writers = _Writers(out, (2 * size, size), 1.0 / base.dt, formats)
         stack.enter_context(contextlib.closing(writers))
-        written = 0
         for ep, step, features in imitator_frames(env, imitator, episodes, frames, seed):
             scene.left.show(base.data, matched.on_imitator(features))
             scene.right.show(*demo_frame(demos, ep, step * base.dt, demo_episode))
             scene.clock.set_text(f"episode {ep + 1}  t = {step * base.dt:.2f} s")
             writers.write(scene.frame())
-            written += 1
+    return _report(writers, 1.0 / base.dt, imitator, replay)
+
+
+def _report(writers: _Writers, fps: float, imitator: Imitator, replay: ExpertReplay | None) -> dict:
+    """What :func:`render_video` returns."""
+    gif = any(p.suffix == ".gif" for p in writers.paths)
     return {
         "files": [str(p) for p in writers.paths],
-        "frames": written,
-        "gif_frames": math.ceil(written / writers.gif_every) if "gif" in formats else 0,
-        "fps": 1.0 / base.dt,
+        "frames": writers.count,
+        "gif_frames": math.ceil(writers.count / writers.gif_every) if gif else 0,
+        "fps": fps,
         "morphology": dict(zip(imitator.names, map(float, imitator.xi), strict=True)),
         "demonstrator": "body" if replay is not None else "markers",
         "replay_max_error": replay.max_error if replay is not None else None,
@@ -643,11 +634,11 @@ def _demonstrator_panel(
     demos: Demonstrations,
     matched: Matched,
     camera: TrackingCamera,
-) -> Callable[[Axes], ReplayPanel | StickFigurePanel]:
+) -> Callable[[Axes], ReplayPanel | StickPanel]:
     """What the right panel shows: the replayed expert (its own camera, closed with ``stack``)
     or a stick figure as wide as the imitator's camera sees."""
     if replay is None:
-        return lambda ax: StickFigurePanel(ax, demos, matched, camera.width_m)
+        return lambda ax: StickPanel(ax, demos, matched.colours, camera.width_m)
     stack.enter_context(contextlib.closing(replay))
     replay.seek(0, 0)
     size, shadows = camera.renderer.height, camera.shadows
@@ -670,8 +661,9 @@ def _check_options(size: int, episodes: int, frames: int | None, demonstrator: s
 
 
 def _out_prefix(run: RunDir, out: str | os.PathLike | None) -> Path:
-    """``out`` without a video suffix; default ``RUN_DIR/video``."""
+    """``out`` without a video suffix (default ``RUN_DIR/video``); its folder is made."""
     out = Path(out) if out is not None else run / "video"
+    out.parent.mkdir(parents=True, exist_ok=True)
     return out.with_suffix("") if out.suffix in (".mp4", ".gif") else out
 
 
