@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from coil.experiment.config import RunConfig, apply_overrides
+from coil.experiment.rundir import RunDir
 from coil.experiment.tasks import METHODS, get_method, get_task
 
 WORKER_ENV = {
@@ -60,17 +61,18 @@ class RunSpec:
     demos: str | None = None
 
     @property
+    def run(self) -> RunDir:
+        return RunDir(self.dir)
+
+    @property
     def status(self) -> str:
-        """``done`` (summary.json), ``resume`` (a checkpoint) or ``new``."""
-        return run_status(self.dir)
+        """``done`` (summary.json), ``resume`` (a checkpoint) or ``new``: :attr:`RunDir.status`."""
+        return self.run.status
 
 
-def run_status(run_dir: Path) -> str:
-    if (run_dir / "summary.json").exists():
-        return "done"
-    if any((run_dir / d / "state.json").exists() for d in ("checkpoint", "checkpoint.old")):
-        return "resume"
-    return "new"
+def run_status(run_dir: str | os.PathLike) -> str:
+    """:attr:`RunDir.status` of ``run_dir`` (``done``, ``resume`` or ``new``)."""
+    return RunDir(run_dir).status
 
 
 def plan(
@@ -125,16 +127,16 @@ def execute(spec: RunSpec) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     from coil.demos.format import Demonstrations
-    from coil.experiment.coimitation import CoImitation, load_run_config
+    from coil.experiment.coimitation import CoImitation
     from coil.experiment.manifest import clear_run_files
 
     status = spec.status
     if status == "done":
-        return json.loads((spec.dir / "summary.json").read_text())
+        return spec.run.summary()
     if status == "new" and spec.dir.exists():
         clear_run_files(spec.dir)  # killed before its first checkpoint: nothing to resume
     spec.dir.mkdir(parents=True, exist_ok=True)
-    config = load_run_config(spec.dir) if status == "resume" else RunConfig.from_dict(spec.config)
+    config = spec.run.config() if status == "resume" else RunConfig.from_dict(spec.config)
     config.threads = 1
     demos = Demonstrations.load(spec.demos) if spec.demos else None
     with (
@@ -208,60 +210,12 @@ def run_sweep(
         raise ValueError("no runs to sweep")
     out = _sweep_root(specs)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(
-        json.dumps(
-            {
-                "runs": [
-                    {
-                        "task": s.task,
-                        "method": s.method,
-                        "seed": s.seed,
-                        "dir": str(s.dir),
-                        "demos": s.demos,
-                    }
-                    for s in specs
-                ]
-            },
-            indent=1,
-        )
-    )
+    write_plan(specs, out)
     todo = [s for s in specs if s.status != "done"]
     skipped = [str(s.dir) for s in specs if s.status == "done"]
     for path in skipped:
         log(f"finished already: {path}")
-    ran, failed = [], {}
-    if todo:
-        import ray
-
-        started = _start_ray(address, num_cpus)
-        try:
-            remote = _remote_execute()
-            if gpus_per_run:
-                remote = remote.options(num_gpus=gpus_per_run)
-            pending = {}
-            for spec in todo:
-                log(f"{'resuming' if spec.status == 'resume' else 'starting'}: {spec.dir}")
-                pending[remote.remote(spec)] = spec
-            t0 = time.perf_counter()
-            while pending:
-                done, _ = ray.wait(list(pending), num_returns=1)
-                spec = pending.pop(done[0])
-                result = ray.get(done[0])
-                minutes = (time.perf_counter() - t0) / 60
-                if result["ok"]:
-                    ran.append(str(spec.dir))
-                    final = result["summary"].get("final_distance")
-                    log(f"done ({minutes:.1f} min): {spec.dir} final distance {final}")
-                else:
-                    failed[str(spec.dir)] = result["error"]
-                    last = result["error"].strip().splitlines()[-1]
-                    log(
-                        f"FAILED ({minutes:.1f} min): {spec.dir}: {last} (see "
-                        f"{spec.dir / 'sweep.log'})"
-                    )
-        finally:
-            if started:
-                ray.shutdown()
+    ran, failed = run_on_ray(todo, address, num_cpus, gpus_per_run, log) if todo else ([], {})
     table = write_results(specs, out)
     figures = write_figures(specs, out / "figures", log)
     log(f"results: {table[0]} and {table[1]}")
@@ -272,6 +226,61 @@ def run_sweep(
         "table": [str(p) for p in table],
         "figures": [str(p) for p in figures],
     }
+
+
+def write_plan(specs: Sequence[RunSpec], out: Path) -> Path:
+    """``OUT/sweep.json``: the sweep's runs (task, method, seed, directory, demonstrations)."""
+    keys = ("task", "method", "seed", "dir", "demos")
+    runs = [{k: str(s.dir) if k == "dir" else getattr(s, k) for k in keys} for s in specs]
+    path = out / "sweep.json"
+    path.write_text(json.dumps({"runs": runs}, indent=1))
+    return path
+
+
+def run_on_ray(
+    todo: Sequence[RunSpec],
+    address: str | None,
+    num_cpus: int | None,
+    gpus_per_run: float,
+    log: Callable[[str], None],
+) -> tuple[list[str], dict[str, str]]:
+    """Each spec as a Ray task (starting a local Ray unless one runs or ``address`` names a
+    cluster), logged as each ends; returns the directories that finished and
+    ``{directory: traceback}`` of those that failed."""
+    import ray
+
+    started = _start_ray(address, num_cpus)
+    try:
+        remote = _remote_execute()
+        if gpus_per_run:
+            remote = remote.options(num_gpus=gpus_per_run)
+        pending = {}
+        for spec in todo:
+            log(f"{'resuming' if spec.status == 'resume' else 'starting'}: {spec.dir}")
+            pending[remote.remote(spec)] = spec
+        ran, failed = [], {}
+        t0 = time.perf_counter()
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            spec, result = pending.pop(done[0]), ray.get(done[0])
+            log(_outcome(spec, result, (time.perf_counter() - t0) / 60))
+            if result["ok"]:
+                ran.append(str(spec.dir))
+            else:
+                failed[str(spec.dir)] = result["error"]
+        return ran, failed
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _outcome(spec: RunSpec, result: dict[str, Any], minutes: float) -> str:
+    """The log line of a run that ended: its final distance, or its error's last line."""
+    if result["ok"]:
+        final = result["summary"].get("final_distance")
+        return f"done ({minutes:.1f} min): {spec.dir} final distance {final}"
+    last = result["error"].strip().splitlines()[-1]
+    return f"FAILED ({minutes:.1f} min): {spec.dir}: {last} (see {spec.dir / 'sweep.log'})"
 
 
 def _sweep_root(specs: Sequence[RunSpec]) -> Path:
@@ -295,13 +304,7 @@ def results_rows(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
         groups.setdefault((s.task, s.method), []).append(s)
     rows = []
     for (task, method), group in groups.items():
-        summaries = []
-        for s in group:
-            path = s.dir / "summary.json"
-            if path.exists():
-                summary = json.loads(path.read_text())
-                if summary.get("final_distance") is not None:
-                    summaries.append(summary)
+        summaries = [x for x in (s.run.summary() for s in group) if _scored(x)]
         finals = np.array([float(x["final_distance"]) for x in summaries], dtype=np.float64)
         row: dict[str, Any] = {
             "task": task,
@@ -330,6 +333,11 @@ def results_rows(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
             row.update({f"xi_{k}": v for k, v in morphology.items()})
         rows.append(row)
     return rows
+
+
+def _scored(summary: dict[str, Any] | None) -> bool:
+    """A finished run with a final distance (a run too short to evaluate has none)."""
+    return summary is not None and summary.get("final_distance") is not None
 
 
 def _describe(task: str, morphology: dict[str, float]) -> str:
