@@ -35,7 +35,7 @@ from matplotlib.ticker import EngFormatter
 
 from coil.experiment.logger import read_table
 from coil.experiment.rundir import RunDir
-from coil.experiment.tasks import METHODS, TASKS, get_task
+from coil.experiment.tasks import METHODS, TASKS, get_method, get_task
 from coil.robots.morphology import MorphologySpace
 
 METRICS = ("distance_stacked", "distance_mean")
@@ -45,13 +45,32 @@ SEED_STYLES = ("-", "--", ":", "-.")  # line style per seed of a method
 
 
 def method_colour(method: str) -> tuple[float, float, float, float]:
-    """A method's colour in every figure: its place in the registry (:data:`METHODS`, the paper's
-    method first) on Matplotlib's qualitative cycle (``tab10``, ``tab20`` past ten methods). A
-    name the registry does not know (a run of an older coil) gets a colour from its name."""
-    names = list(METHODS)
-    cmap = colormaps["tab10" if len(names) <= 10 else "tab20"]
-    index = names.index(method) if method in METHODS else zlib.crc32(method.encode())
-    return cmap(index % cmap.N)
+    """A method's colour in every figure, from the registries: a named method (:data:`METHODS`,
+    the paper's first) by its place there on ``tab10`` (``tab20`` past ten); any other
+    rewarder × optimiser pair by the places of its two parts in their registries on ``tab20b``;
+    a name this coil does not know (a run of an older one) by a hash of the name."""
+    if method in METHODS:
+        cmap = colormaps["tab10" if len(METHODS) <= 10 else "tab20"]
+        return cmap(list(METHODS).index(method) % cmap.N)
+    from coil.imitation import rewarder_names
+    from coil.morpho import OPTIMIZERS
+
+    try:
+        pair = get_method(method)
+        rewarders, optimizers = list(rewarder_names()), list(OPTIMIZERS)
+        index = rewarders.index(pair.rewarder) * len(optimizers) + optimizers.index(pair.optimizer)
+    except ValueError:
+        index = zlib.crc32(method.encode())
+    return colormaps["tab20b"](index % 20)
+
+
+def adapts_morphology(method: str) -> bool:
+    """Whether ``method`` adapts the body (an unknown one, a run of an older coil, is shown as
+    one that does)."""
+    try:
+        return get_method(method).adapts_morphology
+    except ValueError:
+        return True
 
 
 METHOD_COLOURS = {name: method_colour(name) for name in METHODS}
@@ -448,7 +467,7 @@ def plot_runs(
     task = check_one_task(runs)
     prefix = Path(out_prefix) if out_prefix is not None else default_prefix(runs)
     written = save_figure(distance_figure(runs, metric), f"{prefix}_distance")
-    adapting = [r for r in runs if r.method not in METHODS or METHODS[r.method].adapts_morphology]
+    adapting = [r for r in runs if adapts_morphology(r.method)]
     if adapting:
         written += save_figure(morphology_figure(adapting), f"{prefix}_morphology")
     if task in TASKS and TASKS[task].absorbing:  # episodes end early: show whether they last

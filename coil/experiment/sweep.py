@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import itertools
 import json
 import math
 import os
@@ -37,9 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from coil.experiment.config import RunConfig, apply_overrides
+from coil.experiment.config import RunConfig
 from coil.experiment.rundir import RunDir
-from coil.experiment.tasks import METHODS, get_method, get_task
+from coil.experiment.tasks import get_method, get_task
 
 WORKER_ENV = {
     "OMP_NUM_THREADS": "1",
@@ -96,26 +97,14 @@ def plan(
     unknown = set(demos or {}) - set(tasks)
     if unknown:
         raise ValueError(f"demonstrations given for tasks not in the sweep: {sorted(unknown)}")
+    budget = {"schedule.total_steps": int(steps)} if steps is not None else {}
+    base = base if base is not None else RunConfig()
     specs = []
-    for task in tasks:
-        for method in methods:
-            for seed in seeds:
-                config = RunConfig.from_dict(base.to_dict()) if base else RunConfig()
-                config.task, config.method, config.seed = task, method, int(seed)
-                if steps is not None:
-                    config.schedule.total_steps = int(steps)
-                apply_overrides(config, dict(overrides or {}))
-                config.threads = 1  # one Ray CPU per run: one thread per run
-                specs.append(
-                    RunSpec(
-                        task,
-                        method,
-                        int(seed),
-                        Path(out) / task / method / f"s{seed}",
-                        config.to_dict(),
-                        (demos or {}).get(task),
-                    )
-                )
+    for task, method, seed in itertools.product(tasks, methods, map(int, seeds)):
+        run = {"task": task, "method": method, "seed": seed, **budget, **(overrides or {})}
+        config = base.with_overrides(run).replace(threads=1)  # one Ray CPU: one thread per run
+        path = Path(out) / task / method / f"s{seed}"
+        specs.append(RunSpec(task, method, seed, path, config.to_dict(), (demos or {}).get(task)))
     return specs
 
 
@@ -137,7 +126,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
         clear_run_files(spec.dir)  # killed before its first checkpoint: nothing to resume
     spec.dir.mkdir(parents=True, exist_ok=True)
     config = spec.run.config() if status == "resume" else RunConfig.from_dict(spec.config)
-    config.threads = 1
+    config = config.replace(threads=1)
     demos = Demonstrations.load(spec.demos) if spec.demos else None
     with (
         (spec.dir / "sweep.log").open("a") as log,
@@ -326,7 +315,7 @@ def results_rows(specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
             row["best_seed"] = best["seed"]
             row["best_distance"] = float(best["final_distance"])
             morphology = best["best_morphology"]
-            if METHODS[method].adapts_morphology:
+            if get_method(method).adapts_morphology:
                 row["best_morphology"] = _describe(task, morphology)
             else:
                 row["best_morphology"] = "default body (not adapted)"
@@ -368,7 +357,7 @@ def write_results(specs: Sequence[RunSpec], out: Path) -> tuple[Path, Path]:
         dist = f"{_fmt(mean)} ± {_fmt(std, 2)}" if mean is not None else "—"
         if "best_seed" not in r:
             morph = "—"
-        elif METHODS[r["method"]].adapts_morphology:
+        elif get_method(r["method"]).adapts_morphology:
             morph = f"{r['best_morphology']} (s{r['best_seed']})"
         else:
             morph = r["best_morphology"]
