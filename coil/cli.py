@@ -85,6 +85,7 @@ SUBCOMMANDS = [
     ("coil.rl.expert_cli", "add_expert_parser"),  # expert train | record
     ("coil.cli_demos", "add_demos_parser"),  # demos mocap | preset | show | baseline
     ("coil.experiment.plots_cli", "add_plot_parsers"),  # plot, video, sweep
+    ("coil.experiment.reproduce", "add_reproduce_parser"),  # reproduce
 ]
 
 

@@ -1,0 +1,464 @@
+"""``coil reproduce cheetah``: the paper's cheetah experiments (Figs. 4, 5, 8) as one command.
+
+One schedule for every run (``coil/data/reproduce/cheetah.json``), scaled from the paper's where
+the budget does not allow it; every deviation is printed and written to ``OUT/schedule.json``.
+The runs go through :mod:`coil.experiment.sweep` (Ray, resumable, finished runs skipped). After
+the sweep, each finished run gets ``recommendation.json``: 10 deterministic evaluation episodes
+of its final policy on the bodies a recommendation rule picks (BO's box and tried minimisers for
+runs that adapt the body, the default body otherwise), in W₁ and W₂². That file is computed once
+and committed, so regenerating the figures and the claims table
+(:mod:`coil.experiment.reproduce_figures`) needs no policy and takes seconds.
+
+Run directories are committed without their checkpoints, replays, TensorBoard events and
+policies over 1 MB (:func:`collect_runs`); ``summary.json`` stays, so the sweep still sees them
+as finished.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coil.errors import ConfigError, RunDirectoryError
+from coil.experiment.sweep import RunSpec, plan, run_status
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "reproduce"
+DEFAULT_OUT = Path("docs/results/reproduction/runs")
+DEFAULT_DOCS = Path("docs/results/reproduction")
+EVAL_EPISODES = 10
+EVAL_SEED = 2_000_003  # coil evaluate's: the run's own final evaluation starts with these episodes
+GROUNDS = {"W1": "euclidean", "W2sq": "sqeuclidean"}
+RECOMMENDATION = "recommendation.json"
+# What a committed run directory leaves out: regenerable or large, never read by the figures.
+EXCLUDED_DIRS = ("checkpoint", "checkpoint.old", "checkpoint.tmp", "tensorboard", ".cache")
+MAX_POLICY_BYTES = 1_000_000
+
+# The paper's schedule (appendix; DESIGN.md 4b), beside which every deviation is stated.
+PAPER = {
+    "schedule.total_steps": 1_500_000,
+    "schedule.episodes_per_morphology": 20,
+    "schedule.random_action_steps": 10_000,
+    "schedule.rewarder_warmup_steps": 20_000,
+    "schedule.morphology_warmup_steps": 60_000,
+    "schedule.eval_every_episodes": 20,
+    "schedule.eval_episodes": 10,
+    "sac.batch_size": 1024,
+    "rewarder.batch_size": 1024,
+    "sac.hidden_sizes": [200, 200, 200],
+    "sac.gamma": 0.97,
+    "sac.lr": 0.0003,
+}
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """A set of runs reproducing one group of the paper's figures."""
+
+    name: str
+    groups: tuple[tuple[str, tuple[str, ...]], ...]  # (task, methods)
+    seeds: tuple[int, ...]
+    steps: int
+    config: Path
+
+    @property
+    def tasks(self) -> list[str]:
+        return [task for task, _ in self.groups]
+
+
+CHEETAH = Reproduction(
+    name="cheetah",
+    groups=(("cheetah-2to3", ("coil", "sail")), ("cheetah-3to2", ("coil", "sail", "gail"))),
+    seeds=(0, 1, 2),
+    steps=60_000,
+    config=DATA / "cheetah.json",
+)
+REPRODUCTIONS = {"cheetah": CHEETAH}
+
+
+def get_reproduction(name: str) -> Reproduction:
+    if name not in REPRODUCTIONS:
+        raise ConfigError(
+            f"unknown reproduction {name!r}; valid: {', '.join(sorted(REPRODUCTIONS))}"
+        )
+    return REPRODUCTIONS[name]
+
+
+def plan_runs(rep: Reproduction, out: str | Path) -> list[RunSpec]:
+    """Every run of ``rep`` under ``out`` (``OUT/TASK/METHOD/sSEED``), one schedule for all."""
+    from coil.experiment.config import RunConfig
+
+    base = RunConfig.load(rep.config)
+    specs: list[RunSpec] = []
+    for task, methods in rep.groups:
+        specs += plan([task], list(methods), list(rep.seeds), out, steps=rep.steps, base=base)
+    return specs
+
+
+# ----------------------------------------------------------------------------------- schedule
+def _get(config: dict[str, Any], key: str) -> Any:
+    value: Any = config
+    for part in key.split("."):
+        value = value[part]
+    return list(value) if isinstance(value, tuple) else value
+
+
+def schedule(rep: Reproduction) -> dict[str, Any]:
+    """The settings every run shares, and where they differ from the paper's."""
+    spec = plan_runs(rep, Path("OUT"))[0]
+    config = spec.config
+    settings = {key: _get(config, key) for key in PAPER}
+    deviations = [
+        {"setting": key, "here": settings[key], "paper": paper}
+        for key, paper in PAPER.items()
+        if settings[key] != paper
+    ]
+    return {
+        "reproduction": rep.name,
+        "runs": [f"{task} × {{{', '.join(methods)}}}" for task, methods in rep.groups],
+        "seeds": list(rep.seeds),
+        "config_file": f"coil/data/reproduce/{rep.config.name}",
+        "settings": settings,
+        "paper": dict(PAPER),
+        "deviations": deviations,
+        "recommendation_evaluation": f"{EVAL_EPISODES} deterministic episodes, seeds "
+        f"{EVAL_SEED}…, W1 (euclidean) and W2sq (sqeuclidean)",
+    }
+
+
+def describe_schedule(sched: dict[str, Any]) -> str:
+    lines = [
+        f"reproduce {sched['reproduction']}: {'; '.join(sched['runs'])}; seeds "
+        f"{' '.join(map(str, sched['seeds']))}; schedule {sched['config_file']}",
+        "deviations from the paper (setting: here / paper):",
+    ]
+    lines += [f"  {d['setting']}: {d['here']} / {d['paper']}" for d in sched["deviations"]]
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------- collecting
+def _excluded(path: Path) -> bool:
+    if path.is_dir():
+        return path.name in EXCLUDED_DIRS
+    return path.name == "policy.pt" and path.stat().st_size > MAX_POLICY_BYTES
+
+
+def copy_run(source: Path, dest: Path) -> list[str]:
+    """Copy a finished run's files, leaving out checkpoints, replays, TensorBoard events and a
+    policy over 1 MB; returns the names copied."""
+    dest.mkdir(parents=True, exist_ok=True)
+    copied = []
+    for path in sorted(source.iterdir()):
+        if _excluded(path):
+            continue
+        if path.is_dir():
+            shutil.copytree(path, dest / path.name, dirs_exist_ok=True)
+        else:
+            shutil.copy2(path, dest / path.name)
+        copied.append(path.name)
+    return copied
+
+
+def collect_runs(
+    specs: Sequence[RunSpec],
+    source: str | Path,
+    evaluate: bool = True,
+    log: Callable[[str], None] = print,
+) -> dict[str, list[str]]:
+    """Copy the finished runs of ``specs`` found under ``source`` (same ``TASK/METHOD/sSEED``
+    layout) into their directories; a run already finished at its destination is kept. With
+    ``evaluate``, a copied run gets its ``recommendation.json`` from the source's policy.
+
+    Returns ``{"copied": [...], "kept": [...], "unfinished": [...]}`` (destination paths)."""
+    source = Path(source)
+    if not source.is_dir():
+        raise RunDirectoryError(f"--collect {source}: no such directory")
+    out = {"copied": [], "kept": [], "unfinished": []}
+    for spec in specs:
+        rel = spec.dir.relative_to(spec.dir.parent.parent.parent)
+        src = source / rel
+        if run_status(spec.dir) == "done":
+            out["kept"].append(str(spec.dir))
+            continue
+        if run_status(src) != "done":
+            out["unfinished"].append(str(spec.dir))
+            continue
+        if spec.dir.exists():
+            shutil.rmtree(spec.dir)  # an unfinished copy: replaced by the finished run
+        copy_run(src, spec.dir)
+        out["copied"].append(str(spec.dir))
+        log(f"collected {src} -> {spec.dir}")
+        if evaluate:
+            ensure_recommendation(spec.dir, src / "policy.pt", log=log)
+    return out
+
+
+# ------------------------------------------------------------------------ recommendations
+def read_history(run_dir: Path, names: Sequence[str]) -> list[tuple[np.ndarray, float]]:
+    """The run's (ξ, y) history from ``morphologies.csv`` (columns ``index, y, xi_*``)."""
+    from coil.experiment.plots import _read_csv
+
+    table = _read_csv(run_dir / "morphologies.csv")
+    if not table:
+        return []
+    missing = [f"xi_{n}" for n in names if f"xi_{n}" not in table] + [
+        c for c in ("index", "y") if c not in table
+    ]
+    if missing:
+        raise RunDirectoryError(
+            f"{run_dir / 'morphologies.csv'}: no column {missing[0]} (expected index, y, "
+            f"{', '.join('xi_' + n for n in names)})"
+        )
+    order = np.argsort(table["index"])
+    x = np.stack([table[f"xi_{n}"] for n in names], axis=1)[order]
+    return [(x[i], float(table["y"][i])) for i in order]
+
+
+def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
+    """The bodies to evaluate: for a run that adapts the body, ``box`` (the run's reported body,
+    BO's GP-mean minimiser over the box, from summary.json; the refit on morphologies.csv
+    beside it) and ``tried`` (the tried body with the lowest GP mean); else ``default``."""
+    from coil.experiment.coimitation import load_run_config
+    from coil.experiment.plots import task_space
+    from coil.experiment.tasks import METHODS
+    from coil.morpho.bo import BayesianOptimizer
+
+    config = load_run_config(run_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    space = task_space(config.task)
+    reported = np.array([summary["best_morphology"][n] for n in space.names])
+    method = METHODS[config.method]
+    if not method.adapts_morphology:
+        return {"default": {"xi": reported, "rule": "the default body (no adaptation)"}}
+    history = read_history(run_dir, space.names)
+    bodies = {"box": {"xi": reported, "rule": "GP-mean minimiser over the box (reported)"}}
+    if method.optimizer != "bo" or not history:
+        return bodies
+    options = config.optimizer_options()
+    options.pop("recommend", None)
+    x = np.stack([h[0] for h in history])
+    y = np.array([h[1] for h in history])
+    box = BayesianOptimizer(space, seed=config.seed, **options, recommend="box")
+    bodies["box"]["refit_xi"] = box.best(history)
+    tried = BayesianOptimizer(space, seed=config.seed, **options, recommend="tried")
+    xi = tried.best(history)
+    k = int(np.flatnonzero((x == xi).all(axis=1))[-1])
+    bodies["tried"] = {
+        "xi": xi,
+        "rule": "tried body with the lowest GP mean",
+        "index": k + 1,
+        "y": float(y[k]),
+    }
+    bodies["best_y"] = {
+        "xi": x[int(np.argmin(y))],
+        "rule": "tried body with the lowest observed y (not evaluated, for reference)",
+        "index": int(np.argmin(y)) + 1,
+        "y": float(y.min()),
+    }
+    return bodies
+
+
+def _load_run(run_dir: Path, policy: Path, ground: str):
+    """The run, as ``coil evaluate`` loads it, with the policy from ``policy`` and its distances
+    in ``ground`` (one run object per ground cost: the cost is fixed when it is built)."""
+    from coil.errors import IntegrityError
+    from coil.experiment.coimitation import CoImitation, load_run_config
+    from coil.experiment.manifest import (
+        Manifest,
+        check_demonstrations,
+        run_demonstrations,
+        sha256_file,
+    )
+    from coil.rl.sac import SAC
+
+    config = load_run_config(run_dir)
+    config.threads = 1
+    config.metric.ground = ground
+    config.validate()
+    entry = Manifest.read(run_dir).files.get("policy.pt")
+    if entry is not None and sha256_file(policy) != entry["sha256"]:
+        raise IntegrityError(f"{policy} is not the policy {run_dir}/manifest.json records")
+    run = CoImitation(config, run_dir, demos=run_demonstrations(run_dir), progress=False)
+    check_demonstrations(run_dir, run.demos)
+    run.agent = SAC.load(policy, device=config.device)
+    return run
+
+
+def evaluate_recommendations(
+    run_dir: str | Path, policy: str | Path | None = None, episodes: int = EVAL_EPISODES
+) -> dict[str, Any]:
+    """``EVAL_EPISODES`` deterministic episodes of the run's final policy on each recommended
+    body, distance in W₁ and W₂² (the run's ``evaluate``); written to ``recommendation.json``."""
+    from coil.experiment.manifest import sha256_file, write_bytes_atomic
+    from coil.metrics.wasserstein import demonstrations_baseline
+
+    run_dir = Path(run_dir)
+    policy = Path(policy) if policy is not None else run_dir / "policy.pt"
+    if not policy.is_file():
+        raise RunDirectoryError(f"{run_dir}: no policy to evaluate ({policy} is missing)")
+    started = time.perf_counter()
+    bodies = recommended_bodies(run_dir)
+    runs = {key: _load_run(run_dir, policy, ground) for key, ground in GROUNDS.items()}
+    run = runs["W1"]
+    names = run.space.names
+    result: dict[str, Any] = {
+        "format": "coil-recommendation",
+        "format_version": 1,
+        "task": run.config.task,
+        "method": run.config.method,
+        "seed": run.config.seed,
+        "policy": "final policy (policy.pt)",
+        "observations": len(read_history(run_dir, names)),
+        "episodes": episodes,
+        "eval_seed": EVAL_SEED,
+        "summary_sha256": sha256_file(run_dir / "summary.json"),
+        "baseline": {
+            key: float(demonstrations_baseline(run.demo_positions, ground))
+            for key, ground in GROUNDS.items()
+        },
+        "policy_sha256": sha256_file(policy),
+        "bodies": {},
+    }
+    for label, body in bodies.items():
+        entry = {k: v for k, v in body.items() if k not in ("xi", "refit_xi")}
+        entry["xi"] = dict(zip(names, map(float, body["xi"]), strict=True))
+        if "refit_xi" in body:
+            entry["refit_xi"] = dict(zip(names, map(float, body["refit_xi"]), strict=True))
+        if label != "best_y":
+            for key, ground_run in runs.items():
+                entry[key] = ground_run.evaluate(np.asarray(body["xi"]), episodes, seed=EVAL_SEED)
+        result["bodies"][label] = entry
+    result["wall_s"] = round(time.perf_counter() - started, 1)
+    write_bytes_atomic(run_dir / RECOMMENDATION, json.dumps(result, indent=1).encode())
+    return result
+
+
+def read_recommendation(run_dir: Path) -> dict[str, Any] | None:
+    """``recommendation.json`` if it belongs to the run's current summary, else None."""
+    from coil.experiment.manifest import sha256_file
+
+    path = run_dir / RECOMMENDATION
+    if not path.exists() or not (run_dir / "summary.json").exists():
+        return None
+    data = json.loads(path.read_text())
+    if data.get("summary_sha256") != sha256_file(run_dir / "summary.json"):
+        return None  # the run was redone since
+    return data
+
+
+def ensure_recommendation(
+    run_dir: Path, policy: Path | None = None, log: Callable[[str], None] = print
+) -> dict[str, Any] | None:
+    """The run's cached recommendation evaluation, computed if missing and a policy exists."""
+    cached = read_recommendation(run_dir)
+    if cached is not None:
+        return cached
+    policy = policy or run_dir / "policy.pt"
+    if not policy.is_file():
+        log(f"no recommendation evaluation for {run_dir} (no policy.pt to evaluate)")
+        return None
+    log(f"evaluating recommended bodies of {run_dir} ({EVAL_EPISODES} episodes each)")
+    result = evaluate_recommendations(run_dir, policy)
+    log(f"  done in {result['wall_s']:.0f} s")
+    return result
+
+
+# ----------------------------------------------------------------------------------- the command
+def reproduce(
+    name: str = "cheetah",
+    out: str | Path = DEFAULT_OUT,
+    docs: str | Path = DEFAULT_DOCS,
+    address: str | None = None,
+    num_cpus: int | None = None,
+    figures_only: bool = False,
+    collect: str | Path | None = None,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Run what is unfinished (unless ``figures_only``), evaluate the recommended bodies of
+    finished runs that lack it, then write the figures and the claims table."""
+    from coil.experiment.reproduce_figures import write_report
+    from coil.experiment.sweep import run_sweep
+
+    rep = get_reproduction(name)
+    out = Path(out)
+    sched = schedule(rep)
+    log(describe_schedule(sched))
+    specs = plan_runs(rep, out)
+    result: dict[str, Any] = {"ran": [], "failed": {}}
+    if not figures_only:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "schedule.json").write_text(json.dumps(sched, indent=1) + "\n")
+        if collect is not None:
+            result["collected"] = collect_runs(specs, collect, log=log)
+        todo = [s for s in specs if s.status != "done"]
+        if todo:
+            swept = run_sweep(specs, address=address, num_cpus=num_cpus, log=log)
+            result["ran"], result["failed"] = swept["ran"], swept["failed"]
+        for spec in specs:
+            if spec.status == "done":
+                ensure_recommendation(spec.dir, log=log)
+    report = write_report(rep, specs, sched, Path(docs), log=log)
+    result.update(report)
+    return result
+
+
+def add_reproduce_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "reproduce",
+        help="the paper's cheetah experiments (Figs. 4, 5, 8): runs, figures, claims table",
+        description="Run the reproduction's runs through coil sweep (Ray; resumable, finished "
+        "runs skipped), evaluate the recommended bodies of finished runs once "
+        "(recommendation.json), then write the figures and the claims table. With every run "
+        "finished (e.g. the committed ones) it only regenerates figures and table.",
+    )
+    p.add_argument("name", choices=sorted(REPRODUCTIONS), help="which reproduction")
+    p.add_argument("--out", default=str(DEFAULT_OUT), help=f"run folder (default {DEFAULT_OUT})")
+    p.add_argument(
+        "--docs",
+        default=str(DEFAULT_DOCS),
+        help=f"figures go into DOCS/, the claims table to DOCS.md (default {DEFAULT_DOCS})",
+    )
+    p.add_argument("--address", default=None, help="an existing Ray cluster (e.g. auto)")
+    p.add_argument("--num-cpus", type=_positive, default=None, help="local Ray: runs at once")
+    p.add_argument(
+        "--figures-only",
+        action="store_true",
+        help="never train or evaluate: figures and table from the finished runs in --out",
+    )
+    p.add_argument(
+        "--collect",
+        default=None,
+        metavar="SRC",
+        help="first copy the finished runs under SRC (same TASK/METHOD/sSEED layout) into "
+        "--out, without checkpoints, replays, TensorBoard events or policies over 1 MB",
+    )
+    p.set_defaults(func=_reproduce_command)
+
+
+def _positive(text: str) -> int:
+    from coil.experiment.cli import positive_int
+
+    return positive_int(text)
+
+
+def _reproduce_command(args) -> int:
+    result = reproduce(
+        args.name,
+        out=args.out,
+        docs=args.docs,
+        address=args.address,
+        num_cpus=args.num_cpus,
+        figures_only=args.figures_only,
+        collect=args.collect,
+    )
+    print(f"finished {len(result['finished'])}, missing {len(result['missing'])}")
+    if result["failed"]:
+        print(f"{len(result['failed'])} run(s) failed: {', '.join(result['failed'])}")
+        return 1
+    return 0

@@ -1,0 +1,468 @@
+"""The figures and the claims table of ``coil reproduce``, from finished run directories only.
+
+Reads what a committed run keeps (``config.json``, ``summary.json``, the CSVs and
+``recommendation.json``), never a policy or checkpoint, so it regenerates in seconds. Curves and
+numbers are mean ± population std over the *finished* seeds; a claim with fewer than 3 finished
+seeds per method is "not decidable yet".
+
+Verdict rules (W₁, each run's final evaluation, as the paper plots):
+- "A ends well below B": holds when mean_A + std_A < mean_B − std_B; does not hold when
+  mean_A ≥ mean_B; otherwise not decidable at this budget (the spreads overlap).
+- "all methods end even": holds when the range of the means is at most the largest std; does not
+  hold otherwise.
+- "shin or foot toward zero": per seed and leg, min(shin, foot) of the reported body below
+  ``NEAR_ZERO`` × that segment's default; holds when every seed does so in both legs (a 2-segment
+  leg exactly), does not hold when some seed does it in neither leg, else not decidable.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coil.experiment.plots import (
+    RunRecord,
+    distance_figure,
+    load_run,
+    mean_std_over_seeds,
+    task_space,
+)
+from coil.experiment.sweep import RunSpec
+
+MIN_SEEDS = 3
+NEAR_ZERO = 0.2  # of the segment's default length
+HOLDS, FAILS, UNDECIDED = "holds", "does not hold", "not decidable"
+
+
+@dataclass
+class Stat:
+    """Mean ± population std over seeds."""
+
+    values: list[float]
+
+    @property
+    def n(self) -> int:
+        return len(self.values)
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.values)) if self.values else math.nan
+
+    @property
+    def std(self) -> float:
+        return float(np.std(self.values)) if self.values else math.nan
+
+    def text(self, digits: int = 3) -> str:
+        if not self.values:
+            return "—"
+        return f"{self.mean:.{digits}f} ± {self.std:.{digits}f} (n={self.n})"
+
+
+# ----------------------------------------------------------------------------------- verdicts
+def below_verdict(a: Stat, b: Stat, min_seeds: int = MIN_SEEDS) -> str:
+    """Whether A ends well below B (see the module text)."""
+    if min(a.n, b.n) < min_seeds:
+        return f"{UNDECIDED} yet (n < {min_seeds})"
+    if a.mean >= b.mean:
+        return FAILS
+    if a.mean + a.std < b.mean - b.std:
+        return HOLDS
+    return f"{UNDECIDED} at this budget (spreads overlap)"
+
+
+def even_verdict(stats: Sequence[Stat], min_seeds: int = MIN_SEEDS) -> str:
+    """Whether every method ends even: the means' range within the largest std."""
+    if min(s.n for s in stats) < min_seeds:
+        return f"{UNDECIDED} yet (n < {min_seeds})"
+    means = [s.mean for s in stats]
+    return HOLDS if max(means) - min(means) <= max(s.std for s in stats) else FAILS
+
+
+def near_zero_legs(morphology: dict[str, float], defaults: dict[str, float]) -> dict[str, float]:
+    """Per leg (b, f): min(shin, foot) / its default, the smaller ratio of the two."""
+    out = {}
+    for leg in ("b", "f"):
+        ratios = [morphology[f"{leg}{seg}"] / defaults[f"{leg}{seg}"] for seg in ("shin", "foot")]
+        out[leg] = float(min(ratios))
+    return out
+
+
+def shin_foot_verdict(legs: Sequence[dict[str, float]], min_seeds: int = MIN_SEEDS) -> str:
+    if len(legs) < min_seeds:
+        return f"{UNDECIDED} yet (n < {min_seeds})"
+    both = [all(r < NEAR_ZERO for r in seed.values()) for seed in legs]
+    neither = [all(r >= NEAR_ZERO for r in seed.values()) for seed in legs]
+    if all(both):
+        return HOLDS
+    if any(neither):
+        return FAILS
+    return f"{UNDECIDED} (some seeds in one leg only)"
+
+
+# ----------------------------------------------------------------------------------- inputs
+def finished_runs(specs: Sequence[RunSpec]) -> tuple[list[RunRecord], list[RunSpec]]:
+    """The finished runs of ``specs`` (read) and the specs that are not finished."""
+    done, missing = [], []
+    for spec in specs:
+        if (spec.dir / "summary.json").exists():
+            done.append(load_run(spec.dir))
+        else:
+            missing.append(spec)
+    return done, missing
+
+
+def _select(runs: Sequence[RunRecord], task: str, *methods: str) -> list[RunRecord]:
+    return [r for r in runs if r.task == task and (not methods or r.method in methods)]
+
+
+def final_stat(runs: Sequence[RunRecord], task: str, method: str) -> Stat:
+    return Stat([float(r.summary["final_distance"]) for r in _select(runs, task, method)])
+
+
+def _recommendation(run: RunRecord) -> dict[str, Any] | None:
+    from coil.experiment.reproduce import read_recommendation
+
+    return read_recommendation(run.path)
+
+
+def reported_key(run: RunRecord) -> str:
+    return "box" if run.method in ("coil", "coil-gail", "coil-pwil") else "default"
+
+
+def eval_stat(runs: Sequence[RunRecord], task: str, method: str, ground: str) -> Stat:
+    """The 10-episode re-evaluation of the reported body (``recommendation.json``)."""
+    values = []
+    for r in _select(runs, task, method):
+        rec = _recommendation(r)
+        body = (rec or {}).get("bodies", {}).get(reported_key(r))
+        if body and ground in body:
+            values.append(float(body[ground]["distance_stacked"]))
+    return Stat(values)
+
+
+# ----------------------------------------------------------------------------------- figures
+def _save_png(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    return path
+
+
+DISTANCE_FIGURES = (
+    (
+        "fig4_3to2_gail_sail",
+        "cheetah-3to2",
+        ("gail", "sail"),
+        "Fig. 4: cheetah-3to2, no adaptation",
+    ),
+    ("fig5a_2to3", "cheetah-2to3", ("coil", "sail"), "Fig. 5a: cheetah-2to3"),
+    ("fig5b_3to2", "cheetah-3to2", ("coil", "sail", "gail"), "Fig. 5b: cheetah-3to2"),
+)
+
+
+def distance_figures(runs: Sequence[RunRecord], folder: Path) -> list[Path]:
+    """Figs. 4, 5a, 5b: distance over steps, mean ± std over the finished seeds."""
+    written = []
+    for stem, task, methods, title in DISTANCE_FIGURES:
+        chosen = _select(runs, task, *methods)
+        if not chosen:
+            continue
+        n = {m: len(_select(chosen, task, m)) for m in methods}
+        seeds = ", ".join(f"{m} {k}" for m, k in n.items())
+        fig = distance_figure(chosen, title=f"{title} (finished seeds: {seeds}; mean ± std)")
+        written.append(_save_png(fig, folder / f"{stem}.png"))
+    return written
+
+
+def morphology_best_figure(runs: Sequence[RunRecord], task: str):
+    """Fig. 8: each parameter over steps per seed, BO's best so far (the GP-mean minimiser at
+    each evaluation, ``evaluations.csv``) solid, the proposals (``morphologies.csv``) as dots."""
+    from coil.experiment.plots import UNIT_TEXT, _new_figure
+
+    space = task_space(task)
+    cols = min(3, space.dim)
+    rows = math.ceil(space.dim / cols)
+    fig = _new_figure((3.6 * cols, 2.6 * rows + 0.6))
+    axes = np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).ravel()
+    for i, (name, unit) in enumerate(zip(space.names, space.units, strict=True)):
+        ax = axes[i]
+        for j, r in enumerate(sorted(runs, key=lambda r: r.seed)):
+            colour = f"C{j}"
+            ev, mo = r.evaluations, r.morphologies
+            if len(ev.get("steps", [])):
+                ax.plot(
+                    ev["steps"], ev[f"xi_{name}"], color=colour, lw=1.6, label=f"s{r.seed} best"
+                )
+            if len(mo.get("steps", [])):
+                ax.plot(
+                    mo["steps"], mo[f"xi_{name}"], "o", color=colour, ms=3, alpha=0.5,
+                    label=f"s{r.seed} proposed",
+                )  # fmt: skip
+        ax.axhline(space.defaults[i], color="0.5", ls=":", lw=1.0, label="default")
+        span = space.upper[i] - space.lower[i]
+        ax.set_ylim(space.lower[i] - 0.03 * span, space.upper[i] + 0.03 * span)
+        ax.set_ylabel(f"{name} ({UNIT_TEXT.get(unit, unit)})")
+        ax.grid(alpha=0.3)
+    for ax in axes[space.dim :]:
+        ax.set_visible(False)
+    for ax in axes[max(0, space.dim - cols) : space.dim]:
+        ax.set_xlabel("environment steps")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(7, len(labels)), fontsize=8)
+    fig.suptitle(
+        f"Fig. 8: {task}, coil — best morphology so far (BO's GP-mean minimiser, lines) and "
+        "proposals (dots)",
+        fontsize=10,
+    )
+    return fig
+
+
+def morphology_figures(runs: Sequence[RunRecord], folder: Path) -> list[Path]:
+    written = []
+    for task in ("cheetah-2to3", "cheetah-3to2"):
+        chosen = _select(runs, task, "coil")
+        if chosen:
+            fig = morphology_best_figure(chosen, task)
+            written.append(_save_png(fig, folder / f"fig8_{task}_morphology.png"))
+    return written
+
+
+# ----------------------------------------------------------------------------------- crossover
+def crossover(runs: Sequence[RunRecord], task: str = "cheetah-2to3") -> dict[str, Any]:
+    """Where coil's mean distance falls below sail's over steps (finished seeds)."""
+    curves = {}
+    for method in ("coil", "sail"):
+        chosen = _select(runs, task, method)
+        curves[method] = mean_std_over_seeds(
+            [(r.evaluations["steps"], r.evaluations["distance_stacked"]) for r in chosen]
+        )
+    (sc, mc, _), (ss, ms, _) = curves["coil"], curves["sail"]
+    if not len(sc) or not len(ss):
+        return {"text": "not measurable: coil or sail has no finished seed"}
+    grid = np.intersect1d(sc, ss)
+    if not len(grid):
+        return {"text": "not measurable: coil and sail share no evaluation step"}
+    below = np.interp(grid, sc, mc) < np.interp(grid, ss, ms)
+    first = int(grid[np.argmax(below)]) if below.any() else None
+    stays = None
+    for k in range(len(grid)):
+        if below[k:].all():
+            stays = int(grid[k])
+            break
+    n = f"coil {len(_select(runs, task, 'coil'))}, sail {len(_select(runs, task, 'sail'))} seeds"
+    if first is None:
+        text = f"coil's mean never falls below sail's up to {int(grid[-1])} steps ({n})"
+    elif stays is None:
+        text = f"first below at {first} steps, above again by the end ({n})"
+    else:
+        text = (
+            f"first below at {first} steps; below from {stays} steps to the end "
+            f"({int(grid[-1])}) ({n})"
+        )
+    return {"first_below": first, "below_from": stays, "last_step": int(grid[-1]), "text": text}
+
+
+# ----------------------------------------------------------------------------------- the report
+def _f(x: float | None, digits: int = 3) -> str:
+    return "—" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def claims(runs: Sequence[RunRecord]) -> list[dict[str, str]]:
+    """Each cheetah claim of the paper: what the runs show and the verdict."""
+
+    def cols(task: str, methods: Sequence[str]) -> dict[str, str]:
+        return {
+            "W1": "; ".join(f"{m} {final_stat(runs, task, m).text()}" for m in methods),
+            "W1_10": "; ".join(f"{m} {eval_stat(runs, task, m, 'W1').text()}" for m in methods),
+            "W2sq": "; ".join(f"{m} {eval_stat(runs, task, m, 'W2sq').text()}" for m in methods),
+        }
+
+    out = []
+    a, b = final_stat(runs, "cheetah-2to3", "coil"), final_stat(runs, "cheetah-2to3", "sail")
+    out.append(
+        {
+            "claim": "2to3: coil ends well below sail (Fig. 5a)",
+            **cols("cheetah-2to3", ("coil", "sail")),
+            "verdict": below_verdict(a, b),
+        }
+    )
+    space = task_space("cheetah-2to3")
+    defaults = dict(zip(space.names, space.defaults, strict=True))
+    legs = []
+    seeds = []
+    for r in _select(runs, "cheetah-2to3", "coil"):
+        ratios = near_zero_legs(r.summary["best_morphology"], defaults)
+        legs.append(ratios)
+        seeds.append(f"s{r.seed}: back {ratios['b']:.2f}, front {ratios['f']:.2f}")
+    out.append(
+        {
+            "claim": "2to3: every coil seed drives one of shin/foot toward zero (Fig. 8)",
+            "W1": "min(shin, foot) / default of the reported body, per leg: "
+            + ("; ".join(seeds) or "no finished seed"),
+            "W1_10": "",
+            "W2sq": "",
+            "verdict": shin_foot_verdict(legs),
+        }
+    )
+    methods = ("coil", "sail", "gail")
+    stats = [final_stat(runs, "cheetah-3to2", m) for m in methods]
+    out.append(
+        {
+            "claim": "3to2: all methods end even (Fig. 5b)",
+            **cols("cheetah-3to2", methods),
+            "verdict": even_verdict(stats),
+        }
+    )
+    sail, gail = stats[1], stats[2]
+    out.append(
+        {
+            "claim": "3to2 without adaptation: sail beats gail (Fig. 4)",
+            **cols("cheetah-3to2", ("sail", "gail")),
+            "verdict": below_verdict(sail, gail),
+        }
+    )
+    return out
+
+
+def run_rows(runs: Sequence[RunRecord]) -> list[str]:
+    lines = [
+        "| run | steps | wall (min) | W₁ final (run, 5 ep.) | W₁ reported (10 ep.) | "
+        "W₂² reported (10 ep.) | W₁ tried (10 ep.) | W₂² tried (10 ep.) | observations |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(runs, key=lambda r: (r.task, r.method, r.seed)):
+        rec = _recommendation(r) or {}
+        bodies = rec.get("bodies", {})
+        rep, tried = bodies.get(reported_key(r), {}), bodies.get("tried", {})
+
+        def d(body: dict[str, Any], key: str) -> str:
+            return _f(body[key]["distance_stacked"]) if key in body else "—"
+
+        s = r.summary
+        lines.append(
+            f"| {r.task} {r.method} s{r.seed} | {s['steps']} | {s['wall_s'] / 60:.1f} | "
+            f"{_f(s['final_distance'])} | {d(rep, 'W1')} | {d(rep, 'W2sq')} | {d(tried, 'W1')} | "
+            f"{d(tried, 'W2sq')} | {rec.get('observations', s.get('morphologies', '—'))} |"
+        )
+    return lines
+
+
+def write_report(
+    rep: Any,
+    specs: Sequence[RunSpec],
+    sched: dict[str, Any],
+    docs: Path,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Figures into ``docs/`` and the claims table ``docs.md`` (beside the folder)."""
+    runs, missing = finished_runs(specs)
+    figures = distance_figures(runs, docs) + morphology_figures(runs, docs)
+    cross = crossover(runs)
+    table = docs.with_suffix(".md")
+    text = render(
+        rep, specs, sched, runs, missing, cross, [p.relative_to(docs.parent) for p in figures]
+    )
+    table.parent.mkdir(parents=True, exist_ok=True)
+    table.write_text(text)
+    for p in figures:
+        log(f"figure: {p}")
+    log(f"claims table: {table}")
+    if missing:
+        log(f"missing (not finished): {', '.join(str(s.dir) for s in missing)}")
+    return {
+        "finished": [str(r.path) for r in runs],
+        "missing": [str(s.dir) for s in missing],
+        "figures": [str(p) for p in figures],
+        "table": str(table),
+        "crossover": cross,
+    }
+
+
+def render(
+    rep: Any,
+    specs: Sequence[RunSpec],
+    sched: dict[str, Any],
+    runs: Sequence[RunRecord],
+    missing: Sequence[RunSpec],
+    cross: dict[str, Any],
+    figures: Sequence[Path],
+) -> str:
+    out_dir = specs[0].dir.parent.parent.parent if specs else Path("OUT")
+    lines = [
+        f"# Reproduction: {rep.name} (issue 16)",
+        "",
+        "Generated by `coil reproduce " + rep.name + "` (do not edit by hand). Regenerate "
+        "(figures and this table only, no training):",
+        "",
+        "```bash",
+        f"coil reproduce {rep.name} --figures-only --out {out_dir}",
+        "```",
+        "",
+        f"Finished runs: {len(runs)} of {len(specs)}."
+        + (
+            " Missing (not finished): " + ", ".join(f"`{_rel(s.dir, out_dir)}`" for s in missing)
+            if missing
+            else ""
+        ),  # fmt: skip
+        "",
+        "## Claims",
+        "",
+        "Mean ± std (population) over the finished seeds. W₁: each run's final evaluation "
+        "(5 deterministic episodes, Euclidean ground cost, the paper's definition). W₁ / W₂² "
+        "10 ep.: 10 deterministic episodes of the final policy on the reported body "
+        "(`recommendation.json`; W₂² is the squared-Euclidean cost the authors' code reported).",
+        "",
+        "| claim | W₁ (final) | W₁ (10 ep.) | W₂² (10 ep.) | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    for c in claims(runs):
+        lines.append(f"| {c['claim']} | {c['W1']} | {c['W1_10']} | {c['W2sq']} | {c['verdict']} |")
+    base = [r.baseline for r in runs if math.isfinite(r.baseline)]
+    lines += [
+        "",
+        "Verdicts: *A well below B* holds when mean_A + std_A < mean_B − std_B and does not hold "
+        f"when mean_A ≥ mean_B; *even* holds when the means' range is at most the largest std; "
+        f"*shin/foot toward zero* holds when every seed has min(shin, foot) < {NEAR_ZERO} × "
+        "default in both legs. Fewer than 3 finished seeds per method: not decidable yet.",
+        "",
+        f"Demonstrations baseline (W₁ between demonstration episodes): "
+        f"{', '.join(sorted({f'{b:.3f}' for b in base})) or '—'}.",
+        "",
+        f"**Where coil overtakes sail on 2to3** (mean over finished seeds, per evaluation): "
+        f"{cross['text']}.",
+        "",
+        "## Runs",
+        "",
+        *run_rows(runs),
+        "",
+        "Reported body: BO's GP-mean minimiser over the box for coil (the paper's), the default "
+        "body for sail and gail. Tried: the tried body with the lowest GP mean "
+        '(`coil.morpho.bo`, `recommend="tried"`).',
+        "",
+        "## Schedule (the same for every run)",
+        "",
+        f"`{sched['config_file']}`; everything else the defaults (the paper's).",
+        "",
+        "| setting | here | paper |",
+        "|---|---|---|",
+        *[f"| `{k}` | {v} | {sched['paper'][k]} |" for k, v in sched["settings"].items()],
+        "",
+        "Deviations: " + ", ".join(f"`{d['setting']}`" for d in sched["deviations"]) + ".",
+        "",
+        "## Figures",
+        "",
+        *[f"![{p.stem}]({p})" for p in figures],
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _rel(path: Path, root: Path) -> str:
+    try:
+        return str(path.relative_to(root))
+    except ValueError:
+        return str(path)

@@ -1,0 +1,248 @@
+"""``coil reproduce``: figures-only mode, missing runs, claim verdicts, committing runs, the
+recommended-body evaluation (issue 16)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coil.experiment import reproduce as rp
+from coil.experiment import reproduce_figures as rf
+from coil.experiment.config import RunConfig
+from coil.experiment.plots import load_run
+from coil.experiment.sweep import run_status
+
+DEFAULT_2TO3 = {
+    "bthigh": 0.145,
+    "bshin": 0.15,
+    "bfoot": 0.094,
+    "fthigh": 0.133,
+    "fshin": 0.106,
+    "ffoot": 0.07,
+}
+DEFAULT_3TO2 = {"bthigh": 0.145, "bfoot": 0.094, "fthigh": 0.133, "ffoot": 0.07}
+
+
+def fake_run(path: Path, task: str, method: str, seed: int, curve, body=None) -> Path:
+    """A finished run directory as a run leaves it (config, summary, CSVs), built by hand:
+    evaluations at 20k, 40k, 60k steps with distances ``curve`` (the last is the final)."""
+    body = dict(body or (DEFAULT_2TO3 if task == "cheetah-2to3" else DEFAULT_3TO2))
+    path.mkdir(parents=True)
+    RunConfig(task=task, method=method, seed=seed).save(path / "config.json")
+    names = list(body)
+    rows = ["episode,steps,distance_mean,distance_std,distance_stacked,baseline,"]
+    rows[0] += ",".join(f"xi_{n}" for n in names)
+    for k, d in enumerate(curve):
+        xi = ",".join(str(body[n]) for n in names)
+        rows.append(f"{20 * (k + 1)},{20_000 * (k + 1)},{d},0.01,{d},0.088,{xi}")
+    (path / "evaluations.csv").write_text("\n".join(rows) + "\n")
+    morph = ["episode,steps,index,y," + ",".join(f"xi_{n}" for n in names)]
+    for k in range(3):
+        xi = ",".join(str(body[n] * (1 + 0.1 * k)) for n in names)
+        morph.append(f"{5 * (k + 1)},{5000 * (k + 1)},{k + 1},{1.0 - 0.1 * k},{xi}")
+    (path / "morphologies.csv").write_text("\n".join(morph) + "\n")
+    (path / "episodes.csv").write_text("episode,steps,distance\n1,1000,1.0\n")
+    summary = {
+        "task": task,
+        "method": method,
+        "seed": seed,
+        "steps": 60_000,
+        "episodes": 60,
+        "morphologies": 3,
+        "best_morphology": body,
+        "final_distance": float(curve[-1]),
+        "demonstrations_baseline": 0.088,
+        "ground": "euclidean",
+        "position_features": "norm",
+        "wall_s": 2100.0 + seed,
+    }
+    (path / "summary.json").write_text(json.dumps(summary))
+    return path
+
+
+def shrunk(**zeros: float) -> dict[str, float]:
+    return {**DEFAULT_2TO3, **zeros}
+
+
+@pytest.fixture
+def repro(tmp_path, monkeypatch):
+    """OUT with 2to3 coil s0-s2, sail s0-s2 and 3to2 sail s0 finished; training and policy
+    evaluation replaced by failures, so a test that triggers either fails."""
+    out = tmp_path / "runs"
+    coil_curves = ([1.2, 0.6, 0.30], [1.3, 0.5, 0.40], [1.1, 0.7, 0.50])
+    bodies = (shrunk(bshin=1e-6, ffoot=0.001), shrunk(bfoot=0.01, fshin=1e-6), shrunk(bshin=0.0))
+    for seed, (curve, body) in enumerate(zip(coil_curves, bodies, strict=True)):
+        fake_run(out / f"cheetah-2to3/coil/s{seed}", "cheetah-2to3", "coil", seed, curve, body)
+    for seed, final in enumerate((0.9, 1.0, 1.1)):
+        fake_run(
+            out / f"cheetah-2to3/sail/s{seed}", "cheetah-2to3", "sail", seed, [0.8, 0.8, final]
+        )
+    fake_run(out / "cheetah-3to2/sail/s0", "cheetah-3to2", "sail", 0, [0.5, 0.4, 0.3])
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("figures-only mode trained")
+
+    def no_evaluation(*args, **kwargs):
+        raise AssertionError("figures-only mode evaluated a policy")
+
+    monkeypatch.setattr("coil.experiment.sweep.run_sweep", no_training)
+    monkeypatch.setattr(rp, "evaluate_recommendations", no_evaluation)
+    return out
+
+
+def test_figures_only_trains_nothing_and_writes_the_table(repro, tmp_path):
+    docs = tmp_path / "docs" / "reproduction"
+    result = rp.reproduce("cheetah", out=repro, docs=docs, figures_only=True, log=lambda s: None)
+    text = docs.with_suffix(".md").read_text()
+    # coil finals 0.3, 0.4, 0.5: mean 0.4, population std 0.0816; sail 0.9, 1.0, 1.1
+    assert "coil 0.400 ± 0.082 (n=3); sail 1.000 ± 0.082 (n=3)" in text
+    claim = next(line for line in text.splitlines() if "coil ends well below sail" in line)
+    assert claim.endswith("| holds |")
+    assert "s0: back 0.00, front 0.01" in text
+    assert "3to2: all methods end even (Fig. 5b) | coil —; sail 0.300 ± 0.000 (n=1)" in text
+    # figures of what finished: Fig. 5a (2to3), Fig. 4 and 5b (3to2 sail only), Fig. 8 (2to3)
+    names = sorted(Path(p).name for p in result["figures"])
+    assert names == [
+        "fig4_3to2_gail_sail.png",
+        "fig5a_2to3.png",
+        "fig5b_3to2.png",
+        "fig8_cheetah-2to3_morphology.png",
+    ]
+    assert all((docs / n).stat().st_size > 10_000 for n in names)
+    assert not (repro / "schedule.json").exists()  # figures-only writes nothing under OUT
+    assert "coil reproduce cheetah --figures-only" in text
+    assert "| cheetah-2to3 coil s0 | 60000 | 35.0 | 0.300 |" in text
+
+
+def test_missing_runs_are_reported(repro, tmp_path):
+    docs = tmp_path / "docs" / "reproduction"
+    result = rp.reproduce("cheetah", out=repro, docs=docs, figures_only=True, log=lambda s: None)
+    expected = [f"cheetah-3to2/{m}/s{s}" for m in ("coil", "sail", "gail") for s in (0, 1, 2)]
+    expected.remove("cheetah-3to2/sail/s0")
+    assert sorted(str(Path(p).relative_to(repro)) for p in result["missing"]) == sorted(expected)
+    assert len(result["finished"]) == 7
+    text = docs.with_suffix(".md").read_text()
+    assert "Finished runs: 7 of 15. Missing (not finished): `cheetah-3to2/coil/s0`" in text
+    claim = next(line for line in text.splitlines() if "sail beats gail" in line)
+    assert claim.endswith("| not decidable yet (n < 3) |")
+
+
+def test_crossover_over_steps(repro):
+    runs, _ = rf.finished_runs(rp.plan_runs(rp.CHEETAH, repro))
+    cross = rf.crossover(runs)
+    # coil mean 1.2, 0.6, 0.4 against sail 0.8, 0.8, 1.0: below from 40k steps on
+    assert (cross["first_below"], cross["below_from"], cross["last_step"]) == (
+        40_000,
+        40_000,
+        60_000,
+    )
+
+
+def stat(*values: float) -> rf.Stat:
+    return rf.Stat(list(values))
+
+
+def test_claim_verdicts():
+    assert rf.below_verdict(stat(0.1, 0.2), stat(1.0, 1.1, 1.2)) == "not decidable yet (n < 3)"
+    assert rf.below_verdict(stat(0.3, 0.4, 0.5), stat(0.9, 1.0, 1.1)) == "holds"
+    assert rf.below_verdict(stat(0.9, 1.0, 1.1), stat(0.3, 0.4, 0.5)) == "does not hold"
+    overlap = rf.below_verdict(stat(0.2, 0.6, 1.0), stat(0.7, 0.8, 0.9))
+    assert overlap == "not decidable at this budget (spreads overlap)"
+    assert rf.even_verdict([stat(0.3, 0.4, 0.5), stat(0.35, 0.45, 0.4)]) == "holds"
+    assert rf.even_verdict([stat(0.3, 0.31, 0.32), stat(0.9, 0.91, 0.92)]) == "does not hold"
+    assert rf.even_verdict([stat(0.3, 0.4), stat(0.3, 0.4, 0.5)]).startswith("not decidable")
+    both = {"b": 0.01, "f": 0.0}
+    assert rf.shin_foot_verdict([both, both]) == "not decidable yet (n < 3)"
+    assert rf.shin_foot_verdict([both, both, both]) == "holds"
+    assert rf.shin_foot_verdict([both, both, {"b": 0.5, "f": 0.9}]) == "does not hold"
+    assert rf.shin_foot_verdict([both, both, {"b": 0.5, "f": 0.1}]).startswith("not decidable")
+    ratios = rf.near_zero_legs(shrunk(bshin=0.015, ffoot=0.035), DEFAULT_2TO3)
+    assert ratios == pytest.approx({"b": 0.1, "f": 0.5})
+
+
+def test_collect_leaves_out_checkpoints_and_stays_finished(tmp_path, monkeypatch):
+    source, out = tmp_path / "src", tmp_path / "runs"
+    run = fake_run(source / "cheetah-2to3/coil/s0", "cheetah-2to3", "coil", 0, [1.0, 0.5, 0.4])
+    for folder in ("checkpoint", "checkpoint.old", "tensorboard"):
+        (run / folder).mkdir()
+        (run / folder / "big.bin").write_bytes(b"x" * 100)
+    (run / "checkpoint" / "state.json").write_text("{}")
+    (run / "policy.pt").write_bytes(b"p" * (rp.MAX_POLICY_BYTES + 1))
+    (source / "cheetah-2to3/coil/.cache").mkdir()
+    unfinished = source / "cheetah-2to3/sail/s0"
+    unfinished.mkdir(parents=True)
+    (unfinished / "checkpoint").mkdir()
+    (unfinished / "checkpoint" / "state.json").write_text("{}")
+    specs = rp.plan_runs(rp.CHEETAH, out)
+    result = rp.collect_runs(specs, source, evaluate=False, log=lambda s: None)
+    dest = out / "cheetah-2to3/coil/s0"
+    assert result["copied"] == [str(dest)]
+    assert str(out / "cheetah-2to3/sail/s0") in result["unfinished"]
+    assert sorted(p.name for p in dest.iterdir()) == [
+        "config.json",
+        "episodes.csv",
+        "evaluations.csv",
+        "morphologies.csv",
+        "summary.json",
+    ]
+    assert not (out / "cheetah-2to3/coil/.cache").exists()
+    assert run_status(dest) == "done"  # the sweep skips it
+    assert load_run(dest).summary["final_distance"] == 0.4  # the figures read it
+    again = rp.collect_runs(specs, source, evaluate=False, log=lambda s: None)
+    assert again["kept"] == [str(dest)] and again["copied"] == []
+    # a small policy is kept
+    small = fake_run(source / "cheetah-2to3/sail/s1", "cheetah-2to3", "sail", 1, [1.0, 1.0, 1.0])
+    (small / "policy.pt").write_bytes(b"p" * 1000)
+    rp.collect_runs(specs, source, evaluate=False, log=lambda s: None)
+    assert (out / "cheetah-2to3/sail/s1/policy.pt").stat().st_size == 1000
+
+
+def test_schedule_states_every_deviation():
+    sched = rp.schedule(rp.CHEETAH)
+    deviations = {d["setting"]: (d["here"], d["paper"]) for d in sched["deviations"]}
+    assert deviations["schedule.total_steps"] == (60_000, 1_500_000)
+    assert deviations["schedule.episodes_per_morphology"] == (5, 20)
+    assert deviations["sac.batch_size"] == (256, 1024)
+    assert "sac.hidden_sizes" not in deviations  # the paper's networks
+    assert len(rp.plan_runs(rp.CHEETAH, "OUT")) == 15
+
+
+def test_shipped_schedule_matches_the_docs_copy():
+    docs = Path(__file__).resolve().parents[1] / "docs/results/reproduction/cheetah-config.json"
+    assert json.loads(rp.CHEETAH.config.read_text()) == json.loads(docs.read_text())
+
+
+def test_unknown_reproduction_names_the_valid_ones():
+    with pytest.raises(ValueError, match="unknown reproduction 'walker'; valid: cheetah"):
+        rp.get_reproduction("walker")
+
+
+def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos):
+    """A finished tiny coil run (BO): the box and the tried body, 1 episode each in W₁ and W₂²,
+    cached against the summary; the reported box body is the run's own."""
+    from helpers import tiny_run
+
+    run_dir = tmp_path / "cheetah-2to3" / "coil" / "s0"
+    summary = tiny_run(run_dir, "coil", 0, gait_demos)
+    result = rp.evaluate_recommendations(run_dir, episodes=1)
+    bodies = result["bodies"]
+    assert set(bodies) == {"box", "tried", "best_y"}
+    assert bodies["box"]["xi"] == summary["best_morphology"]
+    np.testing.assert_allclose(
+        list(bodies["box"]["refit_xi"].values()), list(summary["best_morphology"].values()),
+        atol=1e-3,
+    )  # fmt: skip
+    history = rp.read_history(run_dir, list(summary["best_morphology"]))
+    tried = [list(h[0]) for h in history]
+    assert list(bodies["tried"]["xi"].values()) in tried
+    for body in ("box", "tried"):
+        w1, w2 = bodies[body]["W1"]["distance_stacked"], bodies[body]["W2sq"]["distance_stacked"]
+        assert w1 > 0 and w2 > 0 and w1 != w2
+    assert rp.read_recommendation(run_dir) == json.loads(
+        (run_dir / "recommendation.json").read_text()
+    )
+    (run_dir / "summary.json").write_text((run_dir / "summary.json").read_text() + " ")
+    assert rp.read_recommendation(run_dir) is None  # a changed summary: stale
