@@ -8,11 +8,11 @@ a policy that cannot tell the first step from the twentieth settles, on some see
 (where the first step is well rewarded; e.g. seed 0: W₁ 0.98 → 1.15). The demonstrator is a
 scripted controller that walks to the goal (1, 1) and hovers there with small noise.
 
-For each rewarder, SAC is trained by the real loop's learning step, ``CoImitation._learn``, called
-once per environment step on this task's agent, rewarder and replay (one rewarder update on a
-demonstration batch vs the sampled imitator batch, then SAC updates with the batch's rewards
+For each rewarder, SAC is trained by the real loop's learning step, ``CoImitation.learn_step``,
+called once per environment step on this task's agent, rewarder and replay (one rewarder update
+on a demonstration batch vs the sampled imitator batch, then SAC updates with the batch's rewards
 recomputed by the updated rewarder; PWIL: per-step rewards stored at collection time in
-``env_reward``; SAIL: VAE pre-trained on the demonstrations, inverse dynamics on random-action
+``step_reward``; SAIL: VAE pre-trained on the demonstrations, inverse dynamics on random-action
 transitions, the policy prior in the actor loss and online inverse-dynamics steps). Only the
 environment interaction is this file's: the point mass is not a MuJoCo body. The measured
 quantity is the exact W₁ distance between the positions the deterministic policy visits in
@@ -29,6 +29,7 @@ import torch
 
 from coil.experiment.coimitation import CoImitation, LoopState
 from coil.experiment.config import RunConfig
+from coil.experiment.tasks import get_method
 from coil.imitation import Rewarder, make_rewarder
 from coil.metrics.wasserstein import wasserstein
 from coil.rl.replay import ReplayBuffer
@@ -174,7 +175,7 @@ def build_rewarder(
 
 
 def loop_config(rewarder: Rewarder) -> RunConfig:
-    """The settings ``_learn`` reads, as a real run's configuration: one update of each kind per
+    """The settings ``learn_step`` reads, as a real run's configuration: one update of each kind per
     step, SAC from the first full batch on."""
     return RunConfig(task="cheetah-2to3", method="sail").with_overrides(
         {
@@ -189,15 +190,20 @@ def loop_config(rewarder: Rewarder) -> RunConfig:
 
 
 class Loop:
-    """What ``CoImitation._learn`` uses of its run, for this task's agent, rewarder and
-    replay: the method itself is the loop's (``learn = CoImitation._learn``). When ``_learn``
+    """What ``CoImitation.learn_step`` uses of its run, for this task's agent, rewarder and
+    replay: the method itself is the loop's (``learn = CoImitation.learn_step``). When it
     starts reading another attribute of its run, this fails with an AttributeError naming it:
     add it here as ``CoImitation.__init__`` sets it."""
 
-    learn = CoImitation._learn
+    learn = CoImitation.learn_step
+    phases = CoImitation.phases
+    _rewarder_updates = CoImitation._rewarder_updates
+    _sac_updates = CoImitation._sac_updates
+    _keep_losses = CoImitation._keep_losses
 
     def __init__(self, agent: SAC, rewarder: Rewarder, replay: ReplayBuffer, demo_feat, demo_next):
         self.config = loop_config(rewarder)
+        self.method = get_method(self.config.method)
         self.state = LoopState()
         self.agent, self.rewarder, self.replay = agent, rewarder, replay
         self.demo_feat, self.demo_next = demo_feat, demo_next
@@ -220,7 +226,6 @@ def imitate(name: str, seed: int, steps: int = TRAIN_STEPS) -> tuple[float, floa
     agent = SAC(OBS_DIM, DIM, 0, SACConfig(**SAC_KW, seed=seed))
     replay = ReplayBuffer(steps, OBS_DIM, DIM, 0, DIM, seed=seed)
     rewarder = build_rewarder(name, seed, demo_feat, demo_next)
-    stored = not rewarder.rewards_at_sampling_time
     loop = Loop(agent, rewarder, replay, demo_feat, demo_next)
     rng = np.random.default_rng(seed)
     env = PointMass(seed + 3)
@@ -229,15 +234,14 @@ def imitate(name: str, seed: int, steps: int = TRAIN_STEPS) -> tuple[float, floa
     done_steps = 0
     while done_steps < steps:
         obs = env.reset()
-        if stored:
-            rewarder.reset_episode()
+        rewarder.start_episode()
         for _ in range(HORIZON):
             a = rng.uniform(-1.0, 1.0, DIM) if done_steps < RANDOM_STEPS else agent.act(obs)
             feat = env.position
             next_obs = env.step(a)
             next_feat = env.position
-            reward = rewarder.step_reward(next_feat) if stored else 0.0
-            replay.add(obs, a, next_obs, None, False, reward, feat, next_feat)
+            reward = rewarder.step_reward(next_feat)  # PWIL's; 0 for the others
+            replay.add(obs, a, next_obs, None, False, 0.0, feat, next_feat, step_reward=reward)
             obs = next_obs
             done_steps += 1
             loop.state.steps = done_steps

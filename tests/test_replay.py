@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -106,9 +108,9 @@ def test_zero_width_fields_and_bad_widths() -> None:
 
 def test_bytes_per_transition_for_the_cheetah() -> None:
     buf = ReplayBuffer(1000, obs_dim=17, act_dim=6, morph_dim=6, feat_dim=24)
-    # 17 + 6 + 17 + 6 + 24 + 24 + 4 scalars = 98 float32.
-    assert buf.bytes_per_transition == 392
-    assert buf.nbytes == 392 * 1000  # 1.5 M transitions: 588 MB
+    # 17 + 6 + 17 + 6 + 24 + 24 + 5 scalars = 99 float32.
+    assert buf.bytes_per_transition == 396
+    assert buf.nbytes == 396 * 1000  # 1.5 M transitions: 594 MB
 
 
 def test_state_dict_roundtrip_through_npz_without_pickle(tmp_path) -> None:
@@ -134,3 +136,21 @@ def test_load_into_a_larger_buffer_keeps_insertion_order() -> None:
     assert big.field("obs")[:, 0].tolist() == [2, 3, 4, 5] and big.pos == 4
     with pytest.raises(ValueError, match="field widths"):
         ReplayBuffer(10, OBS + 1, ACT, MORPH, FEAT).load_state_dict(buf.state_dict())
+
+
+def test_checkpoint_from_before_the_step_reward_column_loads_with_zeros() -> None:
+    """A replay saved before ``step_reward`` existed (older coil) resumes; the column is 0."""
+    buf = ReplayBuffer(50, obs_dim=3, act_dim=2, morph_dim=1, feat_dim=2, seed=0)
+    for i in range(10):
+        buf.add(np.full(3, i), np.zeros(2), np.full(3, i + 1), np.zeros(1), False, float(i),
+                np.zeros(2), np.ones(2), step_reward=7.0)  # fmt: skip
+    old = buf.state_dict()
+    del old["step_reward"]
+    dims = json.loads(str(old["dims"]))
+    del dims["step_reward"]
+    old["dims"] = np.array(json.dumps(dims))
+    fresh = ReplayBuffer(50, obs_dim=3, act_dim=2, morph_dim=1, feat_dim=2, seed=1)
+    fresh.load_state_dict(old)
+    np.testing.assert_array_equal(fresh.field("env_reward"), np.arange(10.0))
+    np.testing.assert_array_equal(fresh.field("step_reward"), np.zeros(10))
+    np.testing.assert_array_equal(buf.field("step_reward"), np.full(10, 7.0))

@@ -257,7 +257,7 @@ def test_pwil_rewards_states_near_the_demonstrations() -> None:
     with pytest.raises(NotImplementedError, match="step_reward"):
         pwil.reward(demo[:2], demo[:2])
     stored = torch.tensor([1.0, 2.0])
-    assert torch.equal(pwil.as_reward_fn()(demo[:2], demo[:2], {"env_reward": stored}), stored)
+    assert torch.equal(pwil.as_reward_fn()(demo[:2], demo[:2], {"step_reward": stored}), stored)
 
 
 # ----- cache ------------------------------------------------------------------------------

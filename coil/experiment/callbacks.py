@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm.auto import tqdm
 
+from coil.experiment.logger import RunLogger
+
 if TYPE_CHECKING:
     from coil.experiment.coimitation import CoImitation
 
@@ -39,6 +41,9 @@ class Callback:
 
     def on_losses(self, loop: CoImitation, losses: dict[str, float]) -> None:
         """At an episode's end, with the latest losses read from the learning step."""
+
+    def on_episode_end(self, loop: CoImitation) -> None:
+        """After an episode's bookkeeping (its block scored, evaluations done): checkpoints."""
 
     def on_checkpoint(self, loop: CoImitation) -> None:
         """After a checkpoint was written."""
@@ -79,6 +84,10 @@ class Callbacks(Callback):
     def on_losses(self, loop: CoImitation, losses: dict[str, float]) -> None:
         for cb in self.callbacks:
             cb.on_losses(loop, losses)
+
+    def on_episode_end(self, loop: CoImitation) -> None:
+        for cb in self.callbacks:
+            cb.on_episode_end(loop)
 
     def on_checkpoint(self, loop: CoImitation) -> None:
         for cb in self.callbacks:
@@ -157,3 +166,69 @@ class ProgressBar(Callback):
     def on_close(self, loop: CoImitation) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+class RunFiles(Callback):
+    """The run's CSV tables and TensorBoard scalars (:class:`~coil.experiment.logger.RunLogger`).
+
+    On a resumed run, rows and scalars the killed run wrote after its checkpoint are dropped
+    first, so nothing is lost or duplicated.
+    """
+
+    def __init__(self) -> None:
+        self.logger: RunLogger | None = None
+
+    def on_run_start(self, loop: CoImitation) -> None:
+        st = loop.state
+        self.logger = RunLogger(loop.dir, purge_step=st.steps + 1 if loop.resumed else None)
+        self.logger.truncate_after(st.episodes)
+
+    def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
+        self.logger.row("episodes", **row)
+        scalars = {k: row[k] for k in ("distance", "env_return", "steps_per_s")}
+        self.logger.scalars(row["steps"], "episode", scalars)
+
+    def on_losses(self, loop: CoImitation, losses: dict[str, float]) -> None:
+        st = loop.state
+        flat = {k.replace("/", "_"): v for k, v in sorted(losses.items())}
+        self.logger.row("losses", lenient=True, episode=st.episodes, steps=st.steps, **flat)
+        self.logger.scalars(st.steps, "train", losses)
+
+    def on_morphology(self, loop: CoImitation, xi: list[float], y: float) -> None:
+        st, names = loop.state, loop.space.names
+        body = dict(zip(names, xi, strict=True))
+        self.logger.row(
+            "morphologies",
+            episode=st.episodes,
+            steps=st.steps,
+            index=len(st.history),
+            y=y,
+            **{f"xi_{n}": v for n, v in body.items()},
+        )
+        self.logger.scalars(st.steps, "morphology", {"y": y, **body})
+
+    def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
+        st = loop.state
+        xi = result["xi"]
+        ev = {k: v for k, v in result.items() if k != "xi"}
+        self.logger.row(
+            "evaluations",
+            episode=st.episodes,
+            steps=st.steps,
+            **ev,
+            baseline=loop.baseline,
+            **{f"xi_{n}": v for n, v in zip(loop.space.names, xi, strict=True)},
+        )
+        self.logger.scalars(st.steps, "eval", {**ev, "baseline": loop.baseline})
+
+    def on_close(self, loop: CoImitation) -> None:
+        if self.logger is not None:
+            self.logger.close()
+
+
+class Checkpoints(Callback):
+    """A checkpoint at the episode ends the schedule names, and at the last one."""
+
+    def on_episode_end(self, loop: CoImitation) -> None:
+        if loop.checkpoint_due():
+            loop.save_checkpoint()

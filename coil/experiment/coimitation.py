@@ -1,93 +1,81 @@
 """Algorithm 1 of the paper: co-imitation of morphology and behaviour.
 
-Repeat: run ``N_ξ`` episodes on the current morphology ξ, one SAC update per environment step with
-rewards from the current rewarder computed when the batch is sampled; then score ξ by
+Repeat: run ``N_ξ`` episodes on the current morphology ξ, one learning step per environment step
+with rewards from the current rewarder computed when the batch is sampled; then score ξ by
 ``y(ξ)`` — the mean over those episodes of the exact Wasserstein distance between the episode's
 marker positions and all demonstration frames — and ask the morphology optimiser for the next ξ.
 
-Schedule (the authors' code, DESIGN §4b; every number is a configuration value): random actions
-for the first ``random_action_steps``; the rewarder trains from the first full batch, SAC updates
-start at ``rewarder_warmup_steps``; while ``morphology_warmup_steps`` have not passed, the next ξ
-is drawn uniformly from the bounds (these warm-up morphologies are scored and enter the history,
-giving BO its initial design). Methods without adaptation keep the default body throughout.
+Phases (the authors' schedule, DESIGN §4b; every boundary is a configuration value):
 
-One loop serves every method: the rewarder and the optimiser come from registries.
-Checkpoints are written at episode ends only (atomically: a new directory swapped in), so a
-resumed run continues exactly where the checkpoint left it; on CPU with a fixed seed it produces
-the same metrics as an uninterrupted run.
+- acting: **random actions** for the first ``random_action_steps``, then the policy;
+- learning: **rewarder warm-up** (the rewarder trains from the first full batch, SAC does not)
+  until ``rewarder_warmup_steps``, then **imitation** (rewarder, auxiliary and SAC updates);
+- bodies: **random morphologies** drawn uniformly from the bounds until
+  ``morphology_warmup_steps`` (scored, they are BO's initial design), then the **optimiser**.
+  Methods without adaptation keep the default body throughout.
+
+One loop serves every method: the rewarder and the optimiser come from registries and get what
+they need through context objects (:class:`~coil.imitation.base.RewarderContext`,
+:class:`~coil.morpho.base.OptimizerContext`); logs, checkpoints and the progress bar are
+callbacks (:mod:`coil.experiment.callbacks`). Checkpoints are written at episode ends only
+(atomically), so a resumed run continues exactly where the checkpoint left it; on CPU with a fixed
+seed it produces the same metrics as an uninterrupted run.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
-import shutil
-import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from itertools import count
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
 
 import coil
 from coil.demos.format import Demonstrations
-from coil.envs.rollout import rescale_action
+from coil.envs.rollout import rollout
 from coil.errors import CoilError, IntegrityError, RunDirectoryError
+from coil.experiment.callbacks import (
+    Callback,
+    Callbacks,
+    Checkpoints,
+    ProgressBar,
+    RunFiles,
+    SectionClock,
+)
+from coil.experiment.checkpoint import open_checkpoint, state_bytes, write_checkpoint
 from coil.experiment.config import RunConfig
 from coil.experiment.learner import make_learning_step
-from coil.experiment.logger import RunLogger
 from coil.experiment.manifest import (
-    CHECKPOINT_FORMAT,
-    Manifest,
     check_demonstrations,
     load_npz,
     load_torch,
     npz_bytes,
-    read_json_object,
     record_run_files,
     record_run_start,
     torch_bytes,
-    verify_run,
     write_bytes_atomic,
 )
-from coil.experiment.tasks import Method, Task, get_method, get_task
-from coil.imitation import make_rewarder
-from coil.markers import column_indices, is_position
+from coil.experiment.problem import EVAL_SEED, Problem
+from coil.experiment.rundir import RunDir
+from coil.experiment.tasks import Method, get_method
+from coil.imitation import PretrainContext, RewarderContext, build_rewarder
 from coil.metrics.background import EpisodeDistances
-from coil.metrics.wasserstein import demonstrations_baseline, episode_distances, wasserstein
-from coil.morpho import make_optimizer
+from coil.morpho import OptimizerContext, make_optimizer
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC
 
-ABSORBING = "absorbing"
-
-
-# --------------------------------------------------------------------------------- helpers
-def _encode(value: Any) -> Any:
-    """JSON with numpy arrays tagged (optimiser and RNG states hold them)."""
-    if isinstance(value, np.ndarray):
-        return {"__ndarray__": value.tolist(), "dtype": str(value.dtype)}
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, dict):
-        return {k: _encode(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_encode(v) for v in value]
-    return value
-
-
-def _decode(value: Any) -> Any:
-    if isinstance(value, dict):
-        if "__ndarray__" in value:
-            return np.asarray(value["__ndarray__"], dtype=value["dtype"])
-        return {k: _decode(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_decode(v) for v in value]
-    return value
+# Phases of Algorithm 1 (what :meth:`CoImitation.phases` reports).
+RANDOM_ACTIONS, POLICY = "random actions", "policy"
+REWARDER_WARMUP, IMITATION = "rewarder warm-up", "imitation"
+RANDOM_MORPHOLOGIES, OPTIMISER, FIXED_BODY = "random morphologies", "optimiser", "fixed body"
 
 
 @dataclass
@@ -106,7 +94,10 @@ class LoopState:
 
 
 class CoImitation:
-    """One run of a method on a task, in a run directory."""
+    """One run of a method on a task, in a run directory.
+
+    ``callbacks`` come after the built-in ones (run files, checkpoints, progress bar).
+    """
 
     def __init__(
         self,
@@ -114,354 +105,285 @@ class CoImitation:
         run_dir: str | os.PathLike,
         demos: Demonstrations | None = None,
         progress: bool = True,
+        callbacks: Sequence[Callback] = (),
     ) -> None:
         self.config = config
         self.dir = Path(run_dir)
-        self.progress = progress
-        self.task: Task = get_task(config.task)
+        self.run_dir = RunDir(run_dir)
         self.method: Method = get_method(config.method)
-        if config.metric.ground not in ("euclidean", "sqeuclidean"):
-            raise ValueError(
-                f"metric.ground is {config.metric.ground!r}; expected 'euclidean' or 'sqeuclidean'"
-            )
         if config.threads and config.device == "cpu":
             torch.set_num_threads(config.threads)
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)
-        sched = config.schedule
-        make_kw = {}
-        if sched.max_episode_steps is not None:
-            make_kw["max_episode_steps"] = sched.max_episode_steps
-        self.env = self.task.make_env(**make_kw)
-        self.eval_env = self.task.make_env(**make_kw)
-        self.space = self.env.unwrapped.robot.space
-
-        # Features: φ for the rewarder, its position columns for the distance.
-        selection = self.task.selection(config.metric.positions, config.metric.velocities)
-        self.phi_names = selection.names(self.env.unwrapped.robot.layout)
-        self.phi_idx = column_indices(self.env.unwrapped.feature_names, self.phi_names)
-        self.pos_cols = np.array([i for i, n in enumerate(self.phi_names) if is_position(n)])
-        self.absorbing = self.task.absorbing
-        self.demos = (demos if demos is not None else self.task.demos()).select(self.phi_names)
-        self.demo_positions = [e[:, self.pos_cols] for e in self.demos.episodes]
-        feat_dim = len(self.phi_names) + int(self.absorbing)
-        demo_feat, demo_next = self._demo_transitions()
+        self.problem = Problem(config, demos)
+        self.env = self.problem.make_env()
+        self.agent, self.replay = self._build_learner()
+        demo_feat, demo_next = self.problem.demo_transitions()
         self.demo_feat = torch.as_tensor(demo_feat, dtype=torch.float32, device=config.device)
         self.demo_next = torch.as_tensor(demo_next, dtype=torch.float32, device=config.device)
-
-        obs_dim = self.env.observation_space.shape[0]
-        act_dim = self.env.action_space.shape[0]
-        self.act_low, self.act_high = self.env.action_space.low, self.env.action_space.high
-        config.sac.absorbing = self.absorbing
-        config.sac.device = config.device
-        config.sac.seed = config.seed
-        self.agent = SAC(obs_dim, act_dim, self.space.dim, config.sac)
-        self.replay = ReplayBuffer(
-            min(config.replay_capacity, sched.total_steps + 10_000),
-            obs_dim,
-            act_dim,
-            self.space.dim,
-            feat_dim,
-            seed=config.seed,
+        self.rewarder = build_rewarder(
+            self.method.rewarder, self._rewarder_context(demo_feat, demo_next),
+            **config.rewarder_options(),
+        )  # fmt: skip
+        self.optimizer = make_optimizer(
+            self.method.optimizer, self.space, seed=config.seed, **config.optimizer_options()
         )
-        rkw: dict[str, Any] = {
-            "device": config.device,
-            "use_transitions": config.rewarder.use_transitions,
-            "normalize_features": config.rewarder.normalize_features,
-            "reward_scale": config.rewarder.reward_scale,
-            "seed": config.seed,
-            **config.rewarder.extra,
-        }
-        if self.method.rewarder == "sail":
-            rkw.update(act_dim=act_dim, xi_dim=self.space.dim, vae_scaler=config.prior.vae_scaler)
-        if config.rewarder.batch_size is not None:  # None: the rewarder's own (GAIL 64)
-            rkw["batch_size"] = config.rewarder.batch_size
-        self.rewarder = make_rewarder(self.method.rewarder, feat_dim, **rkw)
-        if config.rewarder.normalize_features or self.method.rewarder == "pwil":
-            self.rewarder.fit_normalizer(demo_feat)
-        self.rewarder.set_demonstrations(demo_feat, demo_next)
-        okw = dict(config.optimizer)
-        if self.method.optimizer == "qfunction":
-            okw.setdefault("device", config.device)
-        self.optimizer = make_optimizer(self.method.optimizer, self.space, seed=config.seed, **okw)
-        if self.method.optimizer == "qfunction":
-            self.optimizer.set_q_function(lambda obs, xi: self.agent.q_value(obs, xi))
         self.state = LoopState(xi=self.space.default.tolist())
-        self.baseline = (
-            demonstrations_baseline(self.demo_positions, config.metric.ground)
-            if len(self.demo_positions) > 1
-            else float("nan")
-        )
+        self.clock = SectionClock()
+        self.callbacks = Callbacks([RunFiles(), Checkpoints(), ProgressBar(progress), *callbacks])
+        self.resumed = False
         self._last_losses: dict[str, float] = {}
         self._step = make_learning_step(config, self.agent, self.rewarder, self.demo_feat,
                                         self.demo_next)  # fmt: skip
 
-    # ------------------------------------------------------------------ features
-    def _phi(self, full: np.ndarray, absorbing: bool = False) -> np.ndarray:
-        phi = full[self.phi_idx]
-        if self.absorbing:
-            phi = np.append(phi, 0.0)
-            if absorbing:
-                phi[:] = 0.0
-                phi[-1] = 1.0
-        return phi
+    # ------------------------------------------------------------------ building
+    def _build_learner(self) -> tuple[SAC, ReplayBuffer]:
+        cfg, p = self.config, self.problem
+        obs_dim = self.env.observation_space.shape[0]
+        act_dim = self.env.action_space.shape[0]
+        sac = dataclasses.replace(cfg.sac, absorbing=p.absorbing, device=cfg.device, seed=cfg.seed)
+        agent = SAC(obs_dim, act_dim, p.space.dim, sac)
+        capacity = min(cfg.replay_capacity, cfg.schedule.total_steps + 10_000)
+        replay = ReplayBuffer(capacity, obs_dim, act_dim, p.space.dim, p.feat_dim, seed=cfg.seed)
+        return agent, replay
 
-    def _demo_transitions(self) -> tuple[np.ndarray, np.ndarray]:
-        """Demonstration ``(φ(s), φ(s'))``; with absorbing states, episodes flagged *terminated*
-        end in an absorbing self-loop as in DAC.
+    def _rewarder_context(self, demo_feat: np.ndarray, demo_next: np.ndarray) -> RewarderContext:
+        cfg = self.config
+        return RewarderContext(
+            feat_dim=self.problem.feat_dim,
+            act_dim=self.env.action_space.shape[0],
+            xi_dim=self.space.dim,
+            demo_feat=demo_feat,
+            demo_next=demo_next,
+            device=cfg.device,
+            seed=cfg.seed,
+            vae_scaler=cfg.prior.vae_scaler,
+        )
 
-        A motion-capture clip that ends is a truncation (the subject did not fall), so the CMU sets
-        are stored with ``terminated = False`` and never show ``s_abs``: the rewarder learns that
-        the absorbing state is unlike the demonstrations, which is what makes falling costly.
-        """
-        feats, nexts = [], []
-        for ep, term in zip(self.demos.episodes, self.demos.terminated, strict=True):
-            if self.absorbing:
-                ep = np.hstack([ep, np.zeros((len(ep), 1))])
-                if term:
-                    absorb = np.zeros(ep.shape[1])
-                    absorb[-1] = 1.0
-                    ep = np.vstack([ep, absorb, absorb])
-            feats.append(ep[:-1])
-            nexts.append(ep[1:])
-        return np.concatenate(feats), np.concatenate(nexts)
+    def _optimizer_context(self) -> OptimizerContext:
+        st = self.state
+        return OptimizerContext(
+            env_steps=st.steps,
+            initial_states=np.asarray(st.initial_states) if st.initial_states else None,
+            q_function=self.agent.q_value,
+            device=self.config.device,
+        )
+
+    # The problem's pieces, as the loop's own attributes (callers and tests read them).
+    space = property(lambda self: self.problem.space)
+    task = property(lambda self: self.problem.task)
+    demos = property(lambda self: self.problem.demos)
+    demo_positions = property(lambda self: self.problem.demo_positions)
+    baseline = property(lambda self: self.problem.baseline)
+    phi_names = property(lambda self: self.problem.phi_names)
+    pos_cols = property(lambda self: self.problem.pos_cols)
+    eval_env = property(lambda self: self.problem.eval_env)
+
+    # ------------------------------------------------------------------ phases
+    def phases(self, steps: int | None = None) -> dict[str, str]:
+        """Which phase of Algorithm 1 acting, learning and the body are in at ``steps``."""
+        steps = self.state.steps if steps is None else steps
+        sched = self.config.schedule
+        if not self.method.adapts_morphology:
+            body = FIXED_BODY
+        else:
+            body = RANDOM_MORPHOLOGIES if steps < sched.morphology_warmup_steps else OPTIMISER
+        return {
+            "acting": RANDOM_ACTIONS if steps < sched.random_action_steps else POLICY,
+            "learning": REWARDER_WARMUP if steps < sched.rewarder_warmup_steps else IMITATION,
+            "body": body,
+        }
 
     # ------------------------------------------------------------------ pre-training
     def pretrain(self) -> None:
-        """SAIL's prior: the VAE on the demonstrations, g_inv on random-action transitions."""
-        if self.method.rewarder != "sail":
-            return
-        prior = self.config.prior
-        cache = str(self.dir.parent / ".cache")  # shared by the runs beside this one
-        demos = Demonstrations(
-            [e for e in self.demos.episodes],
-            self.demos.feature_names,
-            self.demos.dt,
-            self.demos.provenance,
-            self.demos.terminated,
-        )
-        if self.absorbing:
-            demo_pair = self._demo_transitions()
-            self.rewarder.pretrain_vae(demo_pair, epochs=prior.vae_epochs, seed=self.config.seed)
-        else:
-            self.rewarder.pretrain_vae(
-                demos,
-                epochs=prior.vae_epochs,
+        """What the rewarder trains before the loop (SAIL: its policy prior); most: nothing."""
+        d = self.demos
+        self.rewarder.pretrain(
+            PretrainContext(
+                demos=Demonstrations(
+                    list(d.episodes), d.feature_names, d.dt, d.provenance, d.terminated
+                ),  # fmt: skip
+                demo_transitions=self.problem.demo_transitions(),
+                random_transitions=self._random_transitions,
+                agent=self.agent,
+                settings=self.config.prior,
                 seed=self.config.seed,
-                cache_dir=cache,
+                absorbing=self.problem.absorbing,
                 body=self.env.unwrapped.robot.name,
+                cache_dir=str(self.dir.parent / ".cache"),  # shared by the runs beside this one
             )
-        if prior.pretrain_steps <= 0:
-            return
-        obs, feats, nexts, xis, actions = self._random_transitions(prior.pretrain_steps)
-        self.rewarder.pretrain_inverse_dynamics(
-            feats, nexts, xis, actions, epochs=prior.inverse_epochs, seed=self.config.seed
         )
-        if prior.policy_epochs > 0:
-            device = self.agent.device
-            xi_t = torch.as_tensor(xis, device=device)
-            targets = self.rewarder.prior_actions(feats, xi_t)
-            self.agent.fit_mean(
-                torch.as_tensor(obs, device=device),
-                xi_t,
-                targets,
-                epochs=prior.policy_epochs,
-                batch_size=prior.policy_batch_size,
-            )
 
     def _random_transitions(self, steps: int) -> tuple[np.ndarray, ...]:
         """``steps`` random-action transitions ``(obs, φ(s), φ(s'), ξ, a)`` for pre-training, on
         random bodies when the method adapts the morphology (float32 arrays)."""
-        obs, feats, nexts, xis, actions = [], [], [], [], []
+        rows: list[tuple[np.ndarray, ...]] = []
         rng = np.random.default_rng(self.config.seed + 7919)
-        env = self.eval_env
-        episode = 0
-        while len(actions) < steps:
+        act_dim = self.env.action_space.shape[0]
+        for episode in count():
             xi = self.space.sample(rng) if self.method.adapts_morphology else self.space.default
-            env.unwrapped.set_morphology(xi)
-            ob, info = env.reset(seed=10_000_019 + episode)
-            episode += 1
-            phi = self._phi(info["features"])
-            done = False
-            while not done and len(actions) < steps:
-                a = rng.uniform(-1.0, 1.0, len(self.act_low))
-                next_ob, _, term, trunc, info = env.step(self._scale_action(a))
-                if info.get("diverged"):
+            walk = rollout(self.eval_env, lambda obs: rng.uniform(-1.0, 1.0, act_dim), 1,
+                           10_000_019 + episode, morphology=xi)  # fmt: skip
+            prev = next(walk)
+            for step in walk:
+                if step.diverged:
                     break
-                nxt = self._phi(info["features"])
-                obs.append(ob)
-                feats.append(phi)
-                nexts.append(nxt)
-                xis.append(xi)
-                actions.append(a)
-                ob, phi = next_ob, nxt
-                done = term or trunc
-        return tuple(np.asarray(v, dtype=np.float32) for v in (obs, feats, nexts, xis, actions))
+                rows.append((prev.obs, self.problem.phi(prev.info["features"]),
+                             self.problem.phi(step.info["features"]), xi, step.action))  # fmt: skip
+                if len(rows) == steps:
+                    return tuple(
+                        np.asarray(col, dtype=np.float32) for col in zip(*rows, strict=True)
+                    )
+                prev = step
+        raise AssertionError("unreachable")
 
     # ------------------------------------------------------------------ acting
-    def _scale_action(self, a: np.ndarray) -> np.ndarray:
-        """SAC acts in [-1, 1]; the env's bounds may differ (the humanoid's are ±0.4)."""
-        return rescale_action(a, self.act_low, self.act_high)
+    def _act(self, obs: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        with self.clock.section("act"):
+            if self.state.steps < self.config.schedule.random_action_steps:
+                return self.rng.uniform(-1.0, 1.0, self.env.action_space.shape[0])
+            return self.agent.act(obs, xi)
 
     def _run_episode(self, xi: np.ndarray) -> dict[str, Any]:
-        """One training episode on ``xi``: act, store, update every step."""
-        cfg, sched, st = self.config, self.config.schedule, self.state
-        env = self.env
-        env.unwrapped.set_morphology(xi)
-        obs, info = env.reset(seed=cfg.seed * 1_000_003 + st.episodes)
-        st.initial_states = (st.initial_states + [obs.tolist()])[-50:]
-        phi = self._phi(info["features"])
-        positions = [info["features"][self.phi_idx][self.pos_cols]]
-        pwil = not self.rewarder.rewards_at_sampling_time
-        if pwil:
-            self.rewarder.reset_episode()
-        ep_return, length, diverged, done = 0.0, 0, False, False
-        while not done:
-            if st.steps < sched.random_action_steps:
-                a = self.rng.uniform(-1.0, 1.0, len(self.act_low))
-            else:
-                a = self.agent.act(obs, xi)
-            next_obs, env_reward, term, trunc, info = env.step(self._scale_action(a))
-            if info.get("diverged"):
+        """One training episode on ``xi``: act, store, one learning step per environment step."""
+        st, clock, phi = self.state, self.clock, self.problem.phi
+        self.rewarder.start_episode()
+        walk = rollout(self.env, lambda obs: self._act(obs, xi), 1,
+                       self.config.seed * 1_000_003 + st.episodes, morphology=xi)  # fmt: skip
+        prev = next(walk)
+        st.initial_states = (st.initial_states + [prev.obs.tolist()])[-50:]
+        prev_phi = phi(prev.info["features"])
+        positions = [self.problem.positions(prev.info["features"])]
+        ep_return, diverged = 0.0, False
+        while True:
+            t0, acting = time.perf_counter(), clock.seconds.get("act", 0.0)
+            step = next(walk)
+            clock.add("env", time.perf_counter() - t0 - (clock.seconds["act"] - acting))
+            if step.diverged:
                 diverged = True
                 break
-            nphi = self._phi(info["features"])
-            stored = self.rewarder.step_reward(nphi) if pwil else env_reward
-            if self.absorbing and term:
-                absorb = self._phi(info["features"], absorbing=True)
-                absorb_stored = self.rewarder.step_reward(absorb) if pwil else 0.0
-                self.replay.add_terminal(obs, a, xi, stored, phi, absorb, absorb_stored)
-            else:
-                self.replay.add(obs, a, next_obs, xi, term, stored, phi, nphi)
-            positions.append(info["features"][self.phi_idx][self.pos_cols])
-            obs, phi = next_obs, nphi
-            ep_return += env_reward
-            length += 1
+            with clock.section("store"):
+                next_phi = self._store(prev, step, prev_phi, xi)
+                positions.append(self.problem.positions(step.info["features"]))
+            prev, prev_phi = step, next_phi
+            ep_return += step.reward
             st.steps += 1
-            done = term or trunc
-            self._learn()
-            if self._bar is not None:
-                self._bar.update(1)
-        self.optimizer.set_env_steps(st.steps)
-        return {
-            "positions": np.asarray(positions),
-            "return": ep_return,
-            "length": length,
-            "diverged": diverged,
-        }
+            with clock.section("learn"):
+                self.learn_step()
+            self.callbacks.on_step(self)
+            if step.done:
+                break
+        length = len(positions) - 1
+        return {"positions": np.asarray(positions), "return": ep_return, "length": length,
+                "diverged": diverged}  # fmt: skip
 
-    def _learn(self) -> None:
-        """Rewarder step(s), auxiliary step(s), then SAC update(s) with rewards from the updated
-        rewarder. One replay draw serves the rewarder (its first ``rewarder batch`` rows) and the
-        first SAC update (its first ``sac.batch_size`` rows)."""
-        cfg, st = self.config, self.state
-        batch_size = cfg.sac.batch_size
+    def _store(self, prev: Any, step: Any, prev_phi: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """Store ``prev → step`` (a terminal step the DAC way); returns φ(s')."""
+        phi = self.problem.phi
+        next_phi = phi(step.info["features"])
+        reward = self.rewarder.step_reward(next_phi)
+        if self.problem.absorbing and step.terminated:
+            absorb = phi(step.info["features"], absorbing=True)
+            self.replay.add_terminal(prev.obs, step.action, xi, step.reward, prev_phi, absorb,
+                                     0.0, reward, self.rewarder.step_reward(absorb))  # fmt: skip
+        else:
+            self.replay.add(prev.obs, step.action, step.obs, xi, step.terminated, step.reward,
+                            prev_phi, next_phi, step_reward=reward)  # fmt: skip
+        return next_phi
+
+    # ------------------------------------------------------------------ learning
+    def learn_step(self) -> None:
+        """One learning step: rewarder update(s), auxiliary update(s), then SAC update(s) with
+        rewards from the updated rewarder. One replay draw serves the rewarder (its first
+        ``rewarder batch`` rows) and the first SAC update (its first ``sac.batch_size`` rows).
+        The compiled step (``compile``) does the same in one call."""
+        batch_size = self.config.sac.batch_size
         rewarder_batch = self.rewarder.config.batch_size
         if len(self.replay) < max(batch_size, rewarder_batch):
             return
-        sac_on = st.steps >= cfg.schedule.rewarder_warmup_steps
+        sac_on = self.phases()["learning"] == IMITATION
         rewarder_on = self.rewarder.rewards_at_sampling_time
         if not (sac_on or rewarder_on):
             return
-        device = self.agent.device
-        drawn = self.replay.sample(max(batch_size, rewarder_batch), device=device)
+        drawn = self.replay.sample(max(batch_size, rewarder_batch), device=self.agent.device)
         fused = self._step(drawn) if self._step is not None and sac_on else None
-        if fused is not None:  # the whole step in one (compiled) call: coil/experiment/learner
+        if fused is not None:  # None: the compiled step failed once and fell back to eager
             r_info, info, reward = fused
-            if st.steps % 100 == 0:
-                self._last_losses = {
-                    **{f"rewarder/{k}": v for k, v in dict(r_info or {}).items()},
-                    **{f"sac/{k}": v for k, v in dict(info).items()},
-                    "sac/reward_mean": float(reward.mean()),
-                }
+            self._keep_losses(r_info or {}, info, reward)
             return
-        parts = []  # the rewarder's statistics: lazy mappings, read (synced) only when logged
-        if rewarder_on:
-            for k in range(cfg.rewarder.updates_per_step):
-                agent = drawn if k == 0 else self.replay.sample(rewarder_batch, device=device)
-                idx = torch.randint(0, len(self.demo_feat), (rewarder_batch,), device=device)
-                parts = [
-                    self.rewarder.update(
-                        self.demo_feat[idx],
-                        self.demo_next[idx],
-                        agent["feat"][:rewarder_batch],
-                        agent["next_feat"][:rewarder_batch],
-                    )
-                ]
-            for _ in range(cfg.prior.inverse_updates_per_step):
-                parts.append(self.rewarder.update_auxiliary(drawn))
-        losses = {k: v for part in parts for k, v in part.items()} if not sac_on else None
-        if losses is not None:
-            self._last_losses = {f"rewarder/{k}": v for k, v in losses.items()}
+        parts = self._rewarder_updates(drawn) if rewarder_on else []
+        if not sac_on:
+            self._last_losses = {f"rewarder/{k}": v for part in parts for k, v in part.items()}
             return
-        extra_loss = self.rewarder.actor_extra_loss()
-        for k in range(cfg.sac.updates_per_step):
-            source = drawn if k == 0 else self.replay.sample(batch_size, device=device)
-            batch = {name: value[:batch_size] for name, value in source.items()}
-            if rewarder_on:
-                batch["reward"] = self.rewarder.reward(batch["feat"], batch["next_feat"]).reshape(
-                    -1
+        info, reward = self._sac_updates(drawn)
+        self._keep_losses({k: v for part in parts for k, v in part.items()}, info, reward)
+
+    def _rewarder_updates(self, drawn: dict[str, torch.Tensor]) -> list[Any]:
+        """The rewarder's ``updates_per_step`` updates (each on a fresh imitator batch after the
+        first) and the auxiliary ones; their statistics are lazy mappings (read = device sync)."""
+        cfg, device = self.config, self.agent.device
+        rewarder_batch = self.rewarder.config.batch_size
+        parts = []
+        for k in range(cfg.rewarder.updates_per_step):
+            agent = drawn if k == 0 else self.replay.sample(rewarder_batch, device=device)
+            idx = torch.randint(0, len(self.demo_feat), (rewarder_batch,), device=device)
+            parts = [
+                self.rewarder.update(
+                    self.demo_feat[idx],
+                    self.demo_next[idx],
+                    agent["feat"][:rewarder_batch],
+                    agent["next_feat"][:rewarder_batch],
                 )
-            else:
-                batch["reward"] = batch["env_reward"]
+            ]
+        for _ in range(cfg.prior.inverse_updates_per_step):
+            parts.append(self.rewarder.update_auxiliary(drawn))
+        return parts
+
+    def _sac_updates(self, drawn: dict[str, torch.Tensor]) -> tuple[Any, torch.Tensor]:
+        """SAC's ``updates_per_step`` updates with the rewarder's batch rewards and its extra
+        actor loss (SAIL's prior); the first uses the step's draw."""
+        batch_size = self.config.sac.batch_size
+        extra_loss = self.rewarder.actor_extra_loss()
+        for k in range(self.config.sac.updates_per_step):
+            source = drawn if k == 0 else self.replay.sample(batch_size, device=self.agent.device)
+            batch = {name: value[:batch_size] for name, value in source.items()}
+            batch["reward"] = self.rewarder.batch_reward(batch)
             info = self.agent.update(batch, actor_extra_loss=extra_loss)
-        if st.steps % 100 == 0:  # reading losses syncs devices: do it sparingly
+        return info, batch["reward"]
+
+    def _keep_losses(self, rewarder_info: Any, sac_info: Any, reward: torch.Tensor) -> None:
+        """Keep the step's losses every 100 steps (reading them syncs devices)."""
+        if self.state.steps % 100 == 0:
             self._last_losses = {
-                **{f"rewarder/{k}": v for part in parts for k, v in part.items()},
-                **{f"sac/{k}": v for k, v in dict(info).items()},
-                "sac/reward_mean": float(batch["reward"].mean()),
+                **{f"rewarder/{k}": v for k, v in dict(rewarder_info).items()},
+                **{f"sac/{k}": v for k, v in dict(sac_info).items()},
+                "sac/reward_mean": float(reward.mean()),
             }
 
     # ------------------------------------------------------------------ morphology
+    def _history(self) -> list[tuple[np.ndarray, float]]:
+        return [(np.asarray(x), float(y)) for x, y in self.state.history]
+
     def _next_morphology(self) -> np.ndarray:
-        st, sched = self.state, self.config.schedule
-        history = [(np.asarray(x), float(y)) for x, y in st.history]
-        if not self.method.adapts_morphology:
+        body = self.phases()["body"]
+        if body == FIXED_BODY:
             return self.space.default
-        if st.steps < sched.morphology_warmup_steps:
+        if body == RANDOM_MORPHOLOGIES:
             return self.space.sample(self.rng)
-        if self.method.optimizer == "qfunction" and st.initial_states:
-            self.optimizer.set_initial_states(np.asarray(st.initial_states))
-        return self.optimizer.propose(history)
+        return self.optimizer.propose(self._history(), self._optimizer_context())
 
     def best_morphology(self) -> np.ndarray:
-        history = [(np.asarray(x), float(y)) for x, y in self.state.history]
+        """The body the run reports: the optimiser's recommendation from the history."""
+        history = self._history()
         if not history or not self.method.adapts_morphology:
             return self.space.default
-        if self.method.optimizer == "qfunction" and self.state.initial_states:
-            self.optimizer.set_initial_states(np.asarray(self.state.initial_states))
-        return self.optimizer.best(history)
+        return self.optimizer.best(history, self._optimizer_context())
 
     # ------------------------------------------------------------------ evaluation
-    def evaluate(self, xi: np.ndarray, episodes: int, seed: int = 2_000_003) -> dict[str, Any]:
+    def evaluate(self, xi: np.ndarray, episodes: int, seed: int = EVAL_SEED) -> dict[str, Any]:
         """Deterministic episodes on ``xi``: distance of each, and of all frames stacked."""
-        env = self.eval_env
-        env.unwrapped.set_morphology(xi)
-        runs, returns = [], []
-        for i in range(episodes):
-            obs, info = env.reset(seed=seed + i)
-            frames = [info["features"][self.phi_idx][self.pos_cols]]
-            done, ret = False, 0.0
-            while not done:
-                a = self.agent.act(obs, xi, deterministic=True)
-                obs, r, term, trunc, info = env.step(self._scale_action(a))
-                if info.get("diverged"):
-                    break
-                frames.append(info["features"][self.phi_idx][self.pos_cols])
-                ret += r
-                done = term or trunc
-            runs.append(np.asarray(frames))
-            returns.append(ret)
-        ground = self.config.metric.ground
-        per_episode = episode_distances(runs, self.demo_positions, ground)
-        stacked = wasserstein(np.concatenate(runs), np.concatenate(self.demo_positions), ground)
-        return {
-            "distance_mean": float(per_episode.mean()),
-            "distance_std": float(per_episode.std()),
-            "distance_stacked": float(stacked),
-            "return_mean": float(np.mean(returns)),
-            "length_mean": float(np.mean([len(r) - 1 for r in runs])),
-        }
+        policy = lambda obs, body: self.agent.act(obs, body, deterministic=True)  # noqa: E731
+        return self.problem.evaluate(policy, xi, episodes, seed)
 
     # ------------------------------------------------------------------ the loop
     def run(self, resume: bool = False) -> dict[str, Any]:
@@ -471,68 +393,63 @@ class CoImitation:
         worker beside the learner and collected before anything needs them."""
         self._prepare(resume)
         st, sched = self.state, self.config.schedule
-        started = time.perf_counter() - st.wall_s
+        self._started = time.perf_counter() - st.wall_s
         distances = EpisodeDistances(self.demo_positions, self.config.metric.ground)
         try:
+            self.callbacks.on_run_start(self)
             while st.steps < sched.total_steps:
-                xi = np.asarray(st.xi)
-                t0 = time.perf_counter()
-                result = self._run_episode(xi)
-                st.episodes += 1
-                self._queue_episode(result, xi, time.perf_counter() - t0, distances)
-                self._log_losses()
-                if self._block_complete(distances):
-                    self._log_distances(distances.collect())
-                    self._score_morphology(xi)
-                if st.episodes % sched.eval_every_episodes == 0:
-                    self._evaluate_and_log()
-                st.wall_s = time.perf_counter() - started
-                checkpoint = st.episodes % sched.checkpoint_every_episodes == 0
-                if checkpoint or st.steps >= sched.total_steps:
-                    self._log_distances(distances.collect())  # a checkpoint holds them all
-                    self.save_checkpoint()
-                else:
-                    self._log_distances(distances.collect(wait=False))
-            self._log_distances(distances.collect())
+                self._train_episode(distances)
+            self._collect(distances, wait=True)
             if st.episodes % sched.eval_every_episodes != 0:
-                self._evaluate_and_log()  # every run ends with an evaluation of its best ξ
+                self._evaluate_best()  # every run ends with an evaluation of its best ξ
         finally:
             distances.close()
-            self._bar.close()
-            self.logger.close()
+            self.callbacks.on_close(self)
         return self.finish()
 
+    def _train_episode(self, distances: EpisodeDistances) -> None:
+        """An episode on the current body, then what its end triggers: the block's score and
+        the next body, an evaluation, a checkpoint."""
+        st, sched = self.state, self.config.schedule
+        xi = np.asarray(st.xi)
+        t0 = time.perf_counter()
+        result = self._run_episode(xi)
+        st.episodes += 1
+        self._queue_episode(result, xi, time.perf_counter() - t0, distances)
+        if any(k.startswith("sac/") for k in self._last_losses):
+            self.callbacks.on_losses(self, self._last_losses)
+        if self._block_complete(distances):
+            self._collect(distances, wait=True)
+            with self.clock.section("morphology"):
+                self._score_morphology(xi)
+        if st.episodes % sched.eval_every_episodes == 0:
+            self._evaluate_best()
+        st.wall_s = time.perf_counter() - self._started
+        self._collect(distances, wait=self.checkpoint_due())  # a checkpoint holds them all
+        self.callbacks.on_episode_end(self)
+
+    def checkpoint_due(self) -> bool:
+        """At every ``checkpoint_every_episodes``-th episode end and at the run's last."""
+        st, sched = self.state, self.config.schedule
+        return st.episodes % sched.checkpoint_every_episodes == 0 or st.steps >= sched.total_steps
+
     def _prepare(self, resume: bool) -> None:
-        """Validate, then load the checkpoint or start the run directory and pre-train; open the
-        logs and the progress bar."""
-        cfg, sched = self.config, self.config.schedule
-        cfg.validate()  # before anything is written
+        """Validate, then load the checkpoint or start the run directory and pre-train."""
+        self.config.validate()  # before anything is written
+        self.resumed = resume
         if resume:
             check_demonstrations(self.dir, self.demos)
             self.load_checkpoint()
-        else:
-            if (self.dir / "checkpoint").exists():
-                raise RunDirectoryError(
-                    f"{self.dir} already holds a run; use --resume to continue "
-                    "it or choose another --out"
-                )
-            self.dir.mkdir(parents=True, exist_ok=True)
-            cfg.save(self.dir / "config.json")
-            record_run_start(self.dir, self.demos)
-            self.pretrain()
-        st = self.state  # bound after a resume replaced it
-        # purge what the killed run logged after its checkpoint (steps > st.steps), keep the rest
-        self.logger = RunLogger(self.dir, purge_step=st.steps + 1 if resume else None)
-        self.logger.truncate_after(st.episodes)
-        self._bar = tqdm(
-            total=sched.total_steps,
-            initial=st.steps,
-            unit="step",
-            desc=f"{cfg.method} {cfg.task}",
-            disable=not self.progress,
-            smoothing=0.05,
-            dynamic_ncols=True,
-        )
+            return
+        if (self.dir / "checkpoint").exists():
+            raise RunDirectoryError(
+                f"{self.dir} already holds a run; use --resume to continue "
+                "it or choose another --out"
+            )
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.config.save(self.dir / "config.json")
+        record_run_start(self.dir, self.demos)
+        self.pretrain()
 
     def _queue_episode(
         self, result: dict[str, Any], xi: np.ndarray, elapsed: float, distances: EpisodeDistances
@@ -554,37 +471,15 @@ class CoImitation:
         }
         distances.submit(row, result["positions"] if measured else None)
 
-    def _log_distances(self, ready: list[tuple[dict[str, Any], float]]) -> None:
-        """Log collected episodes (in order); their distances join the block's."""
+    def _collect(self, distances: EpisodeDistances, wait: bool) -> None:
+        """Log the episodes whose distances are ready (all of them with ``wait``), in order;
+        their distances join the block's."""
+        with self.clock.section("distances"):
+            ready = distances.collect(wait=wait)
         for row, distance in ready:
             if math.isfinite(distance):
                 self.state.block_distances.append(distance)
-            self.logger.row("episodes", **{**row, "distance": distance})
-            self.logger.scalars(
-                row["steps"],
-                "episode",
-                {
-                    "distance": distance,
-                    "env_return": row["env_return"],
-                    "steps_per_s": row["steps_per_s"],
-                },
-            )
-            xi = " ".join(f"{v:.2g}" for v in self.state.xi)
-            self._bar.set_postfix_str(
-                f"ep {row['episode']} ξ[{xi}] dist {distance:.3f}", refresh=False
-            )
-
-    def _log_losses(self) -> None:
-        st = self.state
-        if any(k.startswith("sac/") for k in self._last_losses):
-            self.logger.row(
-                "losses",
-                lenient=True,
-                episode=st.episodes,
-                steps=st.steps,
-                **{k.replace("/", "_"): v for k, v in sorted(self._last_losses.items())},
-            )
-            self.logger.scalars(st.steps, "train", self._last_losses)
+            self.callbacks.on_episode(self, {**row, "distance": distance})
 
     def _block_complete(self, distances: EpisodeDistances) -> bool:
         """``N_ξ`` measured episodes on this body, or ``N_ξ`` episodes with at least one measured
@@ -598,52 +493,26 @@ class CoImitation:
         st = self.state
         y = float(np.mean(st.block_distances))
         st.history.append([list(map(float, xi)), y])
-        names = self.space.names
-        self.logger.row(
-            "morphologies",
-            episode=st.episodes,
-            steps=st.steps,
-            index=len(st.history),
-            y=y,
-            **{f"xi_{n}": v for n, v in zip(names, xi, strict=True)},
-        )
-        self.logger.scalars(
-            st.steps, "morphology", {"y": y, **dict(zip(names, map(float, xi), strict=True))}
-        )
+        self.callbacks.on_morphology(self, list(map(float, xi)), y)
         st.block_distances = []
         st.xi = list(map(float, self._next_morphology()))
 
-    def _evaluate_and_log(self) -> dict[str, Any]:
-        st, sched = self.state, self.config.schedule
-        xi_best = self.best_morphology()
-        ev = self.evaluate(xi_best, sched.eval_episodes)
-        st.best_eval = (
-            ev["distance_stacked"]
-            if st.best_eval is None
-            else min(st.best_eval, ev["distance_stacked"])
-        )
-        self.logger.row(
-            "evaluations",
-            episode=st.episodes,
-            steps=st.steps,
-            **ev,
-            baseline=self.baseline,
-            **{f"xi_{n}": v for n, v in zip(self.space.names, xi_best, strict=True)},
-        )
-        self.logger.scalars(st.steps, "eval", {**ev, "baseline": self.baseline})
+    def _evaluate_best(self) -> dict[str, Any]:
+        st = self.state
+        with self.clock.section("evaluate"):
+            xi_best = self.best_morphology()
+            ev = self.evaluate(xi_best, self.config.schedule.eval_episodes)
+        stacked = ev["distance_stacked"]
+        st.best_eval = stacked if st.best_eval is None else min(st.best_eval, stacked)
+        self.callbacks.on_evaluation(self, {**ev, "xi": xi_best})
         return ev
 
     def finish(self) -> dict[str, Any]:
+        """Write ``policy.pt``, ``final_morphology.json`` and ``summary.json`` (in the manifest)."""
         st = self.state
         xi_best = self.best_morphology()
         hashes = {"policy.pt": write_bytes_atomic(self.dir / "policy.pt", self._agent_bytes())}
-        evals = []
-        path = self.logger.path("evaluations")
-        if path.exists():
-            from coil.experiment.logger import read_table
-
-            evals = read_table(path)
-        final = float(evals[-1]["distance_stacked"]) if evals else None
+        evals = self.run_dir.table("evaluations")
         summary = {
             "task": self.config.task,
             "method": self.config.method,
@@ -653,7 +522,7 @@ class CoImitation:
             "morphologies": len(st.history),
             "diverged_episodes": st.diverged_episodes,
             "best_morphology": dict(zip(self.space.names, map(float, xi_best), strict=True)),
-            "final_distance": final,
+            "final_distance": float(evals[-1]["distance_stacked"]) if evals else None,
             "best_distance": st.best_eval,
             "demonstrations_baseline": self.baseline,
             "ground": self.config.metric.ground,
@@ -675,62 +544,28 @@ class CoImitation:
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
-        """Write ``checkpoint/`` atomically: build ``checkpoint.tmp`` then swap it in."""
-        tmp, final, old = (
-            self.dir / "checkpoint.tmp",
-            self.dir / "checkpoint",
-            self.dir / "checkpoint.old",
-        )
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir()
-        rng = {"loop": self.rng.bit_generator.state, "torch": torch.get_rng_state().tolist()}
-        state = {
-            "loop": self.state.__dict__,
-            "optimizer": self.optimizer.state_dict(),
-            "rng": rng,
-            "env_np_random": None,
-        }
-        manifest = Manifest(tmp, CHECKPOINT_FORMAT)
-        for name, data in (
-            ("agent.pt", self._agent_bytes()),
-            ("rewarder.pt", torch_bytes(self.rewarder.state_dict())),
-            ("replay.npz", npz_bytes(self.replay.state_dict())),
-            ("state.json", json.dumps(_encode(state)).encode()),
-        ):
-            manifest.record(name, write_bytes_atomic(tmp / name, data))
-        manifest.write()  # last: a checkpoint directory with a manifest is complete
-        if final.exists():
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(final, old)
-        os.replace(tmp, final)
-        shutil.rmtree(old, ignore_errors=True)
+        """Write ``checkpoint/`` atomically (see :mod:`coil.experiment.checkpoint`)."""
+        with self.clock.section("checkpoint"):
+            rng = {"loop": self.rng.bit_generator.state, "torch": torch.get_rng_state().tolist()}
+            state = {"loop": self.state.__dict__, "optimizer": self.optimizer.state_dict(),
+                     "rng": rng, "env_np_random": None}  # fmt: skip
+            write_checkpoint(self.dir, {
+                "agent.pt": self._agent_bytes(),
+                "rewarder.pt": torch_bytes(self.rewarder.state_dict()),
+                "replay.npz": npz_bytes(self.replay.state_dict()),
+                "state.json": state_bytes(state),
+            })  # fmt: skip
+        self.callbacks.on_checkpoint(self)
 
     def load_checkpoint(self) -> None:
         """Restore the newest checkpoint, every file verified against its manifest first."""
-        final, old = self.dir / "checkpoint", self.dir / "checkpoint.old"
-        source = final if (final / "state.json").exists() else old
-        if not (source / "state.json").exists():
-            raise RunDirectoryError(f"{self.dir} has no checkpoint to resume from")
-        files = ("agent.pt", "rewarder.pt", "replay.npz", "state.json")
-        manifest = Manifest.read(source, CHECKPOINT_FORMAT)
-        if manifest.exists:
-            manifest.verify_all(files)
-        else:
-            print(
-                f"coil: warning: {source} has no {manifest.path.name} (written by an older coil); "
-                "its files are not verified",
-                file=sys.stderr,
-            )
-        where = source / "state.json"
-        state = _decode(read_json_object(where, "checkpoint state"))
+        source, state = open_checkpoint(self.dir)
         for name, restore in (
             ("agent.pt", lambda p: self.agent.load_state_dict(load_torch(p, self.agent.device))),
-            (
-                "rewarder.pt",
-                lambda p: self.rewarder.load_state_dict(load_torch(p, self.config.device)),
-            ),
+            ("rewarder.pt",
+             lambda p: self.rewarder.load_state_dict(load_torch(p, self.config.device))),
             ("replay.npz", lambda p: self.replay.load_state_dict(load_npz(p))),
-        ):
+        ):  # fmt: skip
             try:
                 restore(source / name)
             except (KeyError, TypeError, ValueError, RuntimeError) as exc:
@@ -745,18 +580,13 @@ class CoImitation:
             self.rng.bit_generator.state = state["rng"]["loop"]
             torch.set_rng_state(torch.tensor(state["rng"]["torch"], dtype=torch.uint8))
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            where = source / "state.json"
             raise IntegrityError(f"{where}: not a checkpoint state ({_one_line(exc)})") from exc
 
 
 def load_run_config(run_dir: str | os.PathLike) -> RunConfig:
     """A run's ``config.json``, verified against the run's manifest."""
-    path = Path(run_dir) / "config.json"
-    if not Path(run_dir).is_dir():
-        raise RunDirectoryError(f"{run_dir} is not a run directory (no such directory)")
-    if not path.exists():
-        raise RunDirectoryError(f"{run_dir} is not a run directory (no config.json)")
-    verify_run(run_dir, ["config.json"])
-    return RunConfig.load(path)
+    return RunDir(run_dir).config()
 
 
 def _one_line(exc: BaseException) -> str:

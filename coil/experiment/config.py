@@ -567,16 +567,15 @@ def _migrate(d: dict[str, Any], method: str) -> dict[str, Any]:
     ``"rewarder": {"extra": {...}}`` to its rewarder's section (``vae_scaler`` to ``prior``,
     the shared options to ``rewarder``); a key that section lacks lists the valid ones.
     """
-    from coil.experiment.tasks import METHODS
+    from coil.experiment.tasks import get_method
 
     rewarder = d.get("rewarder")
     if "optimizer" not in d and not (isinstance(rewarder, dict) and "extra" in rewarder):
         return d
     d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in d.items()}
-    if method not in METHODS:
-        raise ConfigError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    chosen = get_method(method)
     if "optimizer" in d:
-        name = METHODS[method].optimizer
+        name = chosen.optimizer
         options = _json_object(d.pop("optimizer"), "optimizer")
         section = optimizer_sections().get(name)
         valid = [f.name for f in dataclasses.fields(section)] if section else []
@@ -588,7 +587,7 @@ def _migrate(d: dict[str, Any], method: str) -> dict[str, Any]:
                 )
             d.setdefault(name, {})[key] = value
     if isinstance(d.get("rewarder"), dict) and "extra" in d["rewarder"]:
-        name = METHODS[method].rewarder
+        name = chosen.rewarder
         options = _json_object(d["rewarder"].pop("extra"), "rewarder.extra")
         section = rewarder_sections().get(name)
         own = [f.name for f in dataclasses.fields(section)] if section else []
@@ -815,7 +814,7 @@ def check_device(device: str, name: str = "device") -> str:
 
 def validate_config(config: RunConfig, check_device: bool = True) -> None:
     """Every check of :meth:`RunConfig.validate`."""
-    from coil.experiment.tasks import METHODS, get_task
+    from coil.experiment.tasks import get_method, get_task
 
     try:
         get_task(config.task)  # a registered task, or a robot given by MJCF + body file
@@ -823,15 +822,14 @@ def validate_config(config: RunConfig, check_device: bool = True) -> None:
         raise
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    if config.method not in METHODS:
-        raise ConfigError(f"unknown method {config.method!r}; valid methods: {', '.join(METHODS)}")
+    method = get_method(config.method)  # a named method or REWARDER+OPTIMISER
     for key in CONSTRAINTS:
         value = _get(config, key)
         if value is not _MISSING:
             check_setting(key, value)
     from coil.imitation.base import _REGISTRY
 
-    rewarder = METHODS[config.method].rewarder
+    rewarder = method.rewarder
     if rewarder in _REGISTRY:  # the rewarder config's own checks (GAIL's dropout range, ...)
         config_cls = _REGISTRY[rewarder].config_cls
         names = {f.name for f in dataclasses.fields(config_cls)}

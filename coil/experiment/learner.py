@@ -46,6 +46,7 @@ import torch
 from torch import Tensor, nn
 
 from coil.imitation.base import Rewarder
+from coil.imitation.sail import SAIL
 from coil.rl.networks import _HALF_LOG_2PI, _LOG_2, LOG_STD_MAX, LOG_STD_MIN
 from coil.rl.sac import SAC, UpdateInfo
 
@@ -213,7 +214,7 @@ def unsupported_reason(agent: SAC, rewarder: Rewarder | None, counts: Mapping[st
         if n != 1:
             return f"{name}={n} (the compiled step does one of each)"
     if rewarder is not None and rewarder.rewards_at_sampling_time:
-        if rewarder.name != "sail":
+        if not isinstance(rewarder, SAIL):
             return f"rewarder {rewarder.name!r} (only SAIL's update is written out)"
         if rewarder.config.reward_standardize != "batch":
             return f"SAIL reward_standardize={rewarder.config.reward_standardize!r}"
@@ -224,7 +225,7 @@ class LearningStep:
     """Rewarder update, ``g_inv`` update, batch rewards and SAC update as one function.
 
     ``rewarder`` is SAIL (trained and scoring the batch) or ``None`` (the batch's stored
-    ``env_reward`` is used, as for PWIL). Call it with the replay draw of the step; it returns
+    ``step_reward`` is used, as for PWIL). Call it with the replay draw of the step; it returns
     ``(rewarder_stats, sac_info, rewards)`` with every statistic still a tensor.
     ``mode``: ``None`` (eager execution of the functional step, for tests), or a
     ``torch.compile`` mode (``"default"``, ``"max-autotune-no-cudagraphs"``,
@@ -397,66 +398,82 @@ class LearningStep:
     def _step(
         self, st: dict[str, Any], batch: dict[str, Tensor], noise: dict[str, Tensor]
     ) -> tuple[dict[str, Tensor], dict[str, Tensor], Tensor, Tensor]:
-        sb, rb = self.sac_batch, self.rewarder_batch
+        sb = self.sac_batch
         r_stats: dict[str, Tensor] = {}
         expert_in = batch["feat"].new_zeros(0)
         sac = {k: v[:sb] for k, v in batch.items()}
-        if self.sail is not None:
-            c = self.sail.config
-            idx = noise["demo_idx"]
-            expert_in = self._inputs(st["norm"], self.demo_feat[idx], self.demo_next[idx])
-            agent_in = self._inputs(st["norm"], batch["feat"][:rb], batch["next_feat"][:rb])
-            x_hat = noise["gp_eps"] * expert_in + (1.0 - noise["gp_eps"]) * agent_in
-
-            def critic_loss(params: list[Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
-                se = _mlp(params, expert_in).squeeze(-1)
-                sa = _mlp(params, agent_in).squeeze(-1)
-                grad = _mlp_input_grad(params, x_hat)
-                gp = ((grad.square().sum(dim=1) + 1e-12).sqrt() - 1.0).square().mean()
-                loss = sa.mean() - se.mean() + c.gp_weight * gp
-                se_m, sa_m = se.detach().mean(), sa.detach().mean()
-                return loss, {
-                    "critic_loss": loss.detach(),
-                    "critic_gp": gp.detach(),
-                    "critic_w_estimate": se_m - sa_m,
-                    "critic_expert_mean": se_m,
-                    "critic_agent_mean": sa_m,
-                }
-
-            grads, (_, r_stats) = torch.func.grad_and_value(critic_loss, has_aux=True)(
-                st["r_critic"]
-            )
-            _adam_step(self._critic_r_adam.settings, st["r_critic"], grads, st["r_opt"])
-            if self.g_inv is not None and self.train_g_inv:
-                xi_all = batch["xi"] if self.g_inv.xi_dim else batch["feat"]
-
-                def ginv_loss(params: list[Tensor]) -> Tensor:
-                    pred = self._ginv_forward(
-                        params, st["ginv_buf"], batch["feat"], batch["next_feat"], xi_all
-                    )
-                    return (pred - batch["action"]).square().mean()
-
-                g_grads, g_loss = torch.func.grad_and_value(ginv_loss)(st["ginv"])
-                _adam_step(self._ginv_adam.settings, st["ginv"], g_grads, st["ginv_opt"])
-                r_stats = {**r_stats, "inv_dyn_loss": g_loss}
-            values = _mlp(st["r_critic"], self._inputs(st["norm"], sac["feat"], sac["next_feat"]))
-            values = values.squeeze(-1)
-            std = values.std(correction=1) if sb > 1 else values.new_zeros(())
-            reward = ((values - values.mean()) / (std + 1e-8) + 1.0) * c.reward_scale
-        else:
-            reward = sac["env_reward"]
-        reward = reward.reshape(sb)
-
         prior_target = None
-        if self.sail is not None and self.g_inv is not None:
-            feat = sac["feat"]
-            enc, dec, vb = st["vae_enc"], st["vae_dec"], st["vae_buf"]
-            mu = _mlp(enc, (feat - vb[0]) / vb[1]).chunk(2, dim=-1)[0]
-            predicted = feat + vb[2] + vb[3] * _mlp(dec, mu)
-            xi_s = sac["xi"] if self.g_inv.xi_dim else feat
-            prior_target = self._ginv_forward(st["ginv"], st["ginv_buf"], feat, predicted, xi_s)
+        if self.sail is not None:
+            r_stats, expert_in = self._critic_update(st, batch, noise)
+            if self.g_inv is not None and self.train_g_inv:
+                r_stats = {**r_stats, "inv_dyn_loss": self._ginv_update(st, batch)}
+            reward = self._sail_reward(st, sac)
+            if self.g_inv is not None:
+                prior_target = self._prior_target(st, sac)
+        else:
+            reward = sac["step_reward"].reshape(sb)  # stored when collected (PWIL)
         sac_stats = self._sac_update(st, sac, reward, noise, prior_target)
         return r_stats, sac_stats, reward, expert_in
+
+    def _critic_update(
+        self, st: dict[str, Any], batch: dict[str, Tensor], noise: dict[str, Tensor]
+    ) -> tuple[dict[str, Tensor], Tensor]:
+        """SAIL's WGAN-GP critic step (:meth:`SAIL._update`), penalty gradient written out."""
+        c, rb, idx = self.sail.config, self.rewarder_batch, noise["demo_idx"]
+        expert_in = self._inputs(st["norm"], self.demo_feat[idx], self.demo_next[idx])
+        agent_in = self._inputs(st["norm"], batch["feat"][:rb], batch["next_feat"][:rb])
+        x_hat = noise["gp_eps"] * expert_in + (1.0 - noise["gp_eps"]) * agent_in
+
+        def critic_loss(params: list[Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
+            se = _mlp(params, expert_in).squeeze(-1)
+            sa = _mlp(params, agent_in).squeeze(-1)
+            grad = _mlp_input_grad(params, x_hat)
+            gp = ((grad.square().sum(dim=1) + 1e-12).sqrt() - 1.0).square().mean()
+            loss = sa.mean() - se.mean() + c.gp_weight * gp
+            se_m, sa_m = se.detach().mean(), sa.detach().mean()
+            return loss, {
+                "critic_loss": loss.detach(),
+                "critic_gp": gp.detach(),
+                "critic_w_estimate": se_m - sa_m,
+                "critic_expert_mean": se_m,
+                "critic_agent_mean": sa_m,
+            }
+
+        grads, (_, r_stats) = torch.func.grad_and_value(critic_loss, has_aux=True)(st["r_critic"])
+        _adam_step(self._critic_r_adam.settings, st["r_critic"], grads, st["r_opt"])
+        return r_stats, expert_in
+
+    def _ginv_update(self, st: dict[str, Any], batch: dict[str, Tensor]) -> Tensor:
+        """One online ``g_inv`` step on the whole draw; returns its loss."""
+        xi_all = batch["xi"] if self.g_inv.xi_dim else batch["feat"]
+
+        def ginv_loss(params: list[Tensor]) -> Tensor:
+            pred = self._ginv_forward(
+                params, st["ginv_buf"], batch["feat"], batch["next_feat"], xi_all
+            )
+            return (pred - batch["action"]).square().mean()
+
+        g_grads, g_loss = torch.func.grad_and_value(ginv_loss)(st["ginv"])
+        _adam_step(self._ginv_adam.settings, st["ginv"], g_grads, st["ginv_opt"])
+        return g_loss
+
+    def _sail_reward(self, st: dict[str, Any], sac: dict[str, Tensor]) -> Tensor:
+        """The updated critic's batch-standardised reward (``reward_standardize="batch"``)."""
+        sb = self.sac_batch
+        values = _mlp(st["r_critic"], self._inputs(st["norm"], sac["feat"], sac["next_feat"]))
+        values = values.squeeze(-1)
+        std = values.std(correction=1) if sb > 1 else values.new_zeros(())
+        reward = ((values - values.mean()) / (std + 1e-8) + 1.0) * self.sail.config.reward_scale
+        return reward.reshape(sb)
+
+    def _prior_target(self, st: dict[str, Any], sac: dict[str, Tensor]) -> Tensor:
+        """The policy prior's action ``g_inv(φ(s), VAE-predicted φ(s'), ξ)``."""
+        feat = sac["feat"]
+        enc, dec, vb = st["vae_enc"], st["vae_dec"], st["vae_buf"]
+        mu = _mlp(enc, (feat - vb[0]) / vb[1]).chunk(2, dim=-1)[0]
+        predicted = feat + vb[2] + vb[3] * _mlp(dec, mu)
+        xi_s = sac["xi"] if self.g_inv.xi_dim else feat
+        return self._ginv_forward(st["ginv"], st["ginv_buf"], feat, predicted, xi_s)
 
     def _sac_update(
         self,
@@ -467,26 +484,9 @@ class LearningStep:
         prior_target: Tensor | None,
     ) -> dict[str, Tensor]:
         """:meth:`coil.rl.sac.SAC.update`, functionally (same losses, same order of steps)."""
-        obs, next_obs, n = b["obs"], b["next_obs"], self.sac_batch
-        xi = b["xi"] if self.morph_dim else obs.new_zeros(n, 0)
-        flag = next_flag = keep = None
-        parts, next_parts = [obs, xi], [next_obs, xi]
-        if self.absorbing:
-            flag, next_flag = b["absorbing"], b["next_absorbing"]
-            parts.append(flag.reshape(-1, 1))
-            next_parts.append(next_flag.reshape(-1, 1))
-            keep = 1.0 - flag
-        x, next_x = torch.cat(parts, dim=-1), torch.cat(next_parts, dim=-1)
-        not_done = 1.0 - b["done"].reshape(n)
+        x, next_x, next_flag, keep = self._sac_inputs(b)
         alpha = st["log_alpha"][0].exp()
-
-        next_action, next_log_prob, _ = _actor(st["actor"], next_x, noise["eps_next"])
-        if next_flag is not None:
-            next_action = next_action * (1.0 - next_flag).unsqueeze(-1)
-            next_log_prob = next_log_prob * (1.0 - next_flag)
-        next_q = _ensemble(st["target"], torch.cat([next_x, next_action], dim=-1)).squeeze(-1)
-        soft_next_v = next_q.min(dim=0).values - alpha * next_log_prob
-        target_q = reward + self.gamma * not_done * soft_next_v
+        target_q = self._soft_target(st, b, reward, next_x, next_flag, alpha, noise)
         x_action = torch.cat([x, b["action"]], dim=-1)
         sail = self.sail
 
@@ -535,6 +535,43 @@ class LearningStep:
                  "actor_extra_loss"]  # fmt: skip
         stats["alpha"] = alpha
         return {k: stats[k] for k in order if k in stats}
+
+    def _sac_inputs(
+        self, b: dict[str, Tensor]
+    ) -> tuple[Tensor, Tensor, Tensor | None, Tensor | None]:
+        """Critic and actor inputs ``[obs, ξ(, absorbing)]`` of s and s', the next-state
+        absorbing flags and the mask of states that are not absorbing."""
+        obs, next_obs, n = b["obs"], b["next_obs"], self.sac_batch
+        xi = b["xi"] if self.morph_dim else obs.new_zeros(n, 0)
+        next_flag = keep = None
+        parts, next_parts = [obs, xi], [next_obs, xi]
+        if self.absorbing:
+            flag, next_flag = b["absorbing"], b["next_absorbing"]
+            parts.append(flag.reshape(-1, 1))
+            next_parts.append(next_flag.reshape(-1, 1))
+            keep = 1.0 - flag
+        return torch.cat(parts, dim=-1), torch.cat(next_parts, dim=-1), next_flag, keep
+
+    def _soft_target(
+        self,
+        st: dict[str, Any],
+        b: dict[str, Tensor],
+        reward: Tensor,
+        next_x: Tensor,
+        next_flag: Tensor | None,
+        alpha: Tensor,
+        noise: dict[str, Tensor],
+    ) -> Tensor:
+        """``r + γ (1 − done) (min Q_target(s', a') − α log π(a'|s'))``; in s_abs the null
+        action and no entropy."""
+        not_done = 1.0 - b["done"].reshape(self.sac_batch)
+        next_action, next_log_prob, _ = _actor(st["actor"], next_x, noise["eps_next"])
+        if next_flag is not None:
+            next_action = next_action * (1.0 - next_flag).unsqueeze(-1)
+            next_log_prob = next_log_prob * (1.0 - next_flag)
+        next_q = _ensemble(st["target"], torch.cat([next_x, next_action], dim=-1)).squeeze(-1)
+        soft_next_v = next_q.min(dim=0).values - alpha * next_log_prob
+        return reward + self.gamma * not_done * soft_next_v
 
 
 # ------------------------------------------------------------------------------ resolution

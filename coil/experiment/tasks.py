@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from coil.demos.format import Demonstrations
+from coil.errors import ConfigError
 from coil.markers import FeatureSelection
 
 SHIPPED_DEMOS = Path(__file__).resolve().parents[1] / "data" / "demos"
@@ -248,8 +249,23 @@ def get_task(name: str) -> Task:
         ) from None
 
 
+#: A method not in :data:`METHODS` may be named ``REWARDER+OPTIMISER`` (``gail+cmaes``): any pair
+#: from the two registries, so a new rewarder or optimiser needs no entry here.
+METHOD_SEPARATOR = "+"
+
+
 def get_method(name: str) -> Method:
-    try:
+    """A named method, or the pair ``REWARDER+OPTIMISER`` of registered components."""
+    if name in METHODS:
         return METHODS[name]
-    except KeyError:
-        raise ValueError(f"unknown method {name!r}; valid methods: {', '.join(METHODS)}") from None
+    from coil.imitation import rewarder_names
+    from coil.morpho import OPTIMIZERS
+
+    rewarder, sep, optimizer = name.partition(METHOD_SEPARATOR)
+    if sep and rewarder in rewarder_names() and optimizer in OPTIMIZERS:
+        return Method(name, rewarder, optimizer, f"{rewarder} rewards, {optimizer} bodies")
+    raise ConfigError(
+        f"unknown method {name!r}; valid methods: {', '.join(METHODS)}, or REWARDER+OPTIMISER "
+        f"with a rewarder in {{{', '.join(rewarder_names())}}} and an optimiser in "
+        f"{{{', '.join(sorted(OPTIMIZERS))}}}"
+    )

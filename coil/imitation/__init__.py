@@ -5,10 +5,16 @@ the interface and the training-loop contract, :mod:`coil.imitation.pwil` for the
 PWIL contract, and :mod:`coil.imitation.cache` for caching pre-trained SAIL models.
 """
 
+import importlib
+import pkgutil
+
 from coil.imitation.base import (
     FeatureNormalizer,
+    PretrainContext,
     Rewarder,
     RewarderConfig,
+    RewarderContext,
+    build_rewarder,
     make_rewarder,
     rewarder_names,
 )
@@ -20,6 +26,11 @@ from coil.imitation.pwil import PWIL, PWILConfig
 from coil.imitation.sail import SAIL, SAILConfig, policy_prior_loss
 from coil.imitation.vae import NextStateVAE, pretrain_vae
 
+# Every module of this package, so a rewarder in a new file (``@register_rewarder``) is known
+# without an edit here.
+for _module in pkgutil.iter_modules(__path__):
+    importlib.import_module(f"{__name__}.{_module.name}")
+
 __all__ = [
     "GAIL",
     "PWIL",
@@ -28,11 +39,14 @@ __all__ = [
     "GAILConfig",
     "InverseDynamics",
     "NextStateVAE",
+    "PretrainContext",
     "PWILConfig",
     "Rewarder",
     "RewarderConfig",
+    "RewarderContext",
     "SAILConfig",
     "array_hash",
+    "build_rewarder",
     "cache_key",
     "gradient_penalty",
     "load_or_train",

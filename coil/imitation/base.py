@@ -60,6 +60,45 @@ class RewarderConfig:
             raise ValueError(f"batch_size must be ≥ 1, got {self.batch_size}")
 
 
+@dataclass(frozen=True)
+class RewarderContext:
+    """What the loop knows that a rewarder may need to build itself (:meth:`Rewarder.build`).
+
+    ``demo_feat``/``demo_next``: the demonstration transitions ``(φ(s), φ(s'))``;
+    ``vae_scaler``: the policy prior's VAE scaler, read by rewarders that have a prior.
+    """
+
+    feat_dim: int
+    act_dim: int
+    xi_dim: int
+    demo_feat: np.ndarray
+    demo_next: np.ndarray
+    device: str = "cpu"
+    seed: int | None = None
+    vae_scaler: float = 1.0
+
+
+@dataclass(frozen=True)
+class PretrainContext:
+    """What a rewarder that pre-trains (SAIL's policy prior) may use before the loop starts.
+
+    ``random_transitions(steps)`` collects ``(obs, φ(s), φ(s'), ξ, a)`` float32 arrays with
+    random actions (on random bodies when the method adapts the morphology); ``agent`` is the
+    policy (``fit_mean`` pulls its mean toward target actions); ``settings`` the run's
+    ``prior`` section; ``cache_dir`` a directory shared by runs beside this one.
+    """
+
+    demos: Any
+    demo_transitions: tuple[np.ndarray, np.ndarray]
+    random_transitions: Callable[[int], tuple[np.ndarray, ...]]
+    agent: Any
+    settings: Any
+    seed: int
+    absorbing: bool
+    body: str
+    cache_dir: str | None = None
+
+
 def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, dropout: float = 0.0) -> nn.Sequential:
     """A ReLU MLP with a linear output; optional dropout after every hidden activation."""
     layers: list[nn.Module] = []
@@ -171,6 +210,15 @@ def make_rewarder(name: str, feat_dim: int, **kw: Any) -> Rewarder:
     return cls(feat_dim, config=config, **kw)
 
 
+def build_rewarder(name: str, ctx: RewarderContext, **options: Any) -> Rewarder:
+    """The rewarder registered as ``name``, built for the loop's context (:meth:`Rewarder.build`);
+    ``options`` are its config fields (``batch_size``, ``dropout``, …)."""
+    key = name.lower()
+    if key not in _REGISTRY:
+        raise ValueError(f"unknown rewarder {name!r}; valid names: {', '.join(rewarder_names())}")
+    return _REGISTRY[key].build(ctx, **options)
+
+
 class Rewarder(ABC):
     """An imitation reward on marker features, trained on demonstration vs imitator batches.
 
@@ -241,6 +289,44 @@ class Rewarder(ABC):
 
     def _load_extra_state(self, state: Mapping[str, Any]) -> None:
         del state
+
+    # ----- built by the loop -------------------------------------------------------------
+    @classmethod
+    def build(cls, ctx: RewarderContext, **options: Any) -> Rewarder:
+        """A rewarder for the loop: constructed from ``ctx`` and ``options`` (config fields),
+        its normaliser fitted when it normalises, given the demonstrations."""
+        kwargs = {"device": ctx.device, "seed": ctx.seed, **cls._context_kwargs(ctx), **options}
+        rewarder = make_rewarder(cls.name, ctx.feat_dim, **kwargs)
+        if rewarder.config.normalize_features:
+            rewarder.fit_normalizer(ctx.demo_feat)
+        rewarder.set_demonstrations(ctx.demo_feat, ctx.demo_next)
+        return rewarder
+
+    @classmethod
+    def _context_kwargs(cls, ctx: RewarderContext) -> dict[str, Any]:
+        """Constructor arguments a rewarder takes from the context beyond ``feat_dim``."""
+        del ctx
+        return {}
+
+    def pretrain(self, ctx: PretrainContext) -> None:
+        """Train what must exist before the loop starts (SAIL: its policy prior). Default: none."""
+        del ctx
+
+    def start_episode(self) -> None:
+        """A training episode starts (rewarders that score an episode as a whole reset here)."""
+        return None
+
+    def step_reward(self, next_feat: ArrayLike) -> float:
+        """The reward to store with a step as it is collected, for rewarders that cannot score a
+        sampled batch (``rewards_at_sampling_time = False``); others store 0 and score at
+        sampling time."""
+        del next_feat
+        return 0.0
+
+    def batch_reward(self, batch: Mapping[str, Tensor]) -> Tensor:
+        """Rewards ``(B,)`` for a replay batch: scored now from its features, or (PWIL) the
+        ``step_reward`` stored with each transition."""
+        return self.reward(batch["feat"], batch["next_feat"]).reshape(-1)
 
     # ----- public API --------------------------------------------------------------------
     def fit_normalizer(self, demo_feats: ArrayLike) -> None:

@@ -20,10 +20,12 @@ The loop must
    ``normalize_features`` is on and it was not fitted yet);
 2. call :meth:`PWIL.reset_episode` at every episode start;
 3. call :meth:`PWIL.step_reward` with ``φ(s')`` after every environment step and store the value
-   with the transition — in a dedicated replay slot if there is one, otherwise in
-   ``env_reward`` (then the task reward is not kept);
-4. sample with ``reward_fn=pwil.as_reward_fn()``, which returns the stored
-   ``batch[config.stored_reward_key]`` (default ``"env_reward"``).
+   with the transition (the replay's ``step_reward`` column);
+4. score a sampled batch with :meth:`PWIL.batch_reward` (or ``reward_fn=pwil.as_reward_fn()``),
+   which returns the stored ``batch[config.stored_reward_key]`` (default ``"step_reward"``).
+
+The co-imitation loop does all of this through the interface every rewarder has
+(:meth:`~coil.imitation.base.Rewarder.start_episode`, ``step_reward``, ``batch_reward``).
 
 :meth:`PWIL.reward` raises, and :meth:`PWIL.update` is a no-op. ``episode_length`` is the
 maximum episode length ``T``; an episode longer than ``T`` has used up the demonstration mass
@@ -64,7 +66,7 @@ class PWILConfig(RewarderConfig):
     beta: float = 5.0
     episode_length: int = 1000
     subsample: int = 1
-    stored_reward_key: str = "env_reward"
+    stored_reward_key: str = "step_reward"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -151,6 +153,13 @@ class PWIL(Rewarder):
         check_features(feats, self.feat_dim, "next_feats")
         self.reset_episode()
         return torch.stack([self.step_reward_tensor(row) for row in feats])
+
+    def start_episode(self) -> None:
+        self.reset_episode()
+
+    def batch_reward(self, batch: Mapping[str, Tensor]) -> Tensor:
+        """The rewards stored with the batch's transitions when they were collected."""
+        return batch[self.config.stored_reward_key].reshape(-1)
 
     # ----- the sampling-time interface ---------------------------------------------------
     def reward(self, feat: ArrayLike | None, next_feat: ArrayLike) -> Tensor:

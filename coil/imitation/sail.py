@@ -44,8 +44,10 @@ from torch import Tensor, nn
 from coil.imitation.base import (
     ActorExtraLoss,
     ArrayLike,
+    PretrainContext,
     Rewarder,
     RewarderConfig,
+    RewarderContext,
     as_float_tensor,
     check_features,
     cuda_fused,
@@ -260,6 +262,37 @@ class SAIL(Rewarder):
         if self.g_inv is None or not self.config.online_inverse_dynamics:
             return {}
         return self.g_inv.update(batch)
+
+    @classmethod
+    def _context_kwargs(cls, ctx: RewarderContext) -> dict[str, Any]:
+        return {"act_dim": ctx.act_dim, "xi_dim": ctx.xi_dim, "vae_scaler": ctx.vae_scaler}
+
+    def pretrain(self, ctx: PretrainContext) -> None:
+        """The policy prior before the loop: the VAE on the demonstrations (cached beside the
+        run when the task has no absorbing states), ``g_inv`` on random-action transitions, then
+        the policy's mean pulled toward the prior's actions on those states."""
+        prior, seed = ctx.settings, ctx.seed
+        if ctx.absorbing:
+            self.pretrain_vae(ctx.demo_transitions, epochs=prior.vae_epochs, seed=seed)
+        else:
+            self.pretrain_vae(ctx.demos, epochs=prior.vae_epochs, seed=seed,
+                              cache_dir=ctx.cache_dir, body=ctx.body)  # fmt: skip
+        if prior.pretrain_steps <= 0:
+            return
+        obs, feats, nexts, xis, actions = ctx.random_transitions(prior.pretrain_steps)
+        self.pretrain_inverse_dynamics(
+            feats, nexts, xis, actions, epochs=prior.inverse_epochs, seed=seed
+        )
+        if prior.policy_epochs > 0:
+            device = ctx.agent.device
+            xi_t = torch.as_tensor(xis, device=device)
+            ctx.agent.fit_mean(
+                torch.as_tensor(obs, device=device),
+                xi_t,
+                self.prior_actions(feats, xi_t),
+                epochs=prior.policy_epochs,
+                batch_size=prior.policy_batch_size,
+            )
 
     def pretrain_vae(
         self,

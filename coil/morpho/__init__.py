@@ -6,9 +6,17 @@
 
 from __future__ import annotations
 
+import importlib
+import pkgutil
 from typing import Any
 
-from coil.morpho.base import History, MorphologyOptimizer, validate_history
+from coil.morpho.base import (
+    OPTIMIZERS,
+    History,
+    MorphologyOptimizer,
+    OptimizerContext,
+    validate_history,
+)
 from coil.morpho.bo import BayesianOptimizer
 from coil.morpho.cmaes import CMAES
 from coil.morpho.fixed import FixedMorphology
@@ -17,17 +25,9 @@ from coil.morpho.qfunction import QFunctionOptimizer
 from coil.morpho.random_search import HillClimb, RandomSearch
 from coil.robots.morphology import MorphologySpace
 
-OPTIMIZERS: dict[str, type[MorphologyOptimizer]] = {
-    cls.name: cls
-    for cls in (
-        BayesianOptimizer,
-        RandomSearch,
-        HillClimb,
-        CMAES,
-        QFunctionOptimizer,
-        FixedMorphology,
-    )
-}
+# Every module of this package, so an optimiser in a new file registers without an edit here.
+for _module in pkgutil.iter_modules(__path__):
+    importlib.import_module(f"{__name__}.{_module.name}")
 
 
 def make_optimizer(name: str, space: MorphologySpace, **kwargs: Any) -> MorphologyOptimizer:
@@ -49,6 +49,7 @@ __all__ = [
     "HillClimb",
     "History",
     "MorphologyOptimizer",
+    "OptimizerContext",
     "PSOResult",
     "QFunctionOptimizer",
     "RandomSearch",

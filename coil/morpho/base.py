@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -22,6 +23,22 @@ from coil.robots.morphology import MorphologySpace
 
 HistoryEntry = tuple[Sequence[float] | np.ndarray, float]
 History = Sequence[HistoryEntry]
+
+
+@dataclass(frozen=True)
+class OptimizerContext:
+    """What the loop knows that an optimiser may use when it proposes or recommends a body.
+
+    ``env_steps``: environment steps so far (schedules, e.g. the Q-function baseline's ε);
+    ``initial_states``: recent reset observations ``(S, o)``; ``q_function(obs, xi) -> values``:
+    the policy's critic at its own action; ``device``: where that critic lives.
+    Most optimisers read none of it.
+    """
+
+    env_steps: int = 0
+    initial_states: np.ndarray | None = None
+    q_function: Callable | None = None
+    device: str = "cpu"
 
 
 def validate_history(space: MorphologySpace, history: History) -> tuple[np.ndarray, np.ndarray]:
@@ -56,6 +73,11 @@ def restore_rng(state: dict[str, Any]) -> np.random.Generator:
     return np.random.Generator(bit_gen)
 
 
+#: Every optimiser class by its ``name``: a subclass that sets ``name`` registers itself, and
+#: :mod:`coil.morpho` imports each of its modules, so a new optimiser is one new file there.
+OPTIMIZERS: dict[str, type[MorphologyOptimizer]] = {}
+
+
 class MorphologyOptimizer(ABC):
     """Propose morphologies ξ inside ``space`` that minimise a noisy, drifting distance ``y(ξ)``.
 
@@ -65,6 +87,11 @@ class MorphologyOptimizer(ABC):
 
     name: ClassVar[str] = "base"
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "name" in cls.__dict__:
+            OPTIMIZERS[cls.name] = cls
+
     def __init__(self, space: MorphologySpace, seed: int = 0) -> None:
         self.space = space
         self.seed = int(seed)
@@ -72,14 +99,16 @@ class MorphologyOptimizer(ABC):
         self.env_steps = 0
 
     # -- public API -------------------------------------------------------------------------
-    def propose(self, history: History) -> np.ndarray:
+    def propose(self, history: History, ctx: OptimizerContext | None = None) -> np.ndarray:
         """The next morphology to evaluate (the default body when ``history`` is empty)."""
+        self._use_context(ctx)
         x, y = validate_history(self.space, history)
         xi = self.space.default if len(y) == 0 else self._propose(x, y)
         return self._inside(xi)
 
-    def best(self, history: History) -> np.ndarray:
+    def best(self, history: History, ctx: OptimizerContext | None = None) -> np.ndarray:
         """Current best estimate of the minimiser (for evaluation episodes)."""
+        self._use_context(ctx)
         x, y = validate_history(self.space, history)
         xi = self.space.default if len(y) == 0 else self._best(x, y)
         return self._inside(xi)
@@ -93,6 +122,11 @@ class MorphologyOptimizer(ABC):
         if steps < 0:
             raise ValueError(f"env steps must be >= 0, got {steps}")
         self.env_steps = int(steps)
+
+    def _use_context(self, ctx: OptimizerContext | None) -> None:
+        """Take what this optimiser needs from the loop's context (the base: the step count)."""
+        if ctx is not None:
+            self.set_env_steps(ctx.env_steps)
 
     def state_dict(self) -> dict[str, Any]:
         """JSON-able state (plus numpy arrays where noted) so a resumed run proposes the same ξ."""

@@ -5,10 +5,11 @@ initial states s₀, of Q(s₀, π(s₀, ξ), ξ). That value is searched with P
 iterations). Exploration is ε-greedy, ε decaying linearly from 1 to 0 over 1 M environment steps;
 an exploring proposal is uniform in the bounds.
 
-Wiring: the SAC side provides ``q_fn(obs, xi) -> values`` (the policy's own action is chosen inside
-it) and the loop reports progress with :meth:`set_env_steps` (the same method exists, as a no-op,
-on every optimiser, so the loop need not special-case this one) and recent initial observations
-with :meth:`set_initial_states`. ξ reaches ``q_fn`` in real units (as the policy sees it).
+Wiring: the loop's :class:`~coil.morpho.base.OptimizerContext` carries the critic
+``q_function(obs, xi) -> values`` (the policy's own action is chosen inside it), the step count
+and recent initial observations; every optimiser receives it, this one reads it. Used on its own,
+:meth:`set_q_function` and :meth:`set_initial_states` do the same. ξ reaches ``q_fn`` in real
+units (as the policy sees it).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from coil.morpho.base import MorphologyOptimizer
+from coil.morpho.base import MorphologyOptimizer, OptimizerContext
 from coil.morpho.pso import pso
 from coil.robots.morphology import MorphologySpace
 
@@ -60,6 +61,16 @@ class QFunctionOptimizer(MorphologyOptimizer):
         self.dtype = dtype
         self.device = torch.device(device)
         self.initial_states: np.ndarray | None = None
+
+    def _use_context(self, ctx: OptimizerContext | None) -> None:
+        super()._use_context(ctx)
+        if ctx is None:
+            return
+        if ctx.q_function is not None:
+            self.q_fn = ctx.q_function
+        if ctx.initial_states is not None and len(ctx.initial_states):
+            self.set_initial_states(ctx.initial_states)
+        self.device = torch.device(ctx.device)
 
     def set_q_function(self, q_fn: QFunction) -> None:
         self.q_fn = q_fn

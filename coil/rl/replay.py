@@ -5,8 +5,11 @@ transition), so sampling a batch is a single fancy-indexing gather and a single 
 copy; the named fields are column views of it.
 
 Row layout, for the cheetah (obs 17, act 6, ξ 6, 24 marker features):
-``obs 17 | action 6 | next_obs 17 | xi 6 | feat 24 | next_feat 24 | env_reward, done, absorbing,
-next_absorbing 4`` = 98 float32 = 392 bytes per transition, so 1.5 M transitions take 588 MB.
+``obs 17 | action 6 | next_obs 17 | xi 6 | feat 24 | next_feat 24 | env_reward, step_reward, done,
+absorbing, next_absorbing 5`` = 99 float32 = 396 bytes per transition (1.5 M transitions: 594 MB).
+
+``env_reward`` is the task's own reward; ``step_reward`` the reward a rewarder fixed when the step
+was collected (PWIL, whose reward depends on the episode so far), 0 for the others.
 
 Rewards are *not* fixed at insertion: an imitation rewarder changes as its discriminator trains,
 so :meth:`ReplayBuffer.sample` can recompute them from the stored marker features.
@@ -24,11 +27,14 @@ from torch import Tensor
 
 RewardFn = Callable[[Tensor, Tensor, dict[str, Tensor]], Tensor]
 
-_SCALARS = ("env_reward", "done", "absorbing", "next_absorbing")
+_SCALARS = ("env_reward", "step_reward", "done", "absorbing", "next_absorbing")
+#: Fields ``add_batch`` fills with zeros when they are not given.
+_OPTIONAL = ("step_reward", "absorbing", "next_absorbing")
 
 
 class ReplayBuffer:
-    """Transitions ``(obs, action, next_obs, xi, done, env_reward)`` plus marker features.
+    """Transitions ``(obs, action, next_obs, xi, done, env_reward, step_reward)`` plus marker
+    features.
 
     ``done`` marks *terminal* transitions only (a time-limit truncation is stored with
     ``done=False`` so the critic bootstraps through it). ``absorbing`` / ``next_absorbing`` flag
@@ -98,6 +104,7 @@ class ReplayBuffer:
         next_feat: np.ndarray | None = None,
         absorbing: bool = False,
         next_absorbing: bool = False,
+        step_reward: float = 0.0,
     ) -> None:
         """Store one transition; ``xi``, ``feat``, ``next_feat`` may be ``None`` if of width 0."""
         self.add_batch(
@@ -107,6 +114,7 @@ class ReplayBuffer:
             xi=None if xi is None else np.asarray(xi)[None],
             done=np.asarray([done]),
             env_reward=np.asarray([env_reward]),
+            step_reward=np.asarray([step_reward]),
             feat=None if feat is None else np.asarray(feat)[None],
             next_feat=None if next_feat is None else np.asarray(next_feat)[None],
             absorbing=np.asarray([absorbing]),
@@ -122,6 +130,8 @@ class ReplayBuffer:
         feat: np.ndarray | None,
         absorbing_feat: np.ndarray | None,
         absorbing_reward: float = 0.0,
+        step_reward: float = 0.0,
+        absorbing_step_reward: float = 0.0,
     ) -> None:
         """Store a terminal step ``s_{T-1} -a-> s_T`` the DAC way (Kostrikov et al. 2019).
 
@@ -129,7 +139,9 @@ class ReplayBuffer:
         critic bootstraps the absorbing state's value into the states that lead to an ending.
         ``s_abs`` has zero observation (SAC sees it through the absorbing flag) and the
         features ``absorbing_feat`` (zeros with the absorbing indicator set); rewards computed
-        at sampling time score it like any other state.
+        at sampling time score it like any other state. ``absorbing_reward`` is the task reward of
+        the self-loop; ``step_reward``/``absorbing_step_reward`` the rewarder's stored rewards of
+        the two rows (PWIL).
         """
         zeros_obs = np.zeros(self.obs_dim, dtype=np.float32)
         self.add_batch(
@@ -139,6 +151,7 @@ class ReplayBuffer:
             xi=None if xi is None else np.stack([xi, xi]),
             done=np.zeros(2),
             env_reward=np.asarray([env_reward, absorbing_reward]),
+            step_reward=np.asarray([step_reward, absorbing_step_reward]),
             feat=None if feat is None else np.stack([feat, absorbing_feat]),
             next_feat=None if feat is None else np.stack([absorbing_feat, absorbing_feat]),
             absorbing=np.asarray([0.0, 1.0]),
@@ -149,7 +162,7 @@ class ReplayBuffer:
         """Store ``n`` transitions given as arrays with a leading dimension ``n``.
 
         Keys are the field names of :meth:`add`; ``xi``, ``feat``, ``next_feat`` (zero width
-        allowed) and the ``absorbing`` flags may be omitted.
+        allowed), ``step_reward`` and the ``absorbing`` flags may be omitted.
         """
         unknown = set(fields) - set(self.dims)
         if unknown:
@@ -159,7 +172,7 @@ class ReplayBuffer:
         for name, width in self.dims.items():
             value = fields.get(name)
             if value is None:
-                if width and name not in ("absorbing", "next_absorbing"):
+                if width and name not in _OPTIONAL:
                     raise ValueError(f"replay field {name!r} (width {width}) is missing")
                 continue
             arr = np.asarray(value, dtype=np.float32).reshape(n, -1)
@@ -231,6 +244,9 @@ class ReplayBuffer:
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore :meth:`state_dict` output (e.g. an ``np.load``-ed ``.npz``)."""
         dims = json.loads(str(state["dims"]))
+        if "step_reward" not in dims:  # written before the column existed: it held zeros
+            dims = {**dims, "step_reward": 1}
+            state = {**state, "step_reward": np.zeros((int(state["size"]), 1), np.float32)}
         if dims != self.dims:
             raise ValueError(f"replay checkpoint has field widths {dims}; buffer has {self.dims}")
         size, pos = int(state["size"]), int(state["pos"])

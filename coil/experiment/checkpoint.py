@@ -1,0 +1,93 @@
+"""A run's checkpoint directory: written atomically, every file verified before it is used.
+
+``checkpoint/`` holds ``agent.pt``, ``rewarder.pt`` (``torch.load(weights_only=True)``),
+``replay.npz`` (no pickle), ``state.json`` (the loop's progress, optimiser and RNG states, numpy
+arrays tagged) and a manifest of their sha256. A new checkpoint is built in ``checkpoint.tmp``
+and swapped in with two renames, so a kill at any moment leaves a complete one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coil.errors import RunDirectoryError
+from coil.experiment.manifest import (
+    CHECKPOINT_FORMAT,
+    Manifest,
+    read_json_object,
+    write_bytes_atomic,
+)
+
+FILES = ("agent.pt", "rewarder.pt", "replay.npz", "state.json")
+
+
+def encode(value: Any) -> Any:
+    """JSON with numpy arrays tagged (optimiser and RNG states hold them)."""
+    if isinstance(value, np.ndarray):
+        return {"__ndarray__": value.tolist(), "dtype": str(value.dtype)}
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: encode(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [encode(v) for v in value]
+    return value
+
+
+def decode(value: Any) -> Any:
+    if isinstance(value, dict):
+        if "__ndarray__" in value:
+            return np.asarray(value["__ndarray__"], dtype=value["dtype"])
+        return {k: decode(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [decode(v) for v in value]
+    return value
+
+
+def write_checkpoint(run_dir: Path, files: Mapping[str, bytes]) -> None:
+    """Write ``files`` (name → bytes) as ``run_dir/checkpoint`` atomically: build
+    ``checkpoint.tmp``, its manifest last, then swap it in."""
+    tmp, final, old = (run_dir / n for n in ("checkpoint.tmp", "checkpoint", "checkpoint.old"))
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    manifest = Manifest(tmp, CHECKPOINT_FORMAT)
+    for name, data in files.items():
+        manifest.record(name, write_bytes_atomic(tmp / name, data))
+    manifest.write()  # last: a checkpoint directory with a manifest is complete
+    if final.exists():
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(final, old)
+    os.replace(tmp, final)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def open_checkpoint(run_dir: Path) -> tuple[Path, dict[str, Any]]:
+    """The newest complete checkpoint, its files verified against its manifest, and its decoded
+    ``state.json``."""
+    final, old = run_dir / "checkpoint", run_dir / "checkpoint.old"
+    source = final if (final / "state.json").exists() else old
+    if not (source / "state.json").exists():
+        raise RunDirectoryError(f"{run_dir} has no checkpoint to resume from")
+    manifest = Manifest.read(source, CHECKPOINT_FORMAT)
+    if manifest.exists:
+        manifest.verify_all(FILES)
+    else:
+        print(
+            f"coil: warning: {source} has no {manifest.path.name} (written by an older coil); "
+            "its files are not verified",
+            file=sys.stderr,
+        )
+    return source, decode(read_json_object(source / "state.json", "checkpoint state"))
+
+
+def state_bytes(state: Mapping[str, Any]) -> bytes:
+    """``state.json``'s bytes."""
+    return json.dumps(encode(dict(state))).encode()

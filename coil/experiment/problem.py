@@ -1,0 +1,134 @@
+"""The imitation problem of a run: the imitator's environment, its features and the demonstrations.
+
+Everything here follows from the task and the metric settings alone — no networks, no replay —
+so evaluating a policy, rendering a video or measuring a baseline builds a :class:`Problem` and
+nothing else. The training loop builds one too and adds the learners around it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from coil.demos.format import Demonstrations
+from coil.envs.rollout import UnitActions, rollout
+from coil.experiment.config import RunConfig
+from coil.experiment.tasks import Task, get_task
+from coil.markers import column_indices, is_position
+from coil.metrics.wasserstein import demonstrations_baseline, episode_distances, wasserstein
+
+#: Reset seeds of evaluation episodes (episode ``i`` uses ``EVAL_SEED + i``).
+EVAL_SEED = 2_000_003
+
+
+class Problem:
+    """Task, features φ and demonstrations of a run, as its config selects them.
+
+    ``phi(features)`` is the rewarder's input for one state (with the absorbing indicator on
+    terminating tasks); ``positions(features)`` the marker positions the distance compares.
+    """
+
+    def __init__(self, config: RunConfig, demos: Demonstrations | None = None) -> None:
+        self.config = config
+        self.task: Task = get_task(config.task)
+        if config.metric.ground not in ("euclidean", "sqeuclidean"):
+            raise ValueError(
+                f"metric.ground is {config.metric.ground!r}; expected 'euclidean' or 'sqeuclidean'"
+            )
+        self.ground = config.metric.ground
+        self.eval_env = self.make_env()
+        base = self.eval_env.unwrapped
+        self.space = base.robot.space
+        selection = self.task.selection(config.metric.positions, config.metric.velocities)
+        self.phi_names = selection.names(base.robot.layout)
+        self.phi_idx = column_indices(base.feature_names, self.phi_names)
+        self.pos_cols = np.array([i for i, n in enumerate(self.phi_names) if is_position(n)])
+        self.absorbing = self.task.absorbing
+        self.feat_dim = len(self.phi_names) + int(self.absorbing)
+        self.demos = (demos if demos is not None else self.task.demos()).select(self.phi_names)
+        self.demo_positions = [e[:, self.pos_cols] for e in self.demos.episodes]
+        self.baseline = (
+            demonstrations_baseline(self.demo_positions, self.ground)
+            if len(self.demo_positions) > 1
+            else float("nan")
+        )
+
+    def make_env(self) -> gym.Env:
+        """A fresh imitator environment, acting in [-1, 1]ⁿ (SAC's action box).
+
+        Always wrapped, even where the box already is [-1, 1]ⁿ: the rescaling's rounding is part
+        of every recorded run, so skipping it would change their numbers."""
+        kwargs = {}
+        if self.config.schedule.max_episode_steps is not None:
+            kwargs["max_episode_steps"] = self.config.schedule.max_episode_steps
+        return UnitActions(self.task.make_env(**kwargs))
+
+    # ------------------------------------------------------------------ features
+    def phi(self, full: np.ndarray, absorbing: bool = False) -> np.ndarray:
+        """φ(s) from the env's full feature vector; ``absorbing``: the DAC state s_abs."""
+        phi = full[self.phi_idx]
+        if self.absorbing:
+            phi = np.append(phi, 0.0)
+            if absorbing:
+                phi[:] = 0.0
+                phi[-1] = 1.0
+        return phi
+
+    def positions(self, full: np.ndarray) -> np.ndarray:
+        """The marker positions of one state that the distance compares."""
+        return full[self.phi_idx][self.pos_cols]
+
+    def demo_transitions(self) -> tuple[np.ndarray, np.ndarray]:
+        """Demonstration ``(φ(s), φ(s'))``; with absorbing states, episodes flagged *terminated*
+        end in an absorbing self-loop as in DAC.
+
+        A motion-capture clip that ends is a truncation (the subject did not fall), so the CMU sets
+        are stored with ``terminated = False`` and never show ``s_abs``: the rewarder learns that
+        the absorbing state is unlike the demonstrations, which is what makes falling costly.
+        """
+        feats, nexts = [], []
+        for ep, term in zip(self.demos.episodes, self.demos.terminated, strict=True):
+            if self.absorbing:
+                ep = np.hstack([ep, np.zeros((len(ep), 1))])
+                if term:
+                    absorb = np.zeros(ep.shape[1])
+                    absorb[-1] = 1.0
+                    ep = np.vstack([ep, absorb, absorb])
+            feats.append(ep[:-1])
+            nexts.append(ep[1:])
+        return np.concatenate(feats), np.concatenate(nexts)
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(
+        self,
+        act: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        xi: np.ndarray,
+        episodes: int,
+        seed: int = EVAL_SEED,
+    ) -> dict[str, Any]:
+        """``episodes`` episodes of ``act(obs, xi)`` (deterministic for a fair score) on body
+        ``xi``: the distance of each to the demonstrations, and of all their frames stacked."""
+        runs, returns, frames, ret = [], [], [], 0.0
+        walk = rollout(self.eval_env, lambda obs: act(obs, xi), episodes, seed, morphology=xi)
+        for step in walk:
+            if not step.diverged:  # a diverged step has no features; its episode ends there
+                frames.append(self.positions(step.info["features"]))
+                ret += step.reward
+            if step.done:
+                runs.append(np.asarray(frames))
+                returns.append(ret)
+                frames, ret = [], 0.0
+        per_episode = episode_distances(runs, self.demo_positions, self.ground)
+        stacked = wasserstein(
+            np.concatenate(runs), np.concatenate(self.demo_positions), self.ground
+        )
+        return {
+            "distance_mean": float(per_episode.mean()),
+            "distance_std": float(per_episode.std()),
+            "distance_stacked": float(stacked),
+            "return_mean": float(np.mean(returns)),
+            "length_mean": float(np.mean([len(r) - 1 for r in runs])),
+        }
