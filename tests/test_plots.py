@@ -118,15 +118,23 @@ def test_plot_runs_finds_runs_in_folders_and_skips_fixed_bodies(runs, tmp_path):
     assert [p.name for p in written] == ["sail_distance.png", "sail_distance.pdf"]
 
 
-def test_runs_of_different_tasks_are_not_mixed(runs, tmp_path):
+def _retasked(runs: Path, tmp_path: Path, recorded: bool) -> Path:
+    """A copy of the sail run whose config.json says cheetah-3to2; ``recorded``: its manifest
+    records the new file (a run of the other task, as coil would have written it)."""
     other = tmp_path / "other"
     shutil.copytree(runs / "sail" / "s0", other)
     config = json.loads((other / "config.json").read_text())
     config["task"] = "cheetah-3to2"
     (other / "config.json").write_text(json.dumps(config))
-    manifest = Manifest.read(other)  # a run of the other task, as coil would have written it
-    manifest.record("config.json")
-    manifest.write()
+    if recorded:
+        manifest = Manifest.read(other)
+        manifest.record("config.json")
+        manifest.write()
+    return other
+
+
+def test_runs_of_different_tasks_are_not_mixed(runs, tmp_path):
+    other = _retasked(runs, tmp_path, recorded=True)
     with pytest.raises(ValueError, match=r"different tasks \(cheetah-2to3, cheetah-3to2\)"):
         plot_runs([runs / "coil-rs" / "s0", other], tmp_path / "mixed")
     assert main(["plot", str(runs / "coil-rs" / "s0"), str(other), "-o", str(tmp_path / "m")]) == 2
@@ -135,11 +143,7 @@ def test_runs_of_different_tasks_are_not_mixed(runs, tmp_path):
 
 def test_a_changed_config_json_is_refused(runs, tmp_path):
     """The figures read a run's files as it wrote them (checked against its manifest)."""
-    other = tmp_path / "other"
-    shutil.copytree(runs / "sail" / "s0", other)
-    config = json.loads((other / "config.json").read_text())
-    config["task"] = "cheetah-3to2"
-    (other / "config.json").write_text(json.dumps(config))
+    other = _retasked(runs, tmp_path, recorded=False)
     with pytest.raises(IntegrityError, match="config.json"):
         plot_runs([other], tmp_path / "changed")
 
