@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from coil.morpho import make_optimizer
-from coil.morpho.bo import AUTO_THRESHOLD, BayesianOptimizer
+from coil.morpho.bo import AUTO_PER_DIM, BayesianOptimizer
 from coil.morpho.synthetic import box
 
 FAST = {"num_restarts": 4, "raw_samples": 64}
@@ -79,7 +79,8 @@ def test_auto_switches_on_the_number_of_observations():
     assert below.rule(6) == "tried" and at.rule(6) == "box"
     assert tried_index(below.best(history), x) == 1
     assert tried_index(at.best(history), x) is None
-    assert BayesianOptimizer(space, recommend="auto").rule(AUTO_THRESHOLD) == "box"
+    auto = BayesianOptimizer(space, recommend="auto")  # 10 observations per dimension
+    assert (auto.rule(2 * AUTO_PER_DIM - 1), auto.rule(2 * AUTO_PER_DIM)) == ("tried", "box")
     # only the window counts: 500 observations in a window of 10 are 10 for the GP
     assert BayesianOptimizer(space, recommend="auto", window=10).rule(500) == "tried"
 
@@ -108,4 +109,4 @@ def test_state_dict_keeps_the_rule_and_old_states_mean_box():
         state.pop(key)
     old = BayesianOptimizer(space, recommend="tried", **FAST)
     old.load_state_dict(state)
-    assert (old.recommend, old.auto_threshold) == ("box", AUTO_THRESHOLD)
+    assert (old.recommend, old.auto_threshold) == ("box", None)

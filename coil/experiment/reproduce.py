@@ -30,7 +30,7 @@ from coil.errors import ConfigError, RunDirectoryError
 from coil.experiment.sweep import RunSpec, plan, run_status
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reproduce"
-DEFAULT_OUT = Path("docs/results/reproduction/runs")
+DEFAULT_OUT = Path("docs/results/reproduction/cheetah")  # not "runs/": the repository ignores that
 DEFAULT_DOCS = Path("docs/results/reproduction")
 EVAL_EPISODES = 10
 EVAL_SEED = 2_000_003  # coil evaluate's: the run's own final evaluation starts with these episodes
@@ -380,8 +380,9 @@ def reproduce(
     collect: str | Path | None = None,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Run what is unfinished (unless ``figures_only``), evaluate the recommended bodies of
-    finished runs that lack it, then write the figures and the claims table."""
+    """Run what is unfinished (unless ``figures_only`` or ``collect``: then the runs are
+    another folder's), evaluate the recommended bodies of finished runs that lack it (unless
+    ``figures_only``), then write the figures and the claims table."""
     from coil.experiment.reproduce_figures import write_report
     from coil.experiment.sweep import run_sweep
 
@@ -394,10 +395,10 @@ def reproduce(
     if not figures_only:
         out.mkdir(parents=True, exist_ok=True)
         (out / "schedule.json").write_text(json.dumps(sched, indent=1) + "\n")
-        if collect is not None:
+        if collect is not None:  # the runs are the source's: nothing is trained here
             result["collected"] = collect_runs(specs, collect, log=log)
         todo = [s for s in specs if s.status != "done"]
-        if todo:
+        if todo and collect is None:
             swept = run_sweep(specs, address=address, num_cpus=num_cpus, log=log)
             result["ran"], result["failed"] = swept["ran"], swept["failed"]
         for spec in specs:
@@ -435,8 +436,9 @@ def add_reproduce_parser(subparsers) -> None:
         "--collect",
         default=None,
         metavar="SRC",
-        help="first copy the finished runs under SRC (same TASK/METHOD/sSEED layout) into "
-        "--out, without checkpoints, replays, TensorBoard events or policies over 1 MB",
+        help="copy the finished runs under SRC (same TASK/METHOD/sSEED layout) into --out, "
+        "without checkpoints, replays, TensorBoard events or policies over 1 MB, and evaluate "
+        "their recommended bodies with SRC's policies; trains nothing",
     )
     p.set_defaults(func=_reproduce_command)
 

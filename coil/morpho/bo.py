@@ -11,7 +11,8 @@ The recommended (best) ξ is, by ``recommend``: ``box`` (default, the paper's) t
 minimiser over the whole box, observed points included; ``tried`` the observed body with the
 lowest posterior mean (the standard recommendation under noise: with a handful of observations
 the box minimiser can be a corner no episode ever ran on); ``auto`` ``tried`` below
-``auto_threshold`` observations in the GP window, ``box`` from there on.
+``auto_threshold`` observations in the GP window (default 10 per morphology parameter),
+``box`` from there on.
 """
 
 from __future__ import annotations
@@ -35,8 +36,10 @@ from coil.robots.morphology import MorphologySpace
 
 DTYPE = torch.float64
 RECOMMEND_RULES = ("box", "tried", "auto")
-# ``auto``: with fewer observations than this the GP's box minimiser is not trusted.
-AUTO_THRESHOLD = 60
+# ``auto``: with fewer than this many observations per dimension the GP's box minimiser is not
+# trusted (10 d is the usual size of a GP's initial design; the paper's full cheetah runs have
+# about 75 observations in 6 dimensions).
+AUTO_PER_DIM = 10
 
 
 class BayesianOptimizer(MorphologyOptimizer):
@@ -49,7 +52,8 @@ class BayesianOptimizer(MorphologyOptimizer):
             acquisition and the posterior mean (fewer make it faster, e.g. in tests).
         fit_maxiter: cap on the hyper-parameter L-BFGS iterations (``None``: BoTorch's default).
         recommend: the best-ξ rule, one of ``box``, ``tried``, ``auto`` (see the module text).
-        auto_threshold: observations from which ``auto`` recommends like ``box``.
+        auto_threshold: observations (in the GP window) from which ``auto`` recommends like
+            ``box`` (``None``: ``AUTO_PER_DIM`` × the number of morphology parameters).
     """
 
     name = "bo"
@@ -65,7 +69,7 @@ class BayesianOptimizer(MorphologyOptimizer):
         maxiter: int = 200,
         fit_maxiter: int | None = None,
         recommend: str = "box",
-        auto_threshold: int = AUTO_THRESHOLD,
+        auto_threshold: int | None = None,
     ) -> None:
         super().__init__(space, seed)
         if window < 1:
@@ -122,7 +126,8 @@ class BayesianOptimizer(MorphologyOptimizer):
         """The rule (``box`` or ``tried``) the recommendation follows with ``n`` observations."""
         if self.recommend != "auto":
             return self.recommend
-        return "box" if min(n, self.window) >= self.auto_threshold else "tried"
+        threshold = self.auto_threshold or AUTO_PER_DIM * self.space.dim
+        return "box" if min(n, self.window) >= threshold else "tried"
 
     def _best(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         if self.rule(len(y)) == "tried":
@@ -189,7 +194,7 @@ class BayesianOptimizer(MorphologyOptimizer):
         self.fit_maxiter = None if state["fit_maxiter"] is None else int(state["fit_maxiter"])
         # Checkpoints written before the option existed recommend like ``box``.
         self.recommend = check_recommend(state.get("recommend", "box"))
-        self.auto_threshold = check_auto_threshold(state.get("auto_threshold", AUTO_THRESHOLD))
+        self.auto_threshold = check_auto_threshold(state.get("auto_threshold"))
         self._cache = None
 
 
@@ -200,7 +205,9 @@ def check_recommend(rule: str) -> str:
     return rule
 
 
-def check_auto_threshold(value: int) -> int:
+def check_auto_threshold(value: int | None) -> int | None:
+    if value is None:
+        return None
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"auto_threshold is {value!r}; expected an integer >= 1")
+        raise ValueError(f"auto_threshold is {value!r}; expected an integer >= 1 or None")
     return value
