@@ -49,8 +49,9 @@ def _add_video(subparsers) -> None:
         "video",
         help="MP4 + GIF of a run's imitator at its best morphology beside the demonstrator",
         description="Render the run's policy at its best morphology (MuJoCo, offscreen) beside "
-        "a stick figure of the demonstrator drawn from the demonstrations' markers; "
-        "matched markers share a colour. Writes OUT.mp4 and OUT.gif.",
+        "the demonstrator: its expert re-simulated where the demonstrations name a shipped one, "
+        "else a stick figure of their markers; matched markers share a colour. Writes OUT.mp4 "
+        "and OUT.gif.",
     )
     v.add_argument("run_dir", metavar="RUN_DIR")
     v.add_argument(
