@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coil.errors import ConfigError, IntegrityError, RunDirectoryError
+from coil.errors import ConfigError, RunDirectoryError
 from coil.experiment.config import (
     MAX_SEED,
     RunConfig,
@@ -430,50 +430,42 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from coil.experiment.coimitation import CoImitation, load_run_config
+    """``coil evaluate``: the run's policy on its best body, deterministic episodes scored against
+    the demonstrations it trained on. The run is read through :class:`RunDir` (config.json,
+    policy.pt or the checkpoint's agent, final_morphology.json or the last evaluation's body), so a
+    finished run needs no checkpoint/; only the imitation problem (envs, features,
+    demonstrations) is built."""
     from coil.experiment.manifest import Manifest, check_demonstrations, run_demonstrations
-    from coil.rl.sac import SAC
+    from coil.experiment.problem import Problem
+    from coil.experiment.rundir import RunDir
+    from coil.experiment.video import best_morphology
 
-    run_dir = Path(args.run_dir)
-    config = load_run_config(run_dir)
+    run = RunDir(args.run_dir)
+    config = run.config()
     if args.device is not None:
         config = config.replace(device=check_device(args.device, "--device"))
     config.validate()
-    demos = run_demonstrations(run_dir, args.demos)
-    run = CoImitation(config, run_dir, demos=demos, progress=False)
-    check_demonstrations(run_dir, run.demos)
-    run.load_checkpoint()
-    policy = run_dir / "policy.pt"
-    if policy.exists():
-        manifest = Manifest.read(run_dir)
-        if not manifest.verify("policy.pt"):
-            print(
-                f"coil evaluate: warning: {policy} has no checksum in {manifest.path}; "
-                "not verified",
-                file=sys.stderr,
-            )
-        try:
-            run.agent = SAC.load(policy, device=config.device)
-        except Exception as exc:  # truncated or foreign file (verified ones load)
-            raise IntegrityError(f"{policy}: not a readable policy ({_one_line(exc)})") from exc
-    xi = run.best_morphology()
-    ev = run.evaluate(xi, args.episodes, seed=args.seed)
-    per = ev["distance_mean"], ev["distance_std"]
-    print(f"{run_dir}: best morphology {run.space.describe(xi)}")
+    problem = Problem(config, run_demonstrations(run.path, args.demos))
+    check_demonstrations(run.path, problem.demos)
+    agent = run.agent(config.device)
+    if (run / "policy.pt").exists() and "policy.pt" not in Manifest.read(run.path).files:
+        print(
+            f"coil evaluate: warning: {run / 'policy.pt'} has no checksum; not verified",
+            file=sys.stderr,
+        )
+    xi = best_morphology(run, problem.space)
+
+    def act(obs: np.ndarray, body: np.ndarray) -> np.ndarray:
+        return agent.act(obs, body, deterministic=True)
+
+    ev = problem.evaluate(act, xi, args.episodes, seed=args.seed)
+    per, baseline = (ev["distance_mean"], ev["distance_std"]), problem.baseline
+    print(f"{run.path}: best morphology {problem.space.describe(xi)}")
     print(
         f"  {args.episodes} deterministic episodes: distance per episode {per[0]:.4f} ± "
         f"{per[1]:.4f}; all frames stacked {ev['distance_stacked']:.4f}; demonstrations "
-        f"baseline {run.baseline:.4f} (W, {config.metric.ground}); return "
-        f"{ev['return_mean']:.1f}"
+        f"baseline {baseline:.4f} (W, {config.metric.ground}); return {ev['return_mean']:.1f}"
     )
-    print(
-        json.dumps(
-            {"run": str(run_dir), **ev, "baseline": run.baseline, "xi": np.asarray(xi).tolist()}
-        )
-    )
+    report = {"run": str(run.path), **ev, "baseline": baseline, "xi": np.asarray(xi).tolist()}
+    print(json.dumps(report))
     return 0
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())[:200]
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
