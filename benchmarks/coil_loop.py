@@ -1,32 +1,46 @@
-"""Env steps/s of the whole co-imitation loop (method ``coil``), beside SB3's plain SAC.
+"""Env steps/s of the whole co-imitation loop (method ``coil``) in a real run, beside SB3's SAC.
 
-For each batch size, ``CoImitation.run()`` on ``cheetah-2to3`` with method ``coil`` (SAC 3 × 200,
-SAIL with policy prior and online ``g_inv``, BO over ξ, exact per-episode Wasserstein distances,
-logging, the final checkpoint) for ``--episodes`` episodes of 1000 steps, with ``N_ξ =
---n-xi`` episodes per morphology and random ξ only for the first ``--morph-warmup`` episodes, so
-BO proposals and distances happen inside the timed window. Random actions and rewarder-only
-steps end as soon as the replay holds one batch; SAIL's prior is pre-trained on a small budget
-(untimed). The window runs from the first SAC update to the start of the evaluation that every
-run ends with (it and ``finish()`` are one-off work, reported apart; ``--eval-episodes``).
+What runs: ``CoImitation.run()`` on ``cheetah-2to3``, method ``coil`` (SAC 3 × 200, SAIL with the
+policy prior and online ``g_inv``, BO over ξ, exact per-episode Wasserstein distances on the
+distance worker, logs, evaluations, checkpoints), with the schedule of the reproduction runs
+(``docs/results/reproduction/cheetah-config.json``: N_ξ = 5 episodes per body, an evaluation of
+the best body every 5 episodes over 5 episodes, a checkpoint every 5 episodes; SAC and rewarder
+batch = ``--batch``). Nothing in coil is patched: the figures come from the loop's own section
+clock (``loop.clock``: ``learn``, ``act``, ``env``, ``store``, ``distances``, ``evaluate``,
+``morphology``, ``checkpoint``, ``log``) and from callbacks (``coil.experiment.callbacks``).
 
-Every piece is timed from outside by wrapping methods on the instances (and
-``coimitation.episode_distances`` on the module) for the duration of the run; coil is not
-edited. Reported: steps/s in the window, the share of its wall time outside ``_learn`` (the
-gradient updates: replay sample, SAIL critic, ``g_inv``, rewards, SAC), and where that time
-goes. Beside it: Stable-Baselines3's plain SAC on ``HalfCheetah-v5``, same networks and batch,
-timed for half its ``--peer-steps`` just before the coil run and half just after (a load that
-changes on a shared machine is bracketed).
+Mid-run, not at the start: an ``on_run_start`` callback puts the fresh run where a real run is
+at episode ``--at-episode`` (default 60 = step 60 000 of 1000-step episodes, the end of the
+60 000-step reproduction runs): ``loop.state`` gets that many steps and episodes and a history of
+``--at-episode / N_ξ`` scored bodies (12 by default; ξ drawn from the bounds, y a smooth bowl plus
+noise in the range real runs see), so BO's GP fit and proposal cost what they cost there; the
+replay is filled with as many transitions (random values, of the replay's widths), so replay
+sampling and the checkpoint (which writes the replay) cost what they cost there; the warm-up
+phases (random actions, rewarder-only steps, random bodies) lie behind it. SAIL's prior is
+pre-trained on a small budget (untimed).
+
+The window: from the end of the first learning step (with ``compile on``, the compile happens
+there; reported apart as ``compile_s``) to the checkpoint that ends the run, which closes the
+body's block: the block's episodes, the distance worker's results, y(ξ) and BO's proposal, the
+evaluation of the best body (5 episodes, their distances and the stacked distance) and the
+checkpoint. ``--episodes`` training episodes run in it (default N_ξ = 5: a whole block, the real
+run's cycle); fewer (1–4) start the block with its first episodes already scored
+(``state.block_distances``) to save time, and the cycle's rate is then projected: the per-episode
+sections (learn, act, env, store, log, the rest) scaled to N_ξ episodes, plus the once-per-block
+ones (distances wait, morphology, evaluate, checkpoint) once. With ``--episodes`` = N_ξ the
+projection is the measurement (``cycle_projected: false``). After the window, only ``finish()``.
+
+Beside it, Stable-Baselines3's plain SAC on ``HalfCheetah-v5`` (same networks and batch), timed for
+half its ``--peer-steps`` just before the coil runs of a batch and half just after.
 
 Each batch runs once per ``--compile`` setting (default ``off`` then ``on``): ``off`` is the eager
-reference path, ``on`` the fused learning step of ``coil/experiment/learner.py`` (critic + gradient
-penalty, ``g_inv``, rewards, SAC + prior in one ``torch.compile``-d function; the compile happens
-at the first SAC update, inside the window, and is reported apart as ``compile_s``: the steps/s
-figure excludes it, the loop being meant for runs of hours). What stays eager with ``on``: replay
-sampling (numpy), acting, the env, distances, BO, checkpoints.
+reference path, ``on`` the fused learning step of ``coil/experiment/learner.py``. What stays eager
+with ``on``: replay sampling (numpy), acting, the env, distances, BO, evaluation, checkpoints.
 
-Targets (issue 6): steps/s ≥ 1.0 × SB3's plain SAC; ≤ 10 % of the wall time outside updates.
+Targets (issue 12): steps/s ≥ 1.0 × SB3's plain SAC; ≤ 10 % of the wall time outside ``learn``.
 
-    python benchmarks/coil_loop.py [--batch 256 1024] [--episodes 3] [--profile] [--quick]
+    python benchmarks/coil_loop.py [--batch 256 1024] [--episodes 5] [--episode-steps 1000]
+                                   [--compile off on] [--threads 1] [--profile] [--quick]
 
 Prints tables, then one JSON line.
 """
@@ -35,15 +49,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from _common import (
     PAPER_HIDDEN,
     PeerSettings,
-    Sections,
     fmt,
     profile_top,
     ratio,
@@ -52,32 +67,33 @@ from _common import (
     time_interleaved,
 )
 
-import coil.experiment.coimitation as coimitation
 from coil.demos.format import Demonstrations
 from coil.envs.registration import register_envs
+from coil.experiment.callbacks import Callback
 from coil.experiment.coimitation import CoImitation
 from coil.experiment.config import RunConfig
 from coil.experiment.tasks import SHIPPED_DEMOS
 
 register_envs()  # the coil/... Gymnasium ids
 TASK = "cheetah-2to3"
-LEARN = "_learn (all updates)"
-INSIDE = [
-    "  replay.sample",
-    "  rewarder.update (SAIL critic)",
-    "  rewarder.update_auxiliary (g_inv)",
-    "  rewarder.reward",
-    "  agent.update (SAC + prior)",
-    "  fused learning step (compiled)",
-]
-OUTSIDE = [
-    "env.step",
-    "agent.act",
-    "replay.add",
-    "episode distances (exact W)",
-    "optimizer.propose (BO)",
-    "save_checkpoint",
-]
+REPO = Path(__file__).resolve().parents[1]
+SCHEDULE_FILE = REPO / "docs" / "results" / "reproduction" / "cheetah-config.json"
+LEARN = "learn"
+#: sections paid once per episode or step (scaled to N_ξ episodes in the cycle projection)
+PER_EPISODE = ("learn", "act", "env", "store", "log")
+#: sections paid once per body's block (y(ξ) + BO, the evaluation, the checkpoint)
+PER_BLOCK = ("distances", "morphology", "evaluate", "checkpoint")
+SECTION_NOTES = {
+    "learn": "replay sample + every update (SAIL critic, g_inv, rewards, SAC + prior)",
+    "act": "agent.act",
+    "env": "env.step + markers",
+    "store": "replay.add",
+    "log": "CSV rows, TensorBoard scalars",
+    "distances": "waiting for the distance worker",
+    "morphology": "y(xi) + BO fit and proposal",
+    "evaluate": "5 episodes of the best body + distances",
+    "checkpoint": "agent, rewarder, replay, state",
+}
 
 
 def load_demos(path: str | None, seed: int) -> Demonstrations:
@@ -96,17 +112,16 @@ def load_demos(path: str | None, seed: int) -> Demonstrations:
 
 
 def make_config(batch: int, args: argparse.Namespace, compile_: str = "off") -> RunConfig:
-    config = RunConfig(task=TASK, method="coil", seed=args.seed, threads=args.threads)
+    """The reproduction runs' schedule (``--schedule``), the benchmark's batch and length."""
+    config = RunConfig.load(args.schedule) if args.schedule else RunConfig()
+    config.task, config.method, config.seed = TASK, "coil", args.seed
+    config.threads = args.threads
     config.compile = compile_
     s = config.schedule
     s.max_episode_steps = args.episode_steps
-    s.total_steps = args.episodes * args.episode_steps
-    s.episodes_per_morphology = args.n_xi
-    s.random_action_steps = batch  # nothing can update before the replay holds one batch
-    s.rewarder_warmup_steps = batch
-    s.morphology_warmup_steps = args.morph_warmup * args.episode_steps
-    s.eval_every_episodes = 10**9  # only the evaluation every run ends with (after the window)
-    s.eval_episodes = args.eval_episodes
+    s.total_steps = args.at_episode * args.real_episode_steps + args.episodes * args.episode_steps
+    if args.eval_episodes is not None:
+        s.eval_episodes = args.eval_episodes
     config.sac.batch_size = batch
     config.sac.hidden_sizes = PAPER_HIDDEN
     config.rewarder.batch_size = batch
@@ -116,109 +131,182 @@ def make_config(batch: int, args: argparse.Namespace, compile_: str = "off") -> 
     return config
 
 
-def instrument(run: CoImitation, sections: Sections, mark: dict) -> None:
-    """Wrap the pieces of the loop; the window starts at the first SAC update."""
-    for obj, attr, label in [
-        (run.env, "step", "env.step"),
-        (run.agent, "act", "agent.act"),
-        (run.replay, "add", "replay.add"),
-        (run.replay, "sample", INSIDE[0]),
-        (run.rewarder, "update", INSIDE[1]),
-        (run.rewarder, "update_auxiliary", INSIDE[2]),
-        (run.rewarder, "reward", INSIDE[3]),
-        (run.agent, "update", INSIDE[4]),
-        (run.optimizer, "propose", "optimizer.propose (BO)"),
-        (run, "save_checkpoint", "save_checkpoint"),
-    ]:
-        sections.wrap(obj, attr, label)
-    if run._step is not None:
-        sections.wrap(run, "_step", INSIDE[5])
-    learn = run._learn
+class MidRun(Callback):
+    """On run start: the loop's state, history and replay as a real run's at ``at_episode``.
 
-    def timed_learn() -> None:
-        t0 = time.perf_counter()
-        before = run.agent.num_updates
-        learn()
-        t1 = time.perf_counter()
-        if before == 0 and run.agent.num_updates > 0:  # the window opens after this step
-            sections.reset()  # (its first update compiles the fused step: reported apart)
-            mark["t0"], mark["steps0"] = t1, run.state.steps
-            mark["first_update_s"] = t1 - t0
+    History: ``at_episode // N_ξ`` bodies drawn uniformly from the bounds, scored by a smooth
+    bowl in the unit cube plus noise (0.8–1.6, the range of the cheetah runs' y). The block in
+    progress has ``N_ξ - episodes`` episodes already scored, so it closes with the window's last
+    episode. The replay gets ``at_episode × real_episode_steps`` transitions (at most its
+    capacity) of random values: their cost is what matters, not what SAC learns from them.
+    """
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.rng = np.random.default_rng(args.seed + 17)
+
+    def y(self, loop: CoImitation, xi: np.ndarray) -> float:
+        u = loop.space.to_unit(xi)
+        return float(0.8 + 2.0 * np.mean((u - 0.4) ** 2) + 0.05 * self.rng.normal())
+
+    def on_run_start(self, loop: CoImitation) -> None:
+        args, st, space, rng = self.args, loop.state, loop.space, self.rng
+        n_xi = loop.config.schedule.episodes_per_morphology
+        bodies = [space.sample(rng) for _ in range(args.at_episode // n_xi)]
+        st.history = [[list(map(float, x)), self.y(loop, x)] for x in bodies]
+        st.episodes = args.at_episode
+        st.steps = args.at_episode * args.real_episode_steps
+        st.xi = list(map(float, space.sample(rng)))
+        done = max(0, n_xi - args.episodes)
+        st.block_distances = [self.y(loop, np.asarray(st.xi)) for _ in range(done)]
+        st.episodes += done  # they ran before the window (st.steps: the run's own count)
+        replay = loop.replay
+        n = min(st.steps, replay.capacity)
+        fields: dict[str, np.ndarray] = {}
+        for name, width in replay.dims.items():
+            if name in ("done", "absorbing", "next_absorbing"):
+                fields[name] = np.zeros((n, width), np.float32)
+            elif name == "action":
+                fields[name] = rng.uniform(-1, 1, (n, width)).astype(np.float32)
+            elif name == "xi":
+                fields[name] = np.stack([space.sample(rng) for _ in range(16)])[
+                    rng.integers(0, 16, n)
+                ].astype(np.float32)
+            else:
+                fields[name] = rng.normal(size=(n, width)).astype(np.float32)
+        chunk = 20_000
+        for i in range(0, n, chunk):
+            replay.add_batch(**{k: v[i : i + chunk] for k, v in fields.items()})
+        self.replay_rows = len(replay)
+
+
+class Window(Callback):
+    """The timed window: from the end of the first learning step to the checkpoint that ends
+    the run. Reads ``loop.clock`` (section totals) at both ends; counts blocks, evaluations and
+    checkpoints inside."""
+
+    def __init__(self) -> None:
+        self.t0: float | None = None
+        self.t_end: float | None = None
+        self.start: dict[str, float] = {}
+        self.seconds: dict[str, float] = {}
+        self.counts = {"morphology": 0, "evaluate": 0, "checkpoint": 0, "episodes": 0}
+        self.compile_s = float("nan")
+        self.steps0 = self.steps = 0
+        self.updates_at_start: int | None = None
+
+    def on_step(self, loop: CoImitation) -> None:
+        if self.t0 is None:
+            self.compile_s = loop.clock.seconds.get(LEARN, 0.0)  # the first learning step
+            self.updates_at_start = getattr(loop.agent, "num_updates", None)
+            self.start = dict(loop.clock.seconds)
+            self.steps0 = loop.state.steps
+            self.t0 = time.perf_counter()
+
+    def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
+        if self.t0 is not None and self.t_end is None:
+            self.counts["episodes"] += 1
+
+    def on_morphology(self, loop: CoImitation, xi: list[float], y: float) -> None:
+        if self.t0 is not None and self.t_end is None:
+            self.counts["morphology"] += 1
+
+    def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
+        if self.t0 is not None and self.t_end is None:
+            self.counts["evaluate"] += 1
+
+    def on_checkpoint(self, loop: CoImitation) -> None:
+        if self.t0 is None or self.t_end is not None:
             return
-        sections.add(LEARN, t1 - t0)
+        self.counts["checkpoint"] += 1
+        if loop.state.steps >= loop.config.schedule.total_steps:
+            self.close(loop)
 
-    run._learn = timed_learn
-    evaluate_and_log = run._evaluate_and_log
+    def on_close(self, loop: CoImitation) -> None:
+        if self.t0 is not None and self.t_end is None:
+            self.close(loop)
 
-    def final_evaluation() -> object:
-        if run.state.steps >= run.config.schedule.total_steps and "t_end" not in mark:
-            mark["t_end"] = time.perf_counter()  # the window closes: one-off work follows
-            sections.enabled = False
-        return evaluate_and_log()
+    def close(self, loop: CoImitation) -> None:
+        self.t_end = time.perf_counter()
+        self.steps = loop.state.steps - self.steps0
+        now = loop.clock.seconds
+        self.seconds = {k: v - self.start.get(k, 0.0) for k, v in now.items()}
 
-    run._evaluate_and_log = final_evaluation
+    @property
+    def wall(self) -> float:
+        return (self.t_end or time.perf_counter()) - (self.t0 or 0.0)
+
+
+def cycle(w: Window, n_xi: int, episodes: int, episode_steps: int) -> dict[str, float]:
+    """The run's cycle (N_ξ episodes + one block's work) from the window: measured when the
+    window is a whole block, else per-episode sections scaled to N_ξ episodes."""
+    scale = n_xi / max(episodes, 1)
+    block = sum(w.seconds.get(k, 0.0) for k in PER_BLOCK)
+    per_episode = w.wall - block  # learn, act, env, store, log and the unaccounted rest
+    wall = scale * per_episode + block
+    learn = scale * w.seconds.get(LEARN, 0.0)
+    return {
+        "steps": n_xi * episode_steps,
+        "wall_s": wall,
+        "steps_per_s": n_xi * episode_steps / wall,
+        "outside_share": 1 - learn / wall,
+        "block_s": block,
+        "per_episode_s": per_episode / max(episodes, 1),
+    }
 
 
 def measure(
     batch: int, args: argparse.Namespace, work: Path, demos: Demonstrations, compile_: str
 ) -> dict:
+    window, midrun = Window(), MidRun(args)
     t_setup = time.perf_counter()
-    run = CoImitation(
+    loop = CoImitation(
         make_config(batch, args, compile_),
         work / f"coil-b{batch}-{compile_}",
         demos=demos,
         progress=False,
+        callbacks=[midrun, window],
     )
     setup_s = time.perf_counter() - t_setup
-    learner = run._step  # the fused step (None: eager), before instrument() wraps it
-    sections, mark = Sections(), {}
-    instrument(run, sections, mark)
-    pretrain = run.pretrain
-    pre: dict[str, float] = {}
-
-    def timed_pretrain() -> None:
-        t0 = time.perf_counter()
-        pretrain()
-        pre["s"] = time.perf_counter() - t0
-
-    run.pretrain = timed_pretrain
-    original_distances = coimitation.episode_distances
-    sections.wrap(coimitation, "episode_distances", "episode distances (exact W)")
     result: dict = {}
-    try:
-        if args.profile:
-            text, rows = profile_top(lambda: result.update(run.run()), args.profile_top)
-        else:
-            result.update(run.run())
-        t_after = time.perf_counter()
-    finally:
-        coimitation.episode_distances = original_distances
-    if "t0" not in mark:
-        raise SystemExit(
-            f"no SAC update ran: {run.state.steps} steps is not more than batch {batch}"
-        )
-    t_end = mark.get("t_end", t_after)
-    wall = t_end - mark["t0"]
-    steps = run.state.steps - mark["steps0"]
-    learn = sections.seconds.get(LEARN, 0.0)
+    t_run = time.perf_counter()
+    if args.profile:
+        text, rows = profile_top(lambda: result.update(loop.run()), args.profile_top)
+    else:
+        result.update(loop.run())
+    t_after = time.perf_counter()
+    if window.t0 is None or window.t_end is None:
+        raise SystemExit("the window did not open and close: no step ran")
+    # compile on: a failing compile is an error, so a finished run was compiled; auto: whether
+    # the loop built a fused step (read, not patched)
+    compiled = compile_ == "on" or (compile_ == "auto" and getattr(loop, "_step", None) is not None)
+    n_xi = loop.config.schedule.episodes_per_morphology
+    c = cycle(window, n_xi, args.episodes, args.episode_steps)
     out = {
         "batch": batch,
         "compile": compile_,
-        "compiled": learner is not None and not learner.failed,
-        "compile_s": mark.get("first_update_s", float("nan")),
-        "steps": steps,
-        "wall_s": wall,
-        "steps_per_s": steps / wall,
-        "learn_s": learn,
-        "outside_share": 1 - learn / wall,
-        "sections": sections,
+        "compiled": compiled,
+        "compile_s": window.compile_s,
+        "steps": window.steps,
+        "wall_s": window.wall,
+        "window_steps_per_s": window.steps / window.wall,
+        "learn_s": window.seconds.get(LEARN, 0.0),
+        "window_outside_share": 1 - window.seconds.get(LEARN, 0.0) / window.wall,
+        "steps_per_s": c["steps_per_s"],
+        "outside_share": c["outside_share"],
+        "cycle": c,
+        "projected": args.episodes != n_xi,
+        "seconds": window.seconds,
+        "counts": window.counts,
         "setup_s": setup_s,
-        "pretrain_s": pre.get("s", float("nan")),
-        "morphologies": len(run.state.history),
-        "episodes": run.state.episodes,
-        "bo_proposals": sections.calls.get("optimizer.propose (BO)", 0),
+        # set-up inside run(): pre-training, the mid-run state, the first episode's reset
+        "before_window_s": window.t0 - t_run,
+        "history": len(loop.state.history),
+        "replay_rows": midrun.replay_rows,
+        "episodes": loop.state.episodes,
         "summary": result,
-        "final_s": t_after - t_end,
+        "final_s": t_after - window.t_end,
+        "shares": {k: v / window.wall for k, v in window.seconds.items()},
     }
     if args.profile:
         out["profile"], out["profile_rows"] = text, rows
@@ -226,16 +314,33 @@ def measure(
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--batch", type=int, nargs="+", default=[256, 1024])
-    parser.add_argument("--episodes", type=int, default=3)
-    parser.add_argument("--episode-steps", type=int, default=1000)
-    parser.add_argument("--n-xi", type=int, default=1, help="episodes per morphology (N_ξ)")
     parser.add_argument(
-        "--morph-warmup",
+        "--episodes",
         type=int,
-        default=2,
-        help="episodes with uniformly drawn ξ before BO proposes",
+        default=None,
+        help="training episodes in the window (default N_ξ: one whole block)",
+    )
+    parser.add_argument("--episode-steps", type=int, default=1000)
+    parser.add_argument(
+        "--at-episode",
+        type=int,
+        default=60,
+        help="the run's episode when the window starts (history: at-episode / N_ξ bodies)",
+    )
+    parser.add_argument(
+        "--real-episode-steps",
+        type=int,
+        default=1000,
+        help="steps per episode of the run being imitated (state.steps = at-episode × this)",
+    )
+    parser.add_argument(
+        "--schedule",
+        default=str(SCHEDULE_FILE),
+        help="run config whose schedule is used ('' for coil's defaults)",
     )
     parser.add_argument("--prior-steps", type=int, default=1000)
     parser.add_argument("--prior-epochs", type=int, default=2)
@@ -257,8 +362,8 @@ def main() -> None:
     parser.add_argument(
         "--eval-episodes",
         type=int,
-        default=1,
-        help="episodes of the evaluation every run ends with (after the window)",
+        default=None,
+        help="episodes per evaluation (default: the schedule's, 5)",
     )
     parser.add_argument(
         "--profile",
@@ -269,12 +374,22 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="seconds: a smoke test")
     args = parser.parse_args()
     if args.quick:
-        args.episodes, args.episode_steps, args.morph_warmup = 3, 150, 1
+        args.episode_steps, args.at_episode = 60, 10
         args.prior_steps, args.prior_epochs = 200, 1
         args.peer_steps, args.learning_starts = 40, 300
+        args.eval_episodes = args.eval_episodes or 2
         args.batch = [min(args.batch)]
+    n_xi = make_config(256, argparse.Namespace(**{**vars(args), "episodes": 1})).schedule
+    n_xi = n_xi.episodes_per_morphology
+    if args.episodes is None:
+        args.episodes = n_xi
+    if not 1 <= args.episodes <= n_xi:
+        parser.error(f"--episodes must be 1..N_ξ = {n_xi} (the window ends with a block)")
+    if args.at_episode % n_xi:
+        parser.error(f"--at-episode must be a multiple of N_ξ = {n_xi} (a block's start)")
     cpus = set_threads(args.threads, pin=args.pin)
     demos = load_demos(args.demos, args.seed)
+    sched = make_config(256, args).schedule
     figures: dict = {
         "bench": "coil_loop",
         "task": TASK,
@@ -284,8 +399,18 @@ def main() -> None:
         "hidden": list(PAPER_HIDDEN),
         "episodes": args.episodes,
         "episode_steps": args.episode_steps,
-        "n_xi": args.n_xi,
+        "n_xi": n_xi,
         "profiled": args.profile,
+        "schedule": {
+            "file": os.path.relpath(args.schedule, REPO) if args.schedule else None,
+            "episodes_per_morphology": n_xi,
+            "eval_every_episodes": sched.eval_every_episodes,
+            "eval_episodes": sched.eval_episodes,
+            "checkpoint_every_episodes": sched.checkpoint_every_episodes,
+        },
+        "at_episode": args.at_episode,
+        "at_step": args.at_episode * args.real_episode_steps,
+        "load_avg_start": [round(x, 2) for x in os.getloadavg()],
     }
     figures["pinned_cpus"] = cpus
     rows, details = [], []
@@ -320,68 +445,95 @@ def main() -> None:
                 figures[f"ratio_sb3_{key}"] = None if q is None else round(q, 3)
                 figures[f"outside_updates_share_{key}"] = round(r["outside_share"], 4)
                 figures[f"window_steps_{key}"] = r["steps"]
-                figures[f"bo_proposals_{key}"] = r["bo_proposals"]
+                figures[f"window_steps_per_s_{key}"] = round(r["window_steps_per_s"], 1)
+                figures[f"window_outside_share_{key}"] = round(r["window_outside_share"], 4)
+                figures[f"cycle_projected_{key}"] = r["projected"]
+                figures[f"bo_proposals_{key}"] = r["counts"]["morphology"]
+                figures[f"evaluations_{key}"] = r["counts"]["evaluate"]
+                figures[f"checkpoints_{key}"] = r["counts"]["checkpoint"]
+                figures[f"history_{key}"] = r["history"]
                 figures[f"compile_s_{key}"] = round(r["compile_s"], 1)
-                for name in ("episode distances (exact W)", "optimizer.propose (BO)"):
-                    c = r["sections"].calls.get(name, 0)
-                    per = r["sections"].seconds.get(name, 0.0) / c if c else None
-                    short = "distance" if "distance" in name else "bo_propose"
-                    figures[f"{short}_s_per_call_{key}"] = None if per is None else round(per, 3)
+                # distances: the loop's wait for the worker, per episode of the window
+                n_ep = max(r["counts"]["episodes"], 1)
+                figures[f"distance_s_per_call_{key}"] = round(
+                    r["seconds"].get("distances", 0.0) / n_ep, 3
+                )
+                m = r["counts"]["morphology"]
+                figures[f"bo_propose_s_per_call_{key}"] = (
+                    round(r["seconds"].get("morphology", 0.0) / m, 3) if m else None
+                )
+                e = r["counts"]["evaluate"]
+                figures[f"evaluate_s_per_call_{key}"] = (
+                    round(r["seconds"].get("evaluate", 0.0) / e, 2) if e else None
+                )
+                figures[f"section_shares_{key}"] = {
+                    k: round(v, 4) for k, v in sorted(r["shares"].items())
+                }
                 figures[f"final_evaluation_s_{key}"] = round(r["final_s"], 2)
             q = ratio(best["steps_per_s"], sb3)
-            if q is not None:
-                met_speed = met_speed and q >= 1.0
+            met_speed = met_speed and q is not None and q >= 1.0
             met_share = met_share and best["outside_share"] <= 0.10
     print(
         f"Whole loop, method coil on {TASK}: SAC {len(PAPER_HIDDEN)}×{PAPER_HIDDEN[0]}, SAIL "
-        f"batch = SAC batch, BO, N_ξ {args.n_xi}, {args.episodes} episodes × "
-        f"{args.episode_steps} steps, {args.threads} thread(s)"
+        f"batch = SAC batch, BO, N_ξ {n_xi}, evaluation every {sched.eval_every_episodes} "
+        f"episodes × {sched.eval_episodes}, checkpoint every "
+        f"{sched.checkpoint_every_episodes}; window: {args.episodes} episode(s) × "
+        f"{args.episode_steps} steps from episode {args.at_episode} "
+        f"(history {args.at_episode // n_xi} bodies), {args.threads} thread(s)"
         + (" (under cProfile: slower)" if args.profile else "")
     )
     print(
-        f"{'batch':>5s} {'compile':>8s} {'window steps':>12s} {'steps/s':>8s} "
-        f"{'SB3 steps/s':>11s} {'/ SB3':>6s} {'outside updates':>15s} {'compile s':>9s}"
+        f"{'batch':>5s} {'compile':>8s} {'steps':>6s} {'window/s':>8s} {'cycle/s':>8s} "
+        f"{'SB3/s':>6s} {'/ SB3':>6s} {'outside learn':>13s} {'compile s':>9s}"
     )
     for batch, r, sb3, q in rows:
         tag = r["compile"] + ("" if r["compiled"] or r["compile"] == "off" else "(eager)")
         print(
-            f"{batch:5d} {tag:>8s} {r['steps']:12d} {r['steps_per_s']:8.1f} {fmt(sb3):>11s} "
-            f"{fmt(q, '.2f'):>6s} {r['outside_share']:15.1%} {r['compile_s']:9.1f}"
+            f"{batch:5d} {tag:>8s} {r['steps']:6d} {r['window_steps_per_s']:8.1f} "
+            f"{r['steps_per_s']:8.1f}{'*' if r['projected'] else ' '}{fmt(sb3):>6s} "
+            f"{fmt(q, '.2f'):>6s} {r['outside_share']:13.1%} {r['compile_s']:9.1f}"
         )
+    if any(r["projected"] for r in details):
+        print(f"  * projected: per-episode sections × {n_xi}/{args.episodes} + one block's work")
     for r in details:
+        c = r["counts"]
         print(
             f"\nb{r['batch']} compile {r['compile']}: window {r['steps']} steps in "
-            f"{r['wall_s']:.1f} s "
-            f"({r['episodes']} episodes, {r['morphologies']} morphologies scored, "
-            f"{r['bo_proposals']} BO proposals); untimed: set-up {r['setup_s']:.1f} s, "
-            f"pre-training {r['pretrain_s']:.1f} s"
+            f"{r['wall_s']:.1f} s ({c['episodes']} episodes, {c['morphology']} BO proposal(s) "
+            f"on a history of {r['history'] - c['morphology']}, {c['evaluate']} evaluation(s), "
+            f"{c['checkpoint']} checkpoint(s) of a {r['replay_rows']}-row replay); untimed: "
+            f"set-up {r['setup_s']:.1f} s, pre-training etc. {r['before_window_s']:.1f} s, "
+            f"finish {r['final_s']:.1f} s"
         )
-        sec = r["sections"]
-        print(sec.table(r["wall_s"], [LEARN, *INSIDE, *OUTSIDE]))
-        known = sum(sec.seconds.get(n, 0.0) for n in OUTSIDE) + r["learn_s"]
-        rest = r["wall_s"] - known
-        print(f"  {'other (loop, logging, resets)':34s} {rest:8.2f} {rest / r['wall_s']:6.1%}")
-        print(
-            f"  after the window, once per run: final evaluation ({args.eval_episodes} "
-            f"episode(s), their distances and the stacked distance) + finish: "
-            f"{r['final_s']:.1f} s"
-        )
+        print(f"  {'section':12s} {'s':>8s} {'share':>6s}  what")
+        sec = r["seconds"]
+        for name in [*PER_EPISODE, *PER_BLOCK]:
+            s = sec.get(name, 0.0)
+            print(f"  {name:12s} {s:8.2f} {s / r['wall_s']:6.1%}  {SECTION_NOTES[name]}")
+        for name in sorted(set(sec) - set(PER_EPISODE) - set(PER_BLOCK)):
+            print(f"  {name:12s} {sec[name]:8.2f} {sec[name] / r['wall_s']:6.1%}")
+        rest = r["wall_s"] - sum(sec.values())
+        print(f"  {'(rest)':12s} {rest:8.2f} {rest / r['wall_s']:6.1%}  callbacks, resets, loop")
         if "profile" in r:
             print(f"  cProfile of run(), top {args.profile_top} by own time:")
             print(r["profile"])
             figures[f"profile_top_{r['compile']}_b{r['batch']}"] = r["profile_rows"][:10]
     figures["targets"] = (
-        "steps/s >= 1.0 x SB3 plain SAC; <= 10% of wall time outside updates (best compile row)"
+        "steps/s >= 1.0 x SB3 plain SAC; <= 10% of wall time outside the learning step "
+        "(best compile row, the run's cycle)"
     )
     figures["eager_parts"] = (
-        "replay sampling (numpy), agent.act, env step, exact distances, BO, checkpoints"
+        "replay sampling (numpy), agent.act, env step, exact distances, BO, evaluation, checkpoints"
     )
-    figures["target_speed_met"] = None if args.no_peers else met_speed
+    figures["target_speed_met"] = met_speed
+    if args.no_peers:
+        figures["target_speed_reason"] = "SB3 not run (--no-peers)"
     figures["target_outside_met"] = met_share
+    figures["load_avg_end"] = [round(x, 2) for x in os.getloadavg()]
     print(
         f"\ntargets: ≥ 1.0 × SB3 plain SAC: "
-        f"{'n/a' if args.no_peers else ('met' if met_speed else 'NOT met')}; "
-        f"≤ 10 % outside updates: {'met' if met_share else 'NOT met'}"
+        f"{'NOT met (SB3 not run)' if args.no_peers else ('met' if met_speed else 'NOT met')}; "
+        f"≤ 10 % outside the learning step: {'met' if met_share else 'NOT met'}"
     )
     print(json.dumps(figures))
 

@@ -4,14 +4,19 @@ For each batch size, a :class:`coil.experiment.coimitation.CoImitation` on ``che
 ``sail`` or ``gail``: fixed default body) with the paper's networks (SAC 3 × 200, rewarder batch =
 SAC batch) and a tiny schedule: random actions and rewarder-only steps end as soon as the replay
 holds one batch, SAIL's prior is pre-trained on ``--prior-steps`` random steps, episodes last
-``--episode-steps``. After warm-up episodes (the first full updates are not timed) the benchmark
-times whole episodes of ``CoImitation._run_episode``: per step act, env step, store, and
-``_learn`` = replay sample, rewarder update (SAIL: WGAN-GP critic; GAIL: discriminator), SAIL's
-``g_inv`` step, batch rewards, SAC update (SAIL: with the policy-prior loss). Beside it,
-Stable-Baselines3's plain SAC on ``HalfCheetah-v5`` with the same networks and batch
-(``train_freq=1, gradient_steps=1``), timed over the same number of steps after its warm-up.
-The runners take turns of one episode (``time_interleaved``), so a changing load on a shared
-machine hits them alike.
+``--episode-steps``; no evaluation, checkpoint or block end inside the timed steps. Each loop runs
+its own ``run()`` on a thread of its own and hands the turn back at every episode end (a callback's
+``on_episode_end`` waits there), so the runners take turns of one episode (``time_interleaved``)
+and a changing load on a shared machine hits them alike; only one runner computes at a time
+(the loops' distance workers aside: each episode's exact distance is computed beside the loop, as
+in every run). Nothing in coil is patched: the time of each part comes from the loop's section
+clock (``loop.clock``): ``learn`` (``CoImitation.learn_step``: replay sample, rewarder update
+(SAIL: WGAN-GP critic; GAIL: discriminator), SAIL's ``g_inv`` step, batch rewards, SAC update
+(SAIL: with the policy-prior loss)), ``act``, ``env`` (step + markers), ``store``, and the rest
+(episode resets, queueing the distance, logs). After warm-up episodes (the first full updates are
+not timed) the benchmark times whole episodes. Beside it, Stable-Baselines3's plain SAC on
+``HalfCheetah-v5`` with the same networks and batch (``train_freq=1, gradient_steps=1``), timed
+over the same number of steps after its warm-up.
 
 Rows: each method with ``compile: off`` (the eager reference path) and, for SAIL, ``compile: on``
 (``coil/experiment/learner.py``: critic + gradient penalty, ``g_inv``, rewards and SAC + prior as
@@ -28,8 +33,12 @@ Prints tables (with where the time goes), then one JSON line.
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
+import os
+import pstats
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -37,10 +46,8 @@ import numpy as np
 from _common import (
     PAPER_HIDDEN,
     PeerSettings,
-    Sections,
     Stepper,
     fmt,
-    profile_top,
     ratio,
     sb3_stepper,
     set_threads,
@@ -49,6 +56,7 @@ from _common import (
 
 from coil.demos.format import Demonstrations
 from coil.envs.registration import register_envs
+from coil.experiment.callbacks import Callback
 from coil.experiment.coimitation import CoImitation
 from coil.experiment.config import RunConfig
 from coil.experiment.tasks import SHIPPED_DEMOS
@@ -80,12 +88,14 @@ def make_config(
     config = RunConfig(task=TASK, method=method, seed=args.seed, threads=args.threads)
     config.compile = compile_
     s = config.schedule
-    s.total_steps = total
+    s.total_steps = 10**9  # never reached: the benchmark stops the loop (Stop) after its steps
     s.max_episode_steps = args.episode_steps
     s.random_action_steps = batch  # nothing can update before the replay holds one batch
     s.rewarder_warmup_steps = batch
-    s.eval_every_episodes = 10**9
-    s.checkpoint_every_episodes = 10**9
+    s.eval_every_episodes = 10**9  # the run's final evaluation only (after the timed steps)
+    s.checkpoint_every_episodes = 10**9  # the run's final checkpoint only
+    s.episodes_per_morphology = 10**9  # no block end: the distances are never waited for
+    s.eval_episodes = 1
     config.replay_capacity = total + 10_000
     config.sac.batch_size = batch
     config.sac.hidden_sizes = PAPER_HIDDEN
@@ -96,38 +106,40 @@ def make_config(
     return config
 
 
-def instrument(run: CoImitation, sections: Sections) -> list[str]:
-    """Time the per-step pieces from outside (instance attributes); returns the row order."""
-    rows = [
-        ("env", "step", "env.step"),
-        ("agent", "act", "agent.act"),
-        ("replay", "add", "replay.add"),
-        (None, "_learn", "_learn (all updates)"),
-        ("replay", "sample", "  replay.sample"),
-        ("rewarder", "update", "  rewarder.update"),
-        ("rewarder", "update_auxiliary", "  rewarder.update_auxiliary (g_inv)"),
-        ("rewarder", "reward", "  rewarder.reward"),
-        ("agent", "update", "  agent.update"),
-        ("rewarder", "policy_prior_loss", "    policy prior loss"),
-    ]
-    names = []
-    for owner, attr, label in rows:
-        obj = run if owner is None else getattr(run, owner)
-        if hasattr(obj, attr):
-            sections.wrap(obj, attr, label)
-            names.append(label)
-    return names
+SECTIONS = ("learn", "act", "env", "store")
 
 
-def run_episodes(run: CoImitation, until_steps: int) -> None:
-    xi = run.space.default
-    while run.state.steps < until_steps:
-        run._run_episode(xi)
-        run.state.episodes += 1
+class Stop(Exception):
+    """Raised by :class:`Turns` to end a loop after its timed steps (a hook that raises stops the
+    run): the run's own end (its final distances, evaluation and checkpoint) never enters a turn."""
+
+
+class Turns(Callback):
+    """Pause the loop's thread at an episode end once it reached ``until`` steps, until the next
+    turn (or stop it); optionally profile its turns (cProfile, enabled on the loop's thread)."""
+
+    def __init__(self) -> None:
+        self.until = 0
+        self.stop = False
+        self.go, self.paused = threading.Event(), threading.Event()
+        self.profiler: cProfile.Profile | None = None
+
+    def on_episode_end(self, loop: CoImitation) -> None:
+        if loop.state.steps < self.until:
+            return
+        if self.profiler is not None:
+            self.profiler.disable()
+        self.paused.set()
+        self.go.wait()
+        self.go.clear()
+        if self.stop:
+            raise Stop
+        if self.profiler is not None:
+            self.profiler.enable()
 
 
 class ImitationRun(Stepper):
-    """A ``CoImitation`` whose episodes are run one by one; pieces timed while advancing."""
+    """A ``CoImitation`` running on its own thread, advanced by whole episodes in turns."""
 
     def __init__(
         self,
@@ -144,36 +156,85 @@ class ImitationRun(Stepper):
         # whole episodes: the warm-up ends on the first episode boundary past batch + warmup
         self.warm_steps = -(-(batch + args.warmup) // args.episode_steps) * args.episode_steps
         extra = args.profile_steps if args.profile else 0
-        total = self.warm_steps + args.steps + extra + 2 * args.episode_steps
+        self.total = self.warm_steps + args.steps + extra
+        self.turns = Turns()
         t0 = time.perf_counter()
-        self.run = CoImitation(
-            make_config(method, batch, args, total, "on" if compiled else "off"),
+        self.loop = CoImitation(
+            make_config(method, batch, args, self.total, "on" if compiled else "off"),
             work / f"{method}-b{batch}{'-compiled' if compiled else ''}",
             demos=demos,
             progress=False,
+            callbacks=[self.turns],
         )
-        self.run.pretrain()
-        self.run._bar = None  # set by run(); _run_episode reads it
-        self.setup_s = time.perf_counter() - t0
-        self.sections = Sections()
-        self.names = instrument(self.run, self.sections)
-        self.sections.enabled = False
+        self.setup_s = time.perf_counter() - t0  # + pre-training, inside warm()
+        self.seconds: dict[str, float] = {}
         self.updates0 = 0
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, name=f"bench-{self.name}", daemon=True)
+
+    def _run(self) -> None:
+        try:
+            self.loop.run()
+        except Stop:
+            pass
+        except BaseException as exc:  # re-raised on the main thread
+            self.error = exc
+        finally:
+            self.turns.until = 0
+            self.turns.paused.set()
+
+    def _turn(self, until: int) -> None:
+        """Let the loop run to the first episode end at or past ``until`` steps."""
+        self.turns.until = until
+        if self.thread.is_alive():
+            self.turns.go.set()
+        elif not self.turns.paused.is_set():
+            self.thread.start()
+        self.turns.paused.wait()
+        self.turns.paused.clear()
+        if self.error is not None:
+            raise RuntimeError(f"{self.name}: the loop failed") from self.error
 
     def warm(self) -> None:
-        run_episodes(self.run, self.warm_steps)
-        self.updates0 = self.run.agent.num_updates
+        t0 = time.perf_counter()
+        self._turn(self.warm_steps)  # pre-training, then the warm-up episodes
+        self.setup_s += time.perf_counter() - t0
+        self.updates0 = getattr(self.loop.agent, "num_updates", 0)
 
     def advance(self, n: int) -> int:
-        steps0 = self.run.state.steps
-        self.sections.enabled = True
-        run_episodes(self.run, steps0 + n)
-        self.sections.enabled = False
-        return self.run.state.steps - steps0
+        clock, steps0 = self.loop.clock, self.loop.state.steps
+        before = dict(clock.seconds)
+        self._turn(steps0 + n)
+        for k, v in clock.seconds.items():
+            self.seconds[k] = self.seconds.get(k, 0.0) + v - before.get(k, 0.0)
+        return self.loop.state.steps - steps0
 
     def profile(self) -> tuple[str, list[list]]:
-        steps = self.run.state.steps + self.args.profile_steps
-        return profile_top(lambda: run_episodes(self.run, steps))
+        """cProfile of ``--profile-steps`` more steps, on the loop's thread."""
+        self.turns.profiler = prof = cProfile.Profile()
+        self._turn(self.loop.state.steps + self.args.profile_steps)
+        self.turns.profiler = None
+        return _top(prof, 15)
+
+    def close(self) -> None:
+        """Stop the loop at the episode end where it waits (nothing more runs)."""
+        if self.thread.is_alive():
+            self.turns.stop = True
+            self.turns.go.set()
+            self.thread.join()
+
+
+def _top(prof: cProfile.Profile, top: int) -> tuple[str, list[list]]:
+    stats = pstats.Stats(prof)
+    rows = []
+    for (path, line, func), (_, ncalls, tottime, cumtime, _) in sorted(
+        stats.stats.items(), key=lambda kv: -kv[1][2]
+    )[:top]:
+        where = f"{os.path.basename(path)}:{line}({func})" if path != "~" else func
+        rows.append([where, ncalls, round(tottime, 3), round(cumtime, 3)])
+    lines = [f"  {'tottime s':>9s} {'cumtime s':>9s} {'calls':>8s}  function"]
+    lines += [f"  {t:9.3f} {c:9.3f} {n:8d}  {w}" for w, n, t, c in rows]
+    return "\n".join(lines), rows
 
 
 def main() -> None:
@@ -257,12 +318,12 @@ def main() -> None:
                     "steps_per_s": t.steps_per_s,
                     "cpu_per_wall": t.cpu_per_wall,
                     "setup_s": run.setup_s,
-                    "sections": run.sections,
-                    "names": run.names,
-                    "updates": run.run.agent.num_updates - run.updates0,
+                    "seconds": dict(run.seconds),
+                    "updates": getattr(run.loop.agent, "num_updates", 0) - run.updates0,
                 }
                 if args.profile:
                     r["profile"], r["profile_rows"] = run.profile()
+                run.close()
                 res.append(r)
             for r in res:
                 q = ratio(r["steps_per_s"], sb3)
@@ -275,8 +336,11 @@ def main() -> None:
                 key = f"{r['method']}{'_compiled' if r['compiled'] else ''}_b{batch}"
                 figures[f"{key}_steps_per_s"] = round(r["steps_per_s"], 1)
                 figures[f"{key}_ratio_sb3"] = None if q is None else round(q, 3)
-                learn = r["sections"].seconds.get("_learn (all updates)", 0.0)
+                learn = r["seconds"].get("learn", 0.0)
                 figures[f"{key}_learn_share"] = round(learn / r["wall_s"], 3)
+                figures[f"{key}_section_shares"] = {
+                    k: round(r["seconds"].get(k, 0.0) / r["wall_s"], 4) for k in SECTIONS
+                }
                 if r["method"] == "sail" and q is not None:
                     best[batch] = max(best.get(batch, 0.0), q)
                 details.append(r)
@@ -296,7 +360,18 @@ def main() -> None:
             f"\n{r['label']} b{r['batch']}: {r['steps']} steps in {r['wall_s']:.2f} s, "
             f"{r['updates']} SAC updates (set-up + pre-training {r['setup_s']:.1f} s, untimed)"
         )
-        print(r["sections"].table(r["wall_s"], r["names"]))
+        print(f"  {'section':8s} {'s':>8s} {'share':>6s} {'ms/step':>8s}")
+        for name in SECTIONS:
+            sec = r["seconds"].get(name, 0.0)
+            print(
+                f"  {name:8s} {sec:8.2f} {sec / r['wall_s']:6.1%} "
+                f"{1000 * sec / max(r['steps'], 1):8.3f}"
+            )
+        rest = r["wall_s"] - sum(r["seconds"].get(k, 0.0) for k in SECTIONS)
+        print(
+            f"  {'(rest)':8s} {rest:8.2f} {rest / r['wall_s']:6.1%} "
+            f"{1000 * rest / max(r['steps'], 1):8.3f}  resets, distance queue, logs, turns"
+        )
         if "profile" in r:
             print(f"  cProfile, {args.profile_steps} more steps, top by own time:")
             print(r["profile"])
@@ -307,12 +382,15 @@ def main() -> None:
         "SAC + SAIL steps/s >= 1.0 x SB3 plain SAC at every batch (best of eager and compiled)"
     )
     figures["eager_parts"] = (
-        "GAIL (dropout); SAIL with compile on: nothing inside _learn (replay sampling is numpy)"
+        "GAIL (dropout); SAIL with compile on: replay sampling (numpy) inside learn_step"
     )
-    figures["target_met"] = None if args.no_peers else met
+    figures["target_met"] = False if args.no_peers else met
+    if args.no_peers:
+        figures["target_reason"] = "SB3 not run (--no-peers)"
+    figures["load_avg_1min"] = round(os.getloadavg()[0], 2)
     print(
         f"\ntarget (SAC + SAIL ≥ 1.0 × SB3 plain SAC, every batch): "
-        f"{'n/a' if args.no_peers else ('met' if met else 'NOT met')}"
+        f"{'NOT met (SB3 not run)' if args.no_peers else ('met' if met else 'NOT met')}"
     )
     print(json.dumps(figures))
 

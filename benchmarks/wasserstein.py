@@ -17,7 +17,8 @@ one thread per problem), spreading a set of episodes over ``--threads`` worker t
 worker thread). Plain POT's ``ot.dist`` is a BLAS matrix product, which would use every core: the
 BLAS/OpenMP pools are limited to ``--threads`` for the whole benchmark (``threadpoolctl``), and
 plain POT's episodes of the y(ξ) set go through a pool of ``--threads`` threads, as coil's do.
-The y(ξ) comparison is on the same ``--plain-episodes`` episodes for both.
+The y(ξ) comparison is on the same ``--plain-episodes`` episodes for both, alternating
+(``--threads`` episodes with coil, the same with plain POT, and so on).
 """
 
 from __future__ import annotations
@@ -138,13 +139,22 @@ def main() -> None:
     y = morphology_distance(imitator[:1], demos, g)  # same code path; value check below
     assert rel(y, float(per_ep[0])) < 1e-12
     k = max(1, min(args.plain_episodes, len(imitator)))
-    _, t_coil_k = timed(lambda: episode_distances(imitator[:k], demos, g, workers=threads))
 
-    def plain_set() -> list[float]:
+    def plain_set(eps: list[np.ndarray]) -> list[float]:
         with ThreadPoolExecutor(threads) as pool:
-            return list(pool.map(lambda e: plain_pot(demo_stack, e, g), imitator[:k]))
+            return list(pool.map(lambda e: plain_pot(demo_stack, e, g), eps))
 
-    plain_vals, t_plain_k = timed(plain_set)
+    # alternating, `threads` episodes at a time (coil, then plain POT, on the same episodes):
+    # a load that changes while the benchmark runs hits both alike
+    t_coil_k = t_plain_k = 0.0
+    plain_vals: list[float] = []
+    for i in range(0, k, threads):
+        chunk = imitator[i : min(i + threads, k)]
+        _, t = timed(lambda c=chunk: episode_distances(c, demos, g, workers=threads))
+        t_coil_k += t
+        vals, t = timed(lambda c=chunk: plain_set(c))
+        t_plain_k += t
+        plain_vals += vals
     worst = max(rel(float(a), b) for a, b in zip(per_ep[:k], plain_vals, strict=True))
     assert worst < 1e-6
     print(
