@@ -112,23 +112,28 @@ def load_demos(path: str | None, seed: int) -> Demonstrations:
 
 
 def make_config(batch: int, args: argparse.Namespace, compile_: str = "off") -> RunConfig:
-    """The reproduction runs' schedule (``--schedule``), the benchmark's batch and length."""
-    config = RunConfig.load(args.schedule) if args.schedule else RunConfig()
-    config.task, config.method, config.seed = TASK, "coil", args.seed
-    config.threads = args.threads
-    config.compile = compile_
-    s = config.schedule
-    s.max_episode_steps = args.episode_steps
-    s.total_steps = args.at_episode * args.real_episode_steps + args.episodes * args.episode_steps
+    """The reproduction runs' schedule (``--schedule``), the benchmark's batch and length (a new
+    config: ``with_overrides``, nothing assigned)."""
+    base = RunConfig.load(args.schedule) if args.schedule else RunConfig()
+    total = args.at_episode * args.real_episode_steps + args.episodes * args.episode_steps
+    overrides = {
+        "task": TASK,
+        "method": "coil",
+        "seed": args.seed,
+        "threads": args.threads,
+        "compile": compile_,
+        "schedule.max_episode_steps": args.episode_steps,
+        "schedule.total_steps": total,
+        "sac.batch_size": batch,
+        "sac.hidden_sizes": list(PAPER_HIDDEN),
+        "rewarder.batch_size": batch,
+        "prior.pretrain_steps": args.prior_steps,
+        "prior.vae_epochs": args.prior_epochs,
+        "prior.inverse_epochs": args.prior_epochs,
+    }
     if args.eval_episodes is not None:
-        s.eval_episodes = args.eval_episodes
-    config.sac.batch_size = batch
-    config.sac.hidden_sizes = PAPER_HIDDEN
-    config.rewarder.batch_size = batch
-    config.prior.pretrain_steps = args.prior_steps
-    config.prior.vae_epochs = args.prior_epochs
-    config.prior.inverse_epochs = args.prior_epochs
-    return config
+        overrides["schedule.eval_episodes"] = args.eval_episodes
+    return base.with_overrides(overrides)
 
 
 class MidRun(Callback):

@@ -85,25 +85,34 @@ def load_demos(path: str | None, seed: int) -> Demonstrations:
 def make_config(
     method: str, batch: int, args: argparse.Namespace, total: int, compile_: str = "off"
 ) -> RunConfig:
-    config = RunConfig(task=TASK, method=method, seed=args.seed, threads=args.threads)
-    config.compile = compile_
-    s = config.schedule
-    s.total_steps = 10**9  # never reached: the benchmark stops the loop (Stop) after its steps
-    s.max_episode_steps = args.episode_steps
-    s.random_action_steps = batch  # nothing can update before the replay holds one batch
-    s.rewarder_warmup_steps = batch
-    s.eval_every_episodes = 10**9  # the run's final evaluation only (after the timed steps)
-    s.checkpoint_every_episodes = 10**9  # the run's final checkpoint only
-    s.episodes_per_morphology = 10**9  # no block end: the distances are never waited for
-    s.eval_episodes = 1
-    config.replay_capacity = total + 10_000
-    config.sac.batch_size = batch
-    config.sac.hidden_sizes = PAPER_HIDDEN
-    config.rewarder.batch_size = batch
-    config.prior.pretrain_steps = args.prior_steps
-    config.prior.vae_epochs = args.prior_epochs
-    config.prior.inverse_epochs = args.prior_epochs
-    return config
+    """A new config (``with_overrides``, nothing assigned): updates from the first full batch,
+    no evaluation, checkpoint or block end before the benchmark stops the loop."""
+    return RunConfig().with_overrides(
+        {
+            "task": TASK,
+            "method": method,
+            "seed": args.seed,
+            "threads": args.threads,
+            "compile": compile_,
+            # never reached: the benchmark stops the loop (Stop) after its steps
+            "schedule.total_steps": 10**9,
+            "schedule.max_episode_steps": args.episode_steps,
+            # nothing can update before the replay holds one batch
+            "schedule.random_action_steps": batch,
+            "schedule.rewarder_warmup_steps": batch,
+            "schedule.eval_every_episodes": 10**9,
+            "schedule.checkpoint_every_episodes": 10**9,
+            "schedule.episodes_per_morphology": 10**9,  # no block end: no wait for distances
+            "schedule.eval_episodes": 1,
+            "replay_capacity": total + 10_000,
+            "sac.batch_size": batch,
+            "sac.hidden_sizes": list(PAPER_HIDDEN),
+            "rewarder.batch_size": batch,
+            "prior.pretrain_steps": args.prior_steps,
+            "prior.vae_epochs": args.prior_epochs,
+            "prior.inverse_epochs": args.prior_epochs,
+        }
+    )
 
 
 SECTIONS = ("learn", "act", "env", "store")
