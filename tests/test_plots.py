@@ -149,12 +149,15 @@ def test_a_changed_config_json_is_refused(runs, tmp_path):
 
 
 def test_method_colours_follow_the_registry():
-    """A colour per registered method, all different, stable across figures; an unregistered
-    name still gets one (from its name)."""
+    """A colour per named method, all different, stable across figures; a rewarder+optimiser
+    pair gets one from the places of its parts in their registries; an unknown name still gets
+    one (from its name)."""
     colours = [method_colour(m) for m in METHODS]
     assert len(set(colours)) == len(METHODS)
     assert method_colour("coil") == colours[0]
     assert method_colour("my-method") == method_colour("my-method")
+    pairs = {method_colour("gail+cmaes"), method_colour("pwil+random")}  # from the two registries
+    assert len(pairs) == 2 and not pairs & set(colours)
 
 
 def test_mean_std_over_seeds_aligns_different_steps():

@@ -73,9 +73,6 @@ def adapts_morphology(method: str) -> bool:
         return True
 
 
-METHOD_COLOURS = {name: method_colour(name) for name in METHODS}
-
-
 @dataclass
 class RunRecord:
     """What the figures need from one run directory."""

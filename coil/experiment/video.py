@@ -61,19 +61,10 @@ DEMONSTRATORS = ("auto", "body", "markers")
 # imageio-ffmpeg's settings per output format; a GIF gets a palette per frame and loops.
 ENCODERS = {
     "mp4": {"codec": "libx264", "pix_fmt_out": "yuv420p", "quality": 7, "macro_block_size": 16},
-    "gif": {
-        "codec": "gif",
-        "pix_fmt_out": "pal8",
-        "quality": None,
-        "macro_block_size": 1,
-        "output_params": [
-            "-filter_complex",
-            "split[a][b];[a]palettegen=stats_mode=single[p];[b][p]paletteuse=new=1",
-            "-loop",
-            "0",
-        ],
-    },
-}
+    "gif": {"codec": "gif", "pix_fmt_out": "pal8", "quality": None, "macro_block_size": 1,
+            "output_params": ["-filter_complex", "split[a][b];[a]palettegen=stats_mode=single[p];"
+                              "[b][p]paletteuse=new=1", "-loop", "0"]},
+}  # fmt: skip
 
 
 class RendererUnavailable(RuntimeError):
