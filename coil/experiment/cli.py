@@ -27,7 +27,7 @@ from coil.experiment.config import (
     read_config_file,
     settings_help,
 )
-from coil.experiment.tasks import METHODS, TASKS
+from coil.experiment.tasks import METHODS, TASKS, get_method
 
 # What a run directory holds once a run has started in it.
 RUN_MARKERS = ("config.json", "manifest.json", "checkpoint", "summary.json", "policy.pt")
@@ -234,7 +234,7 @@ def build_config(args: argparse.Namespace, method: str | None) -> RunConfig:
         typed["method"] = method
     elif method_option == "rewarder":  # imitate: a method without morphology adaptation
         typed["method"] = file.get("method", "sail")
-        if typed["method"] in METHODS and METHODS[typed["method"]].adapts_morphology:
+        if get_method(typed["method"]).adapts_morphology:
             raise ConfigError(
                 f"{args.config}: method {typed['method']!r} adapts the morphology; coil imitate "
                 "runs sail, gail or pwil on the default body (use coil train, or --rewarder)"
@@ -362,9 +362,10 @@ def demo_config(steps: int | None = None, method: str = "coil", seed: int = 0) -
         "prior.pretrain_steps": 5_000,
         "prior.vae_epochs": 30,
         "prior.inverse_epochs": 10,
+        # BO's acquisition search, smaller (read only by methods whose optimiser is BO)
+        "bo.num_restarts": 4,
+        "bo.raw_samples": 128,
     }
-    if method in ("coil", "coil-gail", "coil-pwil"):  # the BO methods
-        overrides.update({"bo.num_restarts": 4, "bo.raw_samples": 128})
     config = RunConfig().with_overrides(overrides)
     return config
 
@@ -417,8 +418,7 @@ def _is_demo(config_file: Path) -> bool:
 def _demo(args: argparse.Namespace) -> int:
     from coil.experiment.coimitation import CoImitation
 
-    if args.method not in METHODS:
-        raise ConfigError(f"unknown method {args.method!r}; valid methods: {', '.join(METHODS)}")
+    get_method(args.method)  # unknown: one line with the valid ones
     config = demo_config(args.steps, args.method, args.seed).validate()
     out = Path(args.out)
     _writable_parent(out, "--out")
@@ -438,7 +438,6 @@ def _evaluate(args: argparse.Namespace) -> int:
     from coil.experiment.manifest import Manifest, check_demonstrations, run_demonstrations
     from coil.experiment.problem import Problem
     from coil.experiment.rundir import RunDir
-    from coil.experiment.video import best_morphology
 
     run = RunDir(args.run_dir)
     config = run.config()
@@ -453,7 +452,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             f"coil evaluate: warning: {run / 'policy.pt'} has no checksum; not verified",
             file=sys.stderr,
         )
-    xi = best_morphology(run, problem.space)
+    xi = run.best_morphology(problem.space)
 
     def act(obs: np.ndarray, body: np.ndarray) -> np.ndarray:
         return agent.act(obs, body, deterministic=True)

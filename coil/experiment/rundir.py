@@ -25,6 +25,7 @@ from coil.experiment.manifest import (
     verify_run,
 )
 from coil.rl.sac import SAC
+from coil.robots.morphology import MorphologySpace
 
 CHECKPOINTS = ("checkpoint", "checkpoint.old")
 
@@ -94,6 +95,24 @@ class RunDir:
         if missing:
             raise IntegrityError(f"{path} lacks parameters {missing} of this task's body")
         return np.array([float(values[n]) for n in names])
+
+    def best_morphology(self, space: MorphologySpace) -> np.ndarray:
+        """The run's best body ξ: ``final_morphology.json`` once it finished; while it runs, the
+        body of its last evaluation (the loop evaluates its best body so far and logs it in the
+        ``xi_*`` columns of ``evaluations.csv``, 6 significant digits); before its first
+        evaluation, the default body."""
+        final = self.final_morphology(space.names)
+        if final is not None:
+            return final
+        evaluations = self.table("evaluations")
+        if not evaluations:
+            return space.default
+        last = evaluations[-1]
+        columns = [f"xi_{name}" for name in space.names]
+        missing = [c for c in columns if not last.get(c)]
+        if missing:
+            raise IntegrityError(f"{self.path / 'evaluations.csv'} lacks {missing} of this body")
+        return np.array([float(last[c]) for c in columns])
 
     def policy_path(self) -> Path:
         """``policy.pt`` (verified) when the run finished, else the newest checkpoint's

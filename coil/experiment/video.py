@@ -21,7 +21,7 @@ frame is blitted once and its pixels go to both streams.)
 
 The run is read through :class:`~coil.experiment.rundir.RunDir`: its config, its policy
 (``policy.pt``, or the checkpoint's agent while it runs) and its best body
-(:func:`best_morphology`); no training loop is built.
+(:meth:`RunDir.best_morphology`); no training loop is built.
 """
 
 from __future__ import annotations
@@ -47,7 +47,6 @@ from coil.demos.plot import _groups, _limbs, _vector, chains
 from coil.envs import make
 from coil.envs.base import DEFAULT_CAMERA
 from coil.envs.rollout import UnitActions, rollout
-from coil.errors import IntegrityError
 from coil.experiment.config import RunConfig
 from coil.experiment.rundir import RunDir
 from coil.experiment.tasks import Task, get_task
@@ -81,28 +80,10 @@ class Imitator:
     names: tuple[str, ...]
 
 
-def best_morphology(run: RunDir, space: MorphologySpace) -> np.ndarray:
-    """The run's best body ξ: ``final_morphology.json`` once it finished; while it runs, the body
-    of its last evaluation (the loop evaluates its best body so far and logs it as the ``xi_*``
-    columns of ``evaluations.csv``); before its first evaluation, the default body."""
-    final = run.final_morphology(space.names)
-    if final is not None:
-        return final
-    evaluations = run.table("evaluations")
-    if not evaluations:
-        return space.default
-    last = evaluations[-1]
-    columns = [f"xi_{name}" for name in space.names]
-    missing = [c for c in columns if not last.get(c)]
-    if missing:
-        raise IntegrityError(f"{run / 'evaluations.csv'} lacks {missing} of this task's body")
-    return np.array([float(last[c]) for c in columns])
-
-
 def load_imitator(run: RunDir, space: MorphologySpace, config: RunConfig | None = None) -> Imitator:
     """The run's policy (``policy.pt``, else the checkpoint's agent) and best morphology."""
     config = config if config is not None else run.config()
-    return Imitator(config, run.agent("cpu"), best_morphology(run, space), tuple(space.names))
+    return Imitator(config, run.agent("cpu"), run.best_morphology(space), tuple(space.names))
 
 
 def shared_markers(
