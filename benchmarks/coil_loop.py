@@ -512,8 +512,8 @@ def main() -> None:
         )
         print(f"  {'section':12s} {'s':>8s} {'share':>6s}  what")
         sec = r["seconds"]
-        for name in [*PER_EPISODE, *PER_BLOCK]:
-            s = sec.get(name, 0.0)
+        for name in [n for n in (*PER_EPISODE, *PER_BLOCK) if n in sec]:  # timed by the loop
+            s = sec[name]
             print(f"  {name:12s} {s:8.2f} {s / r['wall_s']:6.1%}  {SECTION_NOTES[name]}")
         for name in sorted(set(sec) - set(PER_EPISODE) - set(PER_BLOCK)):
             print(f"  {name:12s} {sec[name]:8.2f} {sec[name] / r['wall_s']:6.1%}")
