@@ -185,6 +185,8 @@ def collect_runs(
         src = source / rel
         if run_status(spec.dir) == "done":
             out["kept"].append(str(spec.dir))
+            if evaluate and read_recommendation(spec.dir) is None and (src / "policy.pt").is_file():
+                ensure_recommendation(spec.dir, src / "policy.pt", log=log)  # copied unevaluated
             continue
         if run_status(src) != "done":
             out["unfinished"].append(str(spec.dir))
@@ -378,6 +380,7 @@ def reproduce(
     num_cpus: int | None = None,
     figures_only: bool = False,
     collect: str | Path | None = None,
+    evaluate: bool = True,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Run what is unfinished (unless ``figures_only`` or ``collect``: then the runs are
@@ -396,13 +399,13 @@ def reproduce(
         out.mkdir(parents=True, exist_ok=True)
         (out / "schedule.json").write_text(json.dumps(sched, indent=1) + "\n")
         if collect is not None:  # the runs are the source's: nothing is trained here
-            result["collected"] = collect_runs(specs, collect, log=log)
+            result["collected"] = collect_runs(specs, collect, evaluate=evaluate, log=log)
         todo = [s for s in specs if s.status != "done"]
         if todo and collect is None:
             swept = run_sweep(specs, address=address, num_cpus=num_cpus, log=log)
             result["ran"], result["failed"] = swept["ran"], swept["failed"]
         for spec in specs:
-            if spec.status == "done":
+            if evaluate and spec.status == "done":
                 ensure_recommendation(spec.dir, log=log)
     report = write_report(rep, specs, sched, Path(docs), log=log)
     result.update(report)
@@ -440,6 +443,11 @@ def add_reproduce_parser(subparsers) -> None:
         "without checkpoints, replays, TensorBoard events or policies over 1 MB, and evaluate "
         "their recommended bodies with SRC's policies; trains nothing",
     )
+    p.add_argument(
+        "--no-evaluate",
+        action="store_true",
+        help="skip the recommended-body evaluations (a later run of the command does them)",
+    )
     p.set_defaults(func=_reproduce_command)
 
 
@@ -458,6 +466,7 @@ def _reproduce_command(args) -> int:
         num_cpus=args.num_cpus,
         figures_only=args.figures_only,
         collect=args.collect,
+        evaluate=not args.no_evaluate,
     )
     print(f"finished {len(result['finished'])}, missing {len(result['missing'])}")
     if result["failed"]:

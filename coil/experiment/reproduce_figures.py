@@ -351,6 +351,32 @@ def run_rows(runs: Sequence[RunRecord]) -> list[str]:
     return lines
 
 
+def recommendation_rows(runs: Sequence[RunRecord]) -> list[str]:
+    """Box against tried body per coil run (``recommendation.json``), 10 episodes each."""
+    lines = [
+        "| run | observations | W₁ box | W₁ tried | W₂² box | W₂² tried | tried body (index, y) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in sorted(runs, key=lambda r: (r.task, r.seed)):
+        rec = _recommendation(r)
+        if reported_key(r) != "box":
+            continue
+        if rec is None or "tried" not in rec["bodies"]:
+            lines.append(f"| {r.task} {r.method} s{r.seed} | — | not evaluated yet | | | | |")
+            continue
+        box, tried = rec["bodies"]["box"], rec["bodies"]["tried"]
+
+        def d(body: dict[str, Any], key: str) -> str:
+            return _f(body[key]["distance_stacked"])
+
+        lines.append(
+            f"| {r.task} {r.method} s{r.seed} | {rec['observations']} | {d(box, 'W1')} | "
+            f"{d(tried, 'W1')} | {d(box, 'W2sq')} | {d(tried, 'W2sq')} | "
+            f"{tried['index']}, {_f(tried['y'])} |"
+        )
+    return lines
+
+
 def write_report(
     rep: Any,
     specs: Sequence[RunSpec],
@@ -442,6 +468,14 @@ def render(
         "Reported body: BO's GP-mean minimiser over the box for coil (the paper's), the default "
         "body for sail and gail. Tried: the tried body with the lowest GP mean "
         '(`coil.morpho.bo`, `recommend="tried"`).',
+        "",
+        "## Recommended body: box against tried (coil runs)",
+        "",
+        "The same final policy, 10 deterministic episodes on each body. Box: BO's GP-mean "
+        "minimiser over the box (what the run reports). Tried: the tried body with the lowest GP "
+        "mean (the GP refitted on `morphologies.csv`).",
+        "",
+        *recommendation_rows(runs),
         "",
         "## Schedule (the same for every run)",
         "",
