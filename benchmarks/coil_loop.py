@@ -250,9 +250,12 @@ def cycle(w: Window, n_xi: int, episodes: int, episode_steps: int) -> dict[str, 
     per_episode = w.wall - block  # learn, act, env, store, log and the unaccounted rest
     wall = scale * per_episode + block
     learn = scale * w.seconds.get(LEARN, 0.0)
+    evaluate = w.seconds.get("evaluate", 0.0)
     return {
         "steps": n_xi * episode_steps,
         "wall_s": wall,
+        "evaluate_share": evaluate / wall,
+        "steps_per_s_without_evaluation": n_xi * episode_steps / (wall - evaluate),
         "steps_per_s": n_xi * episode_steps / wall,
         "outside_share": 1 - learn / wall,
         "block_s": block,
@@ -449,6 +452,16 @@ def main() -> None:
                 figures[f"sb3_steps_per_s_{key}"] = None if sb3 is None else round(sb3, 1)
                 figures[f"ratio_sb3_{key}"] = None if q is None else round(q, 3)
                 figures[f"outside_updates_share_{key}"] = round(r["outside_share"], 4)
+                # the same cycle without its evaluation (what SB3's plain SAC does not do)
+                c = r["cycle"]
+                figures[f"evaluation_share_of_cycle_{key}"] = round(c["evaluate_share"], 4)
+                figures[f"coil_steps_per_s_without_evaluation_{key}"] = round(
+                    c["steps_per_s_without_evaluation"], 1
+                )
+                qe = ratio(c["steps_per_s_without_evaluation"], sb3)
+                figures[f"ratio_sb3_without_evaluation_{key}"] = (
+                    None if qe is None else round(qe, 3)
+                )
                 figures[f"window_steps_{key}"] = r["steps"]
                 figures[f"window_steps_per_s_{key}"] = round(r["window_steps_per_s"], 1)
                 figures[f"window_outside_share_{key}"] = round(r["window_outside_share"], 4)
