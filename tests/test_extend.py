@@ -7,6 +7,7 @@ from __future__ import annotations
 import ast
 import importlib.util
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ from coil.experiment.coimitation import CoImitation
 from coil.experiment.logger import read_table
 from coil.experiment.tasks import get_method
 from coil.imitation import build_rewarder, rewarder_names
-from coil.imitation.base import RewarderContext
+from coil.imitation.base import _REGISTRY, RewarderContext
 from coil.morpho import OPTIMIZERS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,9 +37,15 @@ def _load(name: str) -> None:
 
 
 @pytest.fixture(scope="module", autouse=True)
-def extensions() -> None:
+def extensions() -> Iterator[None]:
+    """Register the two example components for this module's tests, and only for them."""
     _load("nearest_rewarder")
     _load("coordinate_search")
+    yield
+    _REGISTRY.pop("nearest", None)
+    OPTIMIZERS.pop("coordinate", None)
+    for name in ("nearest_rewarder", "coordinate_search"):
+        sys.modules.pop(name, None)
 
 
 def test_the_files_register_themselves_and_pair_as_a_method() -> None:
