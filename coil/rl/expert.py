@@ -24,7 +24,7 @@ from coil import __version__
 from coil.demos.format import Demonstrations
 from coil.demos.recorder import record
 from coil.envs import make
-from coil.envs.rollout import unit_actions
+from coil.envs.rollout import rollout, unit_actions
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC, SACConfig
 from coil.robots import expert_bodies
@@ -151,24 +151,25 @@ def train_expert(
         smoothing=0.05,
     )
     started = time.perf_counter()
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        """Uniform random actions for the first ``start_steps``, then the stochastic policy."""
+        if run.steps < run.start_steps:
+            return rng.uniform(-1.0, 1.0, act_dim)
+        return agent.act(obs)
+
     try:
         while run.steps < run.total_steps:
-            obs, _ = env.reset(seed=seed * 1_000_003 + run.episodes)
-            episode_return, length, done = 0.0, 0, False
-            while not done:
-                if run.steps < run.start_steps:
-                    action = rng.uniform(-1.0, 1.0, act_dim)
-                else:
-                    action = agent.act(obs)
-                next_obs, reward, terminated, truncated, info = env.step(action)
-                if info.get("diverged"):
+            walk = rollout(env, act, 1, seed * 1_000_003 + run.episodes)
+            prev, episode_return, length = next(walk), 0.0, 0
+            for step in walk:
+                if step.diverged:
                     break  # drop the transition into a non-finite state and end the episode
-                buffer.add(obs, action, next_obs, None, terminated, reward)
-                obs = next_obs
-                episode_return += reward
+                buffer.add(prev.obs, step.action, step.obs, None, step.terminated, step.reward)
+                prev = step
+                episode_return += step.reward
                 length += 1
                 run.steps += 1
-                done = terminated or truncated
                 if run.steps >= run.start_steps:
                     agent.update(buffer.sample(config.batch_size, device=agent.device))
             run.episodes += 1
