@@ -246,3 +246,17 @@ def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos):
     )
     (run_dir / "summary.json").write_text((run_dir / "summary.json").read_text() + " ")
     assert rp.read_recommendation(run_dir) is None  # a changed summary: stale
+
+
+def test_collect_evaluates_a_kept_run_from_the_sources_policy(tmp_path, monkeypatch):
+    """A run copied with ``evaluate=False`` is evaluated later from the source's policy (the
+    committed copy has none)."""
+    source, out = tmp_path / "src", tmp_path / "runs"
+    run = fake_run(source / "cheetah-2to3/coil/s0", "cheetah-2to3", "coil", 0, [1.0, 0.5, 0.4])
+    (run / "policy.pt").write_bytes(b"p" * (rp.MAX_POLICY_BYTES + 1))
+    specs = rp.plan_runs(rp.CHEETAH, out)
+    rp.collect_runs(specs, source, evaluate=False, log=lambda s: None)
+    calls = []
+    monkeypatch.setattr(rp, "ensure_recommendation", lambda d, p, log: calls.append((d, p)))
+    rp.collect_runs(specs, source, evaluate=True, log=lambda s: None)
+    assert calls == [(out / "cheetah-2to3/coil/s0", run / "policy.pt")]
