@@ -223,9 +223,11 @@ def read_history(run_dir: Path, names: Sequence[str]) -> list[tuple[np.ndarray, 
 
 
 def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
-    """The bodies to evaluate: for a run that adapts the body, ``box`` (the run's reported body,
-    BO's GP-mean minimiser over the box, from summary.json; the refit on morphologies.csv
-    beside it) and ``tried`` (the tried body with the lowest GP mean); else ``default``."""
+    """The bodies to evaluate: for a BO run, ``box`` (BO's GP-mean minimiser over the box) and
+    ``tried`` (the tried body with the lowest GP mean); the one the run reported (its rule: the
+    ``bo.recommend`` of its config.json, ``box`` for runs from before the option) is its
+    summary.json body, exact; the other is refitted on morphologies.csv. Without adaptation
+    ``default``."""
     from coil.experiment.coimitation import load_run_config
     from coil.experiment.plots import task_space
     from coil.experiment.tasks import METHODS
@@ -239,24 +241,27 @@ def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
     if not method.adapts_morphology:
         return {"default": {"xi": reported, "rule": "the default body (no adaptation)"}}
     history = read_history(run_dir, space.names)
-    bodies = {"box": {"xi": reported, "rule": "GP-mean minimiser over the box (reported)"}}
     if method.optimizer != "bo" or not history:
-        return bodies
-    options = config.optimizer_options()
-    options.pop("recommend", None)
+        return {"reported": {"xi": reported, "rule": f"{method.optimizer}'s best body"}}
+    raw = json.loads((run_dir / "config.json").read_text()).get("bo") or {}
+    options = {**config.optimizer_options(), "recommend": raw.get("recommend", "box")}
+    rule = BayesianOptimizer(space, seed=config.seed, **options).rule(len(history))
     x = np.stack([h[0] for h in history])
     y = np.array([h[1] for h in history])
-    box = BayesianOptimizer(space, seed=config.seed, **options, recommend="box")
-    bodies["box"]["refit_xi"] = box.best(history)
-    tried = BayesianOptimizer(space, seed=config.seed, **options, recommend="tried")
-    xi = tried.best(history)
-    k = int(np.flatnonzero((x == xi).all(axis=1))[-1])
-    bodies["tried"] = {
-        "xi": xi,
-        "rule": "tried body with the lowest GP mean",
-        "index": k + 1,
-        "y": float(y[k]),
-    }
+    bodies: dict[str, dict[str, Any]] = {}
+    for name, text in (
+        ("box", "GP-mean minimiser over the box"),
+        ("tried", "tried body with the lowest GP mean"),
+    ):
+        refit = BayesianOptimizer(space, seed=config.seed, **{**options, "recommend": name})
+        xi = refit.best(history)
+        body = {"xi": reported if rule == name else xi, "rule": text, "reported": rule == name}
+        if rule == name:
+            body["refit_xi"] = xi
+        if name == "tried":
+            k = int(np.argmin(np.abs(x - xi).sum(axis=1)))
+            body.update(index=k + 1, y=float(y[k]))
+        bodies[name] = body
     bodies["best_y"] = {
         "xi": x[int(np.argmin(y))],
         "rule": "tried body with the lowest observed y (not evaluated, for reference)",
@@ -325,6 +330,10 @@ def evaluate_recommendations(
             for key, ground in GROUNDS.items()
         },
         "policy_sha256": sha256_file(policy),
+        "reported": next(
+            (k for k, b in bodies.items() if b.get("reported")),
+            "default" if "default" in bodies else "reported",
+        ),
         "bodies": {},
     }
     for label, body in bodies.items():

@@ -131,6 +131,11 @@ def _recommendation(run: RunRecord) -> dict[str, Any] | None:
 
 
 def reported_key(run: RunRecord) -> str:
+    """Which body of ``recommendation.json`` the run reported (box for runs from before the
+    rule option; the default body without adaptation)."""
+    rec = _recommendation(run)
+    if rec is not None and "reported" in rec:
+        return rec["reported"]
     return "box" if run.method in ("coil", "coil-gail", "coil-pwil") else "default"
 
 
@@ -359,7 +364,7 @@ def recommendation_rows(runs: Sequence[RunRecord]) -> list[str]:
     ]
     for r in sorted(runs, key=lambda r: (r.task, r.seed)):
         rec = _recommendation(r)
-        if reported_key(r) != "box":
+        if reported_key(r) not in ("box", "tried"):
             continue
         if rec is None or "tried" not in rec["bodies"]:
             lines.append(f"| {r.task} {r.method} s{r.seed} | — | not evaluated yet | | | | |")
@@ -465,9 +470,10 @@ def render(
         "",
         *run_rows(runs),
         "",
-        "Reported body: BO's GP-mean minimiser over the box for coil (the paper's), the default "
-        "body for sail and gail. Tried: the tried body with the lowest GP mean "
-        '(`coil.morpho.bo`, `recommend="tried"`).',
+        "Reported body: what the run reports (`summary.json`) — for coil BO's GP-mean "
+        "minimiser over the box in runs started before the `bo.recommend` option (the paper's "
+        "rule), else its rule's choice; the default body for sail and gail. Tried: the tried "
+        'body with the lowest GP mean (`coil.morpho.bo`, `recommend="tried"`).',
         "",
         "## Recommended body: box against tried (coil runs)",
         "",
