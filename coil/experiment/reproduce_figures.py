@@ -453,6 +453,7 @@ def render(
     for c in claims(runs):
         lines.append(f"| {c['claim']} | {c['W1']} | {c['W1_10']} | {c['W2sq']} | {c['verdict']} |")
     base = [r.baseline for r in runs if math.isfinite(r.baseline)]
+    base_w2 = [rec["baseline"]["W2sq"] for r in runs if (rec := _recommendation(r))]
     lines += [
         "",
         "Verdicts: *A well below B* holds when mean_A + std_A < mean_B − std_B and does not hold "
@@ -460,8 +461,9 @@ def render(
         f"*shin/foot toward zero* holds when every seed has min(shin, foot) < {NEAR_ZERO} × "
         "default in both legs. Fewer than 3 finished seeds per method: not decidable yet.",
         "",
-        f"Demonstrations baseline (W₁ between demonstration episodes): "
-        f"{', '.join(sorted({f'{b:.3f}' for b in base})) or '—'}.",
+        f"Demonstrations baseline (between demonstration episodes): W₁ "
+        f"{', '.join(sorted({f'{b:.3f}' for b in base})) or '—'}, W₂² "
+        f"{', '.join(sorted({f'{b:.4f}' for b in base_w2})) or '—'}.",
         "",
         f"**Where coil overtakes sail on 2to3** (mean over finished seeds, per evaluation): "
         f"{cross['text']}.",
