@@ -62,20 +62,21 @@ def test_tried_is_the_lowest_posterior_mean_not_the_lowest_y():
     assert tried_index(xi, x) == int(torch.argmin(mean))
 
 
-def test_box_rule_is_the_papers_recommendation_unchanged():
-    """``box`` gives the numbers of ``best_box`` (the recommendation before the option)."""
+def test_default_is_box_and_unchanged():
+    """The default recommendation is the paper's (box), the same numbers as ``best_box``."""
     space, x, y = sloped_history()
-    opt = BayesianOptimizer(space, recommend="box", **FAST)
+    opt = BayesianOptimizer(space, **FAST)
+    assert opt.recommend == "box"
     history = list(zip(x, y, strict=True))
     np.testing.assert_array_equal(opt.best(history), opt._inside(opt.best_box(x, y)))
 
 
-def test_default_is_auto():
-    """The default, from issue 16's evidence: tried bodies below 10 observations per
-    parameter (here 6 observations in 2 dimensions), the box minimiser from there on."""
+def test_auto_uses_ten_observations_per_parameter():
+    """``auto`` (the rule issue 16's evidence supports): tried bodies below 10 observations
+    per parameter (here 6 observations in 2 dimensions), the box minimiser from there on."""
     space, x, y = sloped_history()
-    opt = BayesianOptimizer(space, **FAST)
-    assert opt.recommend == "auto" and opt.rule(6) == "tried" and opt.rule(20) == "box"
+    opt = BayesianOptimizer(space, recommend="auto", **FAST)
+    assert opt.rule(6) == "tried" and opt.rule(20) == "box"
     assert tried_index(opt.best(list(zip(x, y, strict=True))), x) == 1
 
 
