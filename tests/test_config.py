@@ -156,11 +156,6 @@ def test_apply_overrides_returns_the_new_config_and_keeps_the_old_in_place_behav
     assert config.bo.window == (200 if config_module.FROZEN else 30)
 
 
-@pytest.mark.xfail(
-    not config_module.FROZEN,
-    reason="frozen once coil/experiment/sweep.py and benchmarks/ stop assigning to configs",
-    strict=True,
-)
 def test_run_config_is_frozen():
     config = RunConfig()
     with pytest.raises(dataclasses.FrozenInstanceError):

@@ -307,7 +307,14 @@ BO_CASES = {  # objective: largest median(arm) / median(random) that counts as b
 BO_SEEDS, RANDOM_SEEDS, N_EVALS = 8, 8, 30
 CONTROL_STREAM = 1_000  # proposal seeds of the control arm: seed + CONTROL_STREAM
 # Reduced multi-start and iteration counts (the GP, LCB and fitting objective are unchanged).
-BO_RECOMMENDER = {"num_restarts": 2, "raw_samples": 32, "maxiter": 30, "fit_maxiter": 30}
+# The box minimiser for every arm: the test compares where the proposals lead, judged the same way.
+BO_RECOMMENDER = {
+    "num_restarts": 2,
+    "raw_samples": 32,
+    "maxiter": 30,
+    "fit_maxiter": 30,
+    "recommend": "box",
+}
 BO_PROPOSER = {"num_restarts": 1, "raw_samples": 32, "maxiter": 20, "fit_maxiter": 20}
 
 

@@ -221,8 +221,9 @@ def test_unknown_reproduction_names_the_valid_ones():
 
 
 def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos):
-    """A finished tiny coil run (BO, 6 observations, the default box rule): the box and the
-    tried body, 1 episode each in W₁ and W₂², cached against the summary."""
+    """A finished tiny coil run (BO, 6 observations: the default auto rule reports the tried
+    body): the box and the tried body, 1 episode each in W₁ and W₂², cached against the
+    summary."""
     from helpers import tiny_run
 
     run_dir = tmp_path / "cheetah-2to3" / "coil" / "s0"
@@ -230,16 +231,16 @@ def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos):
     result = rp.evaluate_recommendations(run_dir, episodes=1)
     bodies = result["bodies"]
     assert set(bodies) == {"box", "tried", "best_y"}
-    assert result["reported"] == "box" and bodies["box"]["reported"]
-    assert bodies["box"]["xi"] == summary["best_morphology"]  # exact, from summary.json
+    assert result["reported"] == "tried" and bodies["tried"]["reported"]
+    assert bodies["tried"]["xi"] == summary["best_morphology"]  # exact, from summary.json
     np.testing.assert_allclose(  # refitted on the CSV's 6 digits: close, not equal
-        list(bodies["box"]["refit_xi"].values()), list(summary["best_morphology"].values()),
+        list(bodies["tried"]["refit_xi"].values()), list(summary["best_morphology"].values()),
         atol=1e-3,
     )  # fmt: skip
     history = rp.read_history(run_dir, list(summary["best_morphology"]))
     tried = np.array([h[0] for h in history])
     xi_tried = np.array(list(bodies["tried"]["xi"].values()))
-    assert np.abs(tried - xi_tried).sum(axis=1).min() == 0  # a tried body
+    assert np.abs(tried - xi_tried).max(axis=1).min() < 1e-5  # a tried body (CSV: 6 digits)
     for body in ("box", "tried"):
         w1, w2 = bodies[body]["W1"]["distance_stacked"], bodies[body]["W2sq"]["distance_stacked"]
         assert w1 > 0 and w2 > 0 and w1 != w2

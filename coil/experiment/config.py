@@ -53,9 +53,9 @@ from typing import Any
 from coil.errors import ConfigError
 from coil.rl.sac import SACConfig
 
-# Whether the sections and RunConfig are frozen dataclasses. Off until the callers that assign to
-# a config (coil/experiment/sweep.py, benchmarks/) use ``with_overrides``/``replace`` instead.
-FROZEN = False
+# The sections and RunConfig are frozen dataclasses: a config is changed by making a new one
+# (``with_overrides``/``replace``), never in place.
+FROZEN = True
 
 
 @dataclass(frozen=FROZEN)

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from coil.errors import ConfigError, RunDirectoryError
+from coil.errors import ConfigError, IntegrityError, RunDirectoryError
 from coil.experiment.sweep import RunSpec, plan, run_status
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reproduce"
@@ -271,30 +271,49 @@ def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
     return bodies
 
 
-def _load_run(run_dir: Path, policy: Path, ground: str):
-    """The run, as ``coil evaluate`` loads it, with the policy from ``policy`` and its distances
-    in ``ground`` (one run object per ground cost: the cost is fixed when it is built)."""
-    from coil.errors import IntegrityError
-    from coil.experiment.coimitation import CoImitation, load_run_config
+@dataclass
+class _PolicyOnProblem:
+    """A run's final policy on its imitation problem, scored with one ground cost."""
+
+    config: Any
+    problem: Any
+    agent: Any
+
+    @property
+    def space(self) -> Any:
+        return self.problem.space
+
+    @property
+    def demo_positions(self) -> list[np.ndarray]:
+        return self.problem.demo_positions
+
+    def evaluate(self, xi: np.ndarray, episodes: int, seed: int) -> dict[str, Any]:
+        act = lambda obs, body: self.agent.act(obs, body, deterministic=True)  # noqa: E731
+        return self.problem.evaluate(act, xi, episodes, seed)
+
+
+def _load_run(run_dir: Path, policy: Path, ground: str) -> _PolicyOnProblem:
+    """The run's policy ``policy`` on its problem (no learners built), distances in ``ground``."""
+    import torch
+
     from coil.experiment.manifest import (
         Manifest,
         check_demonstrations,
         run_demonstrations,
         sha256_file,
     )
+    from coil.experiment.problem import Problem
+    from coil.experiment.rundir import RunDir
     from coil.rl.sac import SAC
 
-    config = load_run_config(run_dir)
-    config.threads = 1
-    config.metric.ground = ground
-    config.validate()
+    config = RunDir(run_dir).config().with_overrides({"metric.ground": ground}).validate()
     entry = Manifest.read(run_dir).files.get("policy.pt")
     if entry is not None and sha256_file(policy) != entry["sha256"]:
         raise IntegrityError(f"{policy} is not the policy {run_dir}/manifest.json records")
-    run = CoImitation(config, run_dir, demos=run_demonstrations(run_dir), progress=False)
-    check_demonstrations(run_dir, run.demos)
-    run.agent = SAC.load(policy, device=config.device)
-    return run
+    torch.set_num_threads(1)
+    problem = Problem(config, run_demonstrations(run_dir))
+    check_demonstrations(run_dir, problem.demos)
+    return _PolicyOnProblem(config, problem, SAC.load(policy, device=config.device))
 
 
 def evaluate_recommendations(

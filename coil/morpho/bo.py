@@ -7,19 +7,16 @@ kernel settings suits every robot. Only the most recent ``window`` (200) points 
 policy keeps improving, so old distances describe a worse policy and deserve less trust. Next ξ =
 argmin of the lower confidence bound ``μ − β σ`` (β = 2). Everything runs in float64.
 
-The recommended (best) ξ is, by ``recommend``: ``box`` (the default, the paper's) the
-posterior-mean minimiser over the whole box, observed points included; ``tried`` the observed
-body with the lowest posterior mean (the standard recommendation under noise: with a handful of
-observations the box minimiser can be a corner no episode ever ran on); ``auto`` ``tried`` below
+The recommended (best) ξ is, by ``recommend``: ``box`` (the paper's) the posterior-mean
+minimiser over the whole box, observed points included; ``tried`` the observed body with the
+lowest posterior mean (the standard recommendation under noise: with a handful of observations
+the box minimiser can be a corner no episode ever ran on); ``auto`` (the default) ``tried`` below
 ``auto_threshold`` observations in the GP window (default 10 per morphology parameter), ``box``
 from there on. ``auto`` is the rule the evidence supports (issue 16, cheetah-2to3, 10 evaluation
 episodes of the same final policy on each body): with 6 observations the tried body scored
 better in 5 of 6 runs (W₁ mean 0.63 against 1.02 for the box minimiser, which twice lay at the
 bounds, never tried, scoring 1.35 and 2.29), with 12 observations 0.50 against 0.72 (1 run); no
-run had the paper's ~75 observations, so from 10 per parameter the paper's rule stays. It is not
-the default yet: ``tests/test_morpho.py`` credits its synthetic BO-against-random-search arms
-through the default recommender, and ``tried`` lifts the random arm (multimodal-6d: BO 1.02,
-random 1.41, the test's margin 0.7); that test must pin ``recommend="box"`` first.
+run had the paper's ~75 observations, so from 10 per parameter the paper's rule stays.
 """
 
 from __future__ import annotations
@@ -75,7 +72,7 @@ class BayesianOptimizer(MorphologyOptimizer):
         raw_samples: int = 512,
         maxiter: int = 200,
         fit_maxiter: int | None = None,
-        recommend: str = "box",
+        recommend: str = "auto",
         auto_threshold: int | None = None,
     ) -> None:
         super().__init__(space, seed)
