@@ -62,11 +62,11 @@ def test_tried_is_the_lowest_posterior_mean_not_the_lowest_y():
     assert tried_index(xi, x) == int(torch.argmin(mean))
 
 
-def test_default_is_box_and_unchanged():
-    """The default recommendation is the paper's (box), the same numbers as ``best_box``."""
+def test_default_is_auto_and_box_is_the_papers_minimiser():
+    """The default recommendation is ``auto``; ``box`` gives the numbers of ``best_box``."""
     space, x, y = sloped_history()
-    opt = BayesianOptimizer(space, **FAST)
-    assert opt.recommend == "box"
+    assert BayesianOptimizer(space, **FAST).recommend == "auto"
+    opt = BayesianOptimizer(space, recommend="box", **FAST)
     history = list(zip(x, y, strict=True))
     np.testing.assert_array_equal(opt.best(history), opt._inside(opt.best_box(x, y)))
 
