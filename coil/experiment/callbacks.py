@@ -37,7 +37,8 @@ class Callback:
         """When a body's block is scored: ``y(ξ)`` joined the history."""
 
     def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
-        """After a periodic (or the final) evaluation of the best body."""
+        """When a periodic (or the final) evaluation of the best body is scored (its distances
+        are computed beside the learner): ``result`` has its ``episode``, ``steps``, ``xi``."""
 
     def on_losses(self, loop: CoImitation, losses: dict[str, float]) -> None:
         """At an episode's end, with the latest losses read from the learning step."""
@@ -182,6 +183,9 @@ class RunFiles(Callback):
         st = loop.state
         self.logger = RunLogger(loop.dir, purge_step=st.steps + 1 if loop.resumed else None)
         self.logger.truncate_after(st.episodes)
+        # evaluations the checkpoint left pending are scored again: drop what the killed run
+        # may have logged of them after its checkpoint
+        self.logger.drop_rows("evaluations", {r["episode"] for r in st.pending_evaluations})
 
     def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
         self.logger.row("episodes", **row)
@@ -208,18 +212,17 @@ class RunFiles(Callback):
         self.logger.scalars(st.steps, "morphology", {"y": y, **body})
 
     def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
-        st = loop.state
-        xi = result["xi"]
-        ev = {k: v for k, v in result.items() if k != "xi"}
+        xi, episode, steps = result["xi"], result["episode"], result["steps"]
+        ev = {k: v for k, v in result.items() if k not in ("xi", "episode", "steps")}
         self.logger.row(
             "evaluations",
-            episode=st.episodes,
-            steps=st.steps,
+            episode=episode,
+            steps=steps,
             **ev,
             baseline=loop.baseline,
             **{f"xi_{n}": v for n, v in zip(loop.space.names, xi, strict=True)},
         )
-        self.logger.scalars(st.steps, "eval", {**ev, "baseline": loop.baseline})
+        self.logger.scalars(steps, "eval", {**ev, "baseline": loop.baseline})
 
     def on_close(self, loop: CoImitation) -> None:
         if self.logger is not None:

@@ -67,7 +67,7 @@ from coil.experiment.problem import EVAL_SEED, Problem
 from coil.experiment.rundir import RunDir
 from coil.experiment.tasks import Method, get_method
 from coil.imitation import PretrainContext, RewarderContext, build_rewarder
-from coil.metrics.background import EpisodeDistances
+from coil.metrics.background import BackgroundScores, EpisodeDistances
 from coil.morpho import OptimizerContext, make_optimizer
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC
@@ -91,6 +91,9 @@ class LoopState:
     diverged_episodes: int = 0
     best_eval: float | None = None
     wall_s: float = 0.0
+    # evaluations whose distances were still being computed at the checkpoint: {episode, steps,
+    # xi}; a resumed run replays their episodes (same policy, same body) and scores them again
+    pending_evaluations: list[dict] = field(default_factory=list)
 
 
 class CoImitation:
@@ -395,15 +398,20 @@ class CoImitation:
         st, sched = self.state, self.config.schedule
         self._started = time.perf_counter() - st.wall_s
         distances = EpisodeDistances(self.demo_positions, self.config.metric.ground)
+        self._scores = BackgroundScores()
         try:
             self.callbacks.on_run_start(self)
+            for record in list(st.pending_evaluations):  # left pending by the checkpoint
+                self._evaluate_best(record)
             while st.steps < sched.total_steps:
                 self._train_episode(distances)
             self._collect(distances, wait=True)
             if st.episodes % sched.eval_every_episodes != 0:
                 self._evaluate_best()  # every run ends with an evaluation of its best ξ
+            self._collect_evaluations(wait=True)
         finally:
             distances.close()
+            self._scores.close()
             self.callbacks.on_close(self)
         return self.finish()
 
@@ -418,6 +426,7 @@ class CoImitation:
         self._queue_episode(result, xi, time.perf_counter() - t0, distances)
         if any(k.startswith("sac/") for k in self._last_losses):
             self.callbacks.on_losses(self, self._last_losses)
+            self._last_losses = {}  # a row per reading: none repeated into later episodes
         if self._block_complete(distances):
             self._collect(distances, wait=True)
             with self.clock.section("morphology"):
@@ -425,7 +434,10 @@ class CoImitation:
         if st.episodes % sched.eval_every_episodes == 0:
             self._evaluate_best()
         st.wall_s = time.perf_counter() - self._started
-        self._collect(distances, wait=self.checkpoint_due())  # a checkpoint holds them all
+        due = self.checkpoint_due()
+        self._collect(distances, wait=due)  # a checkpoint holds every episode's distance
+        # ... and every evaluation's but this episode end's, which it records as pending
+        self._collect_evaluations(wait=(lambda r: r["episode"] < st.episodes) if due else False)
         self.callbacks.on_episode_end(self)
 
     def checkpoint_due(self) -> bool:
@@ -497,15 +509,33 @@ class CoImitation:
         st.block_distances = []
         st.xi = list(map(float, self._next_morphology()))
 
-    def _evaluate_best(self) -> dict[str, Any]:
+    def _evaluate_best(self, pending: dict[str, Any] | None = None) -> None:
+        """Evaluation episodes of the policy on the best body now (or on a ``pending`` one's
+        body, after a resume); their distances are computed beside the learner and logged, in
+        order, when ready (:meth:`_collect_evaluations`)."""
         st = self.state
         with self.clock.section("evaluate"):
-            xi_best = self.best_morphology()
-            ev = self.evaluate(xi_best, self.config.schedule.eval_episodes)
-        stacked = ev["distance_stacked"]
-        st.best_eval = stacked if st.best_eval is None else min(st.best_eval, stacked)
-        self.callbacks.on_evaluation(self, {**ev, "xi": xi_best})
-        return ev
+            if pending is None:
+                xi = list(map(float, self.best_morphology()))
+                pending = {"episode": st.episodes, "steps": st.steps, "xi": xi}
+                st.pending_evaluations.append(pending)
+            policy = lambda obs, body: self.agent.act(obs, body, deterministic=True)  # noqa: E731
+            episodes = self.problem.evaluation_episodes(
+                policy, np.asarray(pending["xi"]), self.config.schedule.eval_episodes
+            )
+        self._scores.submit(pending, self.problem.score, *episodes)
+
+    def _collect_evaluations(self, wait: Any) -> None:
+        """Log the evaluations whose distances are ready, in order (``wait``: see
+        :meth:`BackgroundScores.collect`)."""
+        st = self.state
+        with self.clock.section("evaluate"):
+            ready = self._scores.collect(wait)
+        for record, ev in ready:
+            st.pending_evaluations.remove(record)
+            stacked = ev["distance_stacked"]
+            st.best_eval = stacked if st.best_eval is None else min(st.best_eval, stacked)
+            self.callbacks.on_evaluation(self, {**ev, **record})
 
     def finish(self) -> dict[str, Any]:
         """Write ``policy.pt``, ``final_morphology.json`` and ``summary.json`` (in the manifest)."""

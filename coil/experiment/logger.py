@@ -76,6 +76,21 @@ class RunLogger:
             with path.open("w", newline="") as f:
                 csv.writer(f).writerows([header, *kept])
 
+    def drop_rows(self, table: str, episodes: set[int]) -> None:
+        """Drop the rows of ``table`` that belong to ``episodes``."""
+        path = self.path(table)
+        if not episodes or not path.exists():
+            return
+        with path.open() as f:
+            rows = list(csv.reader(f))
+        if not rows:
+            return
+        header, body = rows[0], rows[1:]
+        col = header.index("episode")
+        kept = [r for r in body if r and int(float(r[col])) not in episodes]
+        with path.open("w", newline="") as f:
+            csv.writer(f).writerows([header, *kept])
+
     def close(self) -> None:
         if self._tb is not None:
             self._tb.flush()

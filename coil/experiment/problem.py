@@ -111,6 +111,16 @@ class Problem:
     ) -> dict[str, Any]:
         """``episodes`` episodes of ``act(obs, xi)`` (deterministic for a fair score) on body
         ``xi``: the distance of each to the demonstrations, and of all their frames stacked."""
+        return self.score(*self.evaluation_episodes(act, xi, episodes, seed))
+
+    def evaluation_episodes(
+        self,
+        act: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        xi: np.ndarray,
+        episodes: int,
+        seed: int = EVAL_SEED,
+    ) -> tuple[list[np.ndarray], list[float]]:
+        """The compared marker positions of each episode, and its return."""
         runs, returns, frames, ret = [], [], [], 0.0
         walk = rollout(self.eval_env, lambda obs: act(obs, xi), episodes, seed, morphology=xi)
         for step in walk:
@@ -121,6 +131,10 @@ class Problem:
                 runs.append(np.asarray(frames))
                 returns.append(ret)
                 frames, ret = [], 0.0
+        return runs, returns
+
+    def score(self, runs: list[np.ndarray], returns: list[float]) -> dict[str, Any]:
+        """Distances of evaluation episodes to the demonstrations: per episode, and stacked."""
         per_episode = episode_distances(runs, self.demo_positions, self.ground)
         stacked = wasserstein(
             np.concatenate(runs), np.concatenate(self.demo_positions), self.ground

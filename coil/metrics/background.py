@@ -75,3 +75,45 @@ class EpisodeDistances:
 
     def _distance(self, positions: np.ndarray) -> float:
         return float(episode_distances([positions], self.demo_positions, self.ground)[0])
+
+
+class BackgroundScores:
+    """Evaluation scores computed beside the learner: ``submit(record, fn, *args)`` queues
+    ``fn(*args)`` on a worker thread, ``collect`` returns ``(record, result)`` pairs in the order
+    they were submitted. The evaluation episodes themselves run on the caller's thread (they
+    need the current policy); only their exact distances, the costly part, wait here.
+    """
+
+    def __init__(self, background: bool = True) -> None:
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="coil-eval") if background else None
+        self._queue: list[tuple[Any, Future]] = []
+
+    def __len__(self) -> int:
+        return len(self._queue)
+
+    def submit(self, record: Any, fn: Any, *args: Any) -> None:
+        if self._pool is None:
+            future: Future = Future()
+            future.set_result(fn(*args))
+        else:
+            future = self._pool.submit(fn, *args)
+        self._queue.append((record, future))
+
+    def collect(self, wait: bool | Any = True) -> list[tuple[Any, Any]]:
+        """Ready results, oldest first. ``wait``: True waits for all, False for none (only the
+        leading run already done), a predicate ``wait(record)`` for the records it accepts."""
+        out = []
+        while self._queue:
+            record, future = self._queue[0]
+            must = wait(record) if callable(wait) else bool(wait)
+            if not must and not future.done():
+                break
+            self._queue.pop(0)
+            out.append((record, future.result()))
+        return out
+
+    def close(self) -> None:
+        """Stop the worker; what was not collected is dropped (a resumed run redoes it)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+        self._queue.clear()
