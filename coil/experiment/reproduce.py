@@ -230,18 +230,19 @@ def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
     ``default``."""
     from coil.experiment.coimitation import load_run_config
     from coil.experiment.plots import task_space
-    from coil.experiment.tasks import METHODS
+    from coil.experiment.tasks import get_method
+    from coil.morpho import OPTIMIZERS
     from coil.morpho.bo import BayesianOptimizer
 
     config = load_run_config(run_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
     space = task_space(config.task)
     reported = np.array([summary["best_morphology"][n] for n in space.names])
-    method = METHODS[config.method]
+    method = get_method(config.method)
     if not method.adapts_morphology:
         return {"default": {"xi": reported, "rule": "the default body (no adaptation)"}}
     history = read_history(run_dir, space.names)
-    if method.optimizer != "bo" or not history:
+    if not issubclass(OPTIMIZERS[method.optimizer], BayesianOptimizer) or not history:
         return {"reported": {"xi": reported, "rule": f"{method.optimizer}'s best body"}}
     raw = json.loads((run_dir / "config.json").read_text()).get("bo") or {}
     options = {**config.optimizer_options(), "recommend": raw.get("recommend", "box")}

@@ -33,6 +33,7 @@ from coil.experiment.plots import (
     task_space,
 )
 from coil.experiment.sweep import RunSpec
+from coil.experiment.tasks import get_method
 
 MIN_SEEDS = 3
 NEAR_ZERO = 0.2  # of the segment's default length
@@ -136,7 +137,7 @@ def reported_key(run: RunRecord) -> str:
     rec = _recommendation(run)
     if rec is not None and "reported" in rec:
         return rec["reported"]
-    return "box" if run.method in ("coil", "coil-gail", "coil-pwil") else "default"
+    return "box" if get_method(run.method).adapts_morphology else "default"
 
 
 def eval_stat(runs: Sequence[RunRecord], task: str, method: str, ground: str) -> Stat:
