@@ -3,7 +3,11 @@
 # 60 000 steps each, one schedule (cheetah-config.json). Re-running resumes: finished runs are
 # skipped, a run with a checkpoint continues from it. Runs on a snapshot of commit 587e424
 # (PYTHONPATH) so the code under them does not change while they run.
+# The snapshot's training is the final code's (tiny runs of every method give identical tables;
+# only the body BO reports changed, and coil reproduce evaluates both bodies). Afterwards:
+# coil reproduce cheetah --collect runs/reproduce (copies finished runs in, evaluates, figures).
 cd /work/main && . .venv/bin/activate
+[ -d /work/snap3/coil ] || git worktree add --detach /work/snap3 587e424
 for seeds in 0 1 2; do
   PYTHONPATH=/work/snap3 coil sweep --tasks cheetah-2to3 --methods coil sail --seeds $seeds \
     --steps 60000 --config docs/results/reproduction/cheetah-config.json \
