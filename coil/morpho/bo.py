@@ -15,7 +15,7 @@ the box minimiser can be a corner no episode ever ran on); ``auto`` (the default
 from there on. ``auto`` is the rule the evidence supports (issue 16, cheetah-2to3, 10 evaluation
 episodes of the same final policy on each body): with 6 observations the tried body scored
 better in 5 of 6 runs (W₁ mean 0.63 against 1.02 for the box minimiser, which twice lay at the
-bounds, never tried, scoring 1.35 and 2.29), with 12 observations 0.50 against 0.72 (1 run); no
+bounds, never tried, scoring 1.35 and 2.29), with 12 observations in 2 of 2 (0.70 against 0.83); no
 run had the paper's ~75 observations, so from 10 per parameter the paper's rule stays.
 """
 
