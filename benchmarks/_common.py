@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import cProfile
-import io
 import os
 import pstats
 import time
@@ -371,9 +370,12 @@ def profile_top(fn: Callable[[], Any], top: int = 15) -> tuple[str, list[list]]:
         fn()
     finally:
         prof.disable()
-    buf = io.StringIO()
-    stats = pstats.Stats(prof, stream=buf).sort_stats("tottime")
-    stats.print_stats(top)
+    return profile_rows(prof, top)
+
+
+def profile_rows(prof: cProfile.Profile, top: int = 15) -> tuple[str, list[list]]:
+    """A finished profile's top entries by own time, as text and as JSON-able rows."""
+    stats = pstats.Stats(prof)
     rows = []
     for (path, line, func), (_, ncalls, tottime, cumtime, _) in sorted(
         stats.stats.items(), key=lambda kv: -kv[1][2]

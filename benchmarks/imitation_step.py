@@ -36,7 +36,6 @@ import argparse
 import cProfile
 import json
 import os
-import pstats
 import tempfile
 import threading
 import time
@@ -48,6 +47,7 @@ from _common import (
     PeerSettings,
     Stepper,
     fmt,
+    profile_rows,
     ratio,
     sb3_stepper,
     set_threads,
@@ -223,7 +223,7 @@ class ImitationRun(Stepper):
         self.turns.profiler = prof = cProfile.Profile()
         self._turn(self.loop.state.steps + self.args.profile_steps)
         self.turns.profiler = None
-        return _top(prof, 15)
+        return profile_rows(prof, 15)
 
     def close(self) -> None:
         """Stop the loop at the episode end where it waits (nothing more runs)."""
@@ -231,19 +231,6 @@ class ImitationRun(Stepper):
             self.turns.stop = True
             self.turns.go.set()
             self.thread.join()
-
-
-def _top(prof: cProfile.Profile, top: int) -> tuple[str, list[list]]:
-    stats = pstats.Stats(prof)
-    rows = []
-    for (path, line, func), (_, ncalls, tottime, cumtime, _) in sorted(
-        stats.stats.items(), key=lambda kv: -kv[1][2]
-    )[:top]:
-        where = f"{os.path.basename(path)}:{line}({func})" if path != "~" else func
-        rows.append([where, ncalls, round(tottime, 3), round(cumtime, 3)])
-    lines = [f"  {'tottime s':>9s} {'cumtime s':>9s} {'calls':>8s}  function"]
-    lines += [f"  {t:9.3f} {c:9.3f} {n:8d}  {w}" for w, n, t, c in rows]
-    return "\n".join(lines), rows
 
 
 def main() -> None:

@@ -196,7 +196,7 @@ class Loop:
     add it here as ``CoImitation.__init__`` sets it."""
 
     learn = CoImitation.learn_step
-    phases = CoImitation.phases
+    _learning_phase = CoImitation._learning_phase
     _rewarder_updates = CoImitation._rewarder_updates
     _sac_updates = CoImitation._sac_updates
     _keep_losses = CoImitation._keep_losses

@@ -436,7 +436,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     finished run needs no checkpoint/; only the imitation problem (envs, features,
     demonstrations) is built."""
     from coil.experiment.manifest import Manifest, check_demonstrations, run_demonstrations
-    from coil.experiment.problem import Problem
+    from coil.experiment.problem import Problem, deterministic
     from coil.experiment.rundir import RunDir
 
     run = RunDir(args.run_dir)
@@ -453,11 +453,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     xi = run.best_morphology(problem.space)
-
-    def act(obs: np.ndarray, body: np.ndarray) -> np.ndarray:
-        return agent.act(obs, body, deterministic=True)
-
-    ev = problem.evaluate(act, xi, args.episodes, seed=args.seed)
+    ev = problem.evaluate(deterministic(agent), xi, args.episodes, seed=args.seed)
     per, baseline = (ev["distance_mean"], ev["distance_std"]), problem.baseline
     print(f"{run.path}: best morphology {problem.space.describe(xi)}")
     print(

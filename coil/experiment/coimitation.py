@@ -63,7 +63,7 @@ from coil.experiment.manifest import (
     torch_bytes,
     write_bytes_atomic,
 )
-from coil.experiment.problem import EVAL_SEED, Problem
+from coil.experiment.problem import EVAL_SEED, Problem, deterministic
 from coil.experiment.rundir import RunDir
 from coil.experiment.tasks import Method, get_method
 from coil.imitation import PretrainContext, RewarderContext, build_rewarder
@@ -121,7 +121,7 @@ class CoImitation:
         self.problem = Problem(config, demos)
         self.env = self.problem.make_env()
         self.agent, self.replay = self._build_learner()
-        demo_feat, demo_next = self.problem.demo_transitions()
+        demo_feat, demo_next = self.problem.demo_transitions
         self.demo_feat = torch.as_tensor(demo_feat, dtype=torch.float32, device=config.device)
         self.demo_next = torch.as_tensor(demo_next, dtype=torch.float32, device=config.device)
         self.rewarder = build_rewarder(
@@ -186,16 +186,24 @@ class CoImitation:
     def phases(self, steps: int | None = None) -> dict[str, str]:
         """Which phase of Algorithm 1 acting, learning and the body are in at ``steps``."""
         steps = self.state.steps if steps is None else steps
-        sched = self.config.schedule
-        if not self.method.adapts_morphology:
-            body = FIXED_BODY
-        else:
-            body = RANDOM_MORPHOLOGIES if steps < sched.morphology_warmup_steps else OPTIMISER
         return {
-            "acting": RANDOM_ACTIONS if steps < sched.random_action_steps else POLICY,
-            "learning": REWARDER_WARMUP if steps < sched.rewarder_warmup_steps else IMITATION,
-            "body": body,
+            "acting": self._acting_phase(steps),
+            "learning": self._learning_phase(steps),
+            "body": self._body_phase(steps),
         }
+
+    def _acting_phase(self, steps: int) -> str:
+        return RANDOM_ACTIONS if steps < self.config.schedule.random_action_steps else POLICY
+
+    def _learning_phase(self, steps: int) -> str:
+        warmup = self.config.schedule.rewarder_warmup_steps
+        return REWARDER_WARMUP if steps < warmup else IMITATION
+
+    def _body_phase(self, steps: int) -> str:
+        if not self.method.adapts_morphology:
+            return FIXED_BODY
+        warmup = self.config.schedule.morphology_warmup_steps
+        return RANDOM_MORPHOLOGIES if steps < warmup else OPTIMISER
 
     # ------------------------------------------------------------------ pre-training
     def pretrain(self) -> None:
@@ -206,7 +214,7 @@ class CoImitation:
                 demos=Demonstrations(
                     list(d.episodes), d.feature_names, d.dt, d.provenance, d.terminated
                 ),  # fmt: skip
-                demo_transitions=self.problem.demo_transitions(),
+                demo_transitions=self.problem.demo_transitions,
                 random_transitions=self._random_transitions,
                 agent=self.agent,
                 settings=self.config.prior,
@@ -243,7 +251,7 @@ class CoImitation:
     # ------------------------------------------------------------------ acting
     def _act(self, obs: np.ndarray, xi: np.ndarray) -> np.ndarray:
         with self.clock.section("act"):
-            if self.state.steps < self.config.schedule.random_action_steps:
+            if self._acting_phase(self.state.steps) == RANDOM_ACTIONS:
                 return self.rng.uniform(-1.0, 1.0, self.env.action_space.shape[0])
             return self.agent.act(obs, xi)
 
@@ -304,7 +312,7 @@ class CoImitation:
         rewarder_batch = self.rewarder.config.batch_size
         if len(self.replay) < max(batch_size, rewarder_batch):
             return
-        sac_on = self.phases()["learning"] == IMITATION
+        sac_on = self._learning_phase(self.state.steps) == IMITATION
         rewarder_on = self.rewarder.rewards_at_sampling_time
         if not (sac_on or rewarder_on):
             return
@@ -368,7 +376,7 @@ class CoImitation:
         return [(np.asarray(x), float(y)) for x, y in self.state.history]
 
     def _next_morphology(self) -> np.ndarray:
-        body = self.phases()["body"]
+        body = self._body_phase(self.state.steps)
         if body == FIXED_BODY:
             return self.space.default
         if body == RANDOM_MORPHOLOGIES:
@@ -385,8 +393,7 @@ class CoImitation:
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, xi: np.ndarray, episodes: int, seed: int = EVAL_SEED) -> dict[str, Any]:
         """Deterministic episodes on ``xi``: distance of each, and of all frames stacked."""
-        policy = lambda obs, body: self.agent.act(obs, body, deterministic=True)  # noqa: E731
-        return self.problem.evaluate(policy, xi, episodes, seed)
+        return self.problem.evaluate(deterministic(self.agent), xi, episodes, seed)
 
     # ------------------------------------------------------------------ the loop
     def run(self, resume: bool = False) -> dict[str, Any]:
@@ -519,9 +526,10 @@ class CoImitation:
                 xi = list(map(float, self.best_morphology()))
                 pending = {"episode": st.episodes, "steps": st.steps, "xi": xi}
                 st.pending_evaluations.append(pending)
-            policy = lambda obs, body: self.agent.act(obs, body, deterministic=True)  # noqa: E731
             episodes = self.problem.evaluation_episodes(
-                policy, np.asarray(pending["xi"]), self.config.schedule.eval_episodes
+                deterministic(self.agent),
+                np.asarray(pending["xi"]),
+                self.config.schedule.eval_episodes,
             )
         self._scores.submit(pending, self.problem.score, *episodes)
 

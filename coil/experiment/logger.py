@@ -7,6 +7,7 @@ checkpoint and continue without lost or duplicated episodes.
 from __future__ import annotations
 
 import csv
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -63,23 +64,17 @@ class RunLogger:
     def truncate_after(self, episode: int) -> None:
         """Drop rows of episodes after ``episode`` (work lost to an interruption)."""
         for table in TABLES:
-            path = self.path(table)
-            if not path.exists():
-                continue
-            with path.open() as f:
-                rows = list(csv.reader(f))
-            if not rows:
-                continue
-            header, body = rows[0], rows[1:]
-            col = header.index("episode")
-            kept = [r for r in body if r and int(float(r[col])) <= episode]
-            with path.open("w", newline="") as f:
-                csv.writer(f).writerows([header, *kept])
+            self._keep_rows(table, lambda e: e <= episode)
 
     def drop_rows(self, table: str, episodes: set[int]) -> None:
         """Drop the rows of ``table`` that belong to ``episodes``."""
+        if episodes:
+            self._keep_rows(table, lambda e: e not in episodes)
+
+    def _keep_rows(self, table: str, keep: Callable[[int], bool]) -> None:
+        """Rewrite ``table`` with the rows whose episode ``keep`` accepts."""
         path = self.path(table)
-        if not episodes or not path.exists():
+        if not path.exists():
             return
         with path.open() as f:
             rows = list(csv.reader(f))
@@ -87,7 +82,7 @@ class RunLogger:
             return
         header, body = rows[0], rows[1:]
         col = header.index("episode")
-        kept = [r for r in body if r and int(float(r[col])) not in episodes]
+        kept = [r for r in body if r and keep(int(float(r[col])))]
         with path.open("w", newline="") as f:
             csv.writer(f).writerows([header, *kept])
 

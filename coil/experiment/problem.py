@@ -7,6 +7,7 @@ nothing else. The training loop builds one too and adds the learners around it.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -22,6 +23,11 @@ from coil.metrics.wasserstein import demonstrations_baseline, episode_distances,
 
 #: Reset seeds of evaluation episodes (episode ``i`` uses ``EVAL_SEED + i``).
 EVAL_SEED = 2_000_003
+
+
+def deterministic(agent: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """``act(obs, xi)``: the agent's deterministic action, what evaluations score."""
+    return lambda obs, xi: agent.act(obs, xi, deterministic=True)
 
 
 class Problem:
@@ -81,6 +87,7 @@ class Problem:
         """The marker positions of one state that the distance compares."""
         return full[self.phi_idx][self.pos_cols]
 
+    @functools.cached_property
     def demo_transitions(self) -> tuple[np.ndarray, np.ndarray]:
         """Demonstration ``(φ(s), φ(s'))``; with absorbing states, episodes flagged *terminated*
         end in an absorbing self-loop as in DAC.

@@ -289,8 +289,9 @@ class _PolicyOnProblem:
         return self.problem.demo_positions
 
     def evaluate(self, xi: np.ndarray, episodes: int, seed: int) -> dict[str, Any]:
-        act = lambda obs, body: self.agent.act(obs, body, deterministic=True)  # noqa: E731
-        return self.problem.evaluate(act, xi, episodes, seed)
+        from coil.experiment.problem import deterministic
+
+        return self.problem.evaluate(deterministic(self.agent), xi, episodes, seed)
 
 
 def _load_run(run_dir: Path, policy: Path, ground: str) -> _PolicyOnProblem:
