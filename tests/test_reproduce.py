@@ -220,7 +220,7 @@ def test_unknown_reproduction_names_the_valid_ones():
         rp.get_reproduction("walker")
 
 
-def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos):
+def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos, monkeypatch):
     """A finished tiny coil run (BO, 6 observations: the default auto rule reports the tried
     body): the box and the tried body, 1 episode each in W₁ and W₂², cached against the
     summary."""
@@ -230,7 +230,8 @@ def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos):
     summary = tiny_run(run_dir, "coil", 0, gait_demos)
     result = rp.evaluate_recommendations(run_dir, episodes=1)
     bodies = result["bodies"]
-    assert set(bodies) == {"box", "tried", "best_y"}
+    assert set(bodies) == {"box", "tried", "best_y", "default"}
+    assert bodies["default"]["xi"] == DEFAULT_2TO3
     assert result["reported"] == "tried" and bodies["tried"]["reported"]
     assert bodies["tried"]["xi"] == summary["best_morphology"]  # exact, from summary.json
     np.testing.assert_allclose(  # refitted on the CSV's 6 digits: close, not equal
@@ -247,6 +248,27 @@ def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos):
     assert rp.read_recommendation(run_dir) == json.loads(
         (run_dir / "recommendation.json").read_text()
     )
+    # A cache from before the default body: only that body is evaluated, the rest kept.
+    partial = json.loads((run_dir / "recommendation.json").read_text())
+    del partial["bodies"]["default"]
+    (run_dir / "recommendation.json").write_text(json.dumps(partial))
+    assert rp.unevaluated_bodies(run_dir, rp.read_recommendation(run_dir)) == ["default"]
+    evaluated = []
+    original = rp._PolicyOnProblem.evaluate
+
+    def counting(self, xi, episodes, seed):
+        evaluated.append(tuple(np.round(xi, 6)))
+        return original(self, xi, episodes, seed)
+
+    monkeypatch.setattr(rp._PolicyOnProblem, "evaluate", counting)
+    monkeypatch.setattr(rp, "EVAL_EPISODES", 1)
+    completed = rp.ensure_recommendation(run_dir, log=lambda s: None)
+    assert evaluated == [tuple(DEFAULT_2TO3.values())] * 2  # W₁ and W₂², the default body only
+    for body in ("box", "tried"):
+        assert completed["bodies"][body] == bodies[body]
+    assert completed["bodies"]["default"] == bodies["default"]  # same policy, seed: same numbers
+    assert rp.ensure_recommendation(run_dir, log=lambda s: None) == completed  # complete: cached
+    assert len(evaluated) == 2
     (run_dir / "summary.json").write_text((run_dir / "summary.json").read_text() + " ")
     assert rp.read_recommendation(run_dir) is None  # a changed summary: stale
 

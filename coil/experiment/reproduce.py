@@ -185,7 +185,8 @@ def collect_runs(
         src = source / rel
         if run_status(spec.dir) == "done":
             out["kept"].append(str(spec.dir))
-            if evaluate and read_recommendation(spec.dir) is None and (src / "policy.pt").is_file():
+            cached = read_recommendation(spec.dir)
+            if evaluate and unevaluated_bodies(spec.dir, cached) and (src / "policy.pt").is_file():
                 ensure_recommendation(spec.dir, src / "policy.pt", log=log)  # copied unevaluated
             continue
         if run_status(src) != "done":
@@ -226,8 +227,9 @@ def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
     """The bodies to evaluate: for a BO run, ``box`` (BO's GP-mean minimiser over the box) and
     ``tried`` (the tried body with the lowest GP mean); the one the run reported (its rule: the
     ``bo.recommend`` of its config.json, ``box`` for runs from before the option) is its
-    summary.json body, exact; the other is refitted on morphologies.csv. Without adaptation
-    ``default``."""
+    summary.json body, exact; the other is refitted on morphologies.csv. Every run also gets
+    ``default``, the body the no-adaptation baselines train on: for an adaptive run it tells
+    the cost of its body search (its policy on the baselines' body) from that of its body."""
     from coil.experiment.coimitation import load_run_config
     from coil.experiment.plots import task_space
     from coil.experiment.tasks import get_method
@@ -241,9 +243,17 @@ def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
     method = get_method(config.method)
     if not method.adapts_morphology:
         return {"default": {"xi": reported, "rule": "the default body (no adaptation)"}}
+    default = {
+        "xi": np.asarray(space.defaults, dtype=float),
+        "rule": "the default body (the baselines'), for reference",
+        "reported": False,
+    }
     history = read_history(run_dir, space.names)
     if not issubclass(OPTIMIZERS[method.optimizer], BayesianOptimizer) or not history:
-        return {"reported": {"xi": reported, "rule": f"{method.optimizer}'s best body"}}
+        return {
+            "reported": {"xi": reported, "rule": f"{method.optimizer}'s best body"},
+            "default": default,
+        }
     raw = json.loads((run_dir / "config.json").read_text()).get("bo") or {}
     options = {**config.optimizer_options(), "recommend": raw.get("recommend", "box")}
     rule = BayesianOptimizer(space, seed=config.seed, **options).rule(len(history))
@@ -269,7 +279,20 @@ def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
         "index": int(np.argmin(y)) + 1,
         "y": float(y.min()),
     }
+    bodies["default"] = default
     return bodies
+
+
+def unevaluated_bodies(run_dir: Path, cached: dict[str, Any] | None) -> list[str]:
+    """The bodies of ``recommended_bodies`` that ``cached`` (a ``recommendation.json``) has no
+    distances for; all of them without a cache."""
+    bodies = recommended_bodies(run_dir)
+    have = (cached or {}).get("bodies", {})
+    return [
+        label
+        for label in bodies
+        if label != "best_y" and not all(key in have.get(label, {}) for key in GROUNDS)
+    ]
 
 
 @dataclass
@@ -319,10 +342,15 @@ def _load_run(run_dir: Path, policy: Path, ground: str) -> _PolicyOnProblem:
 
 
 def evaluate_recommendations(
-    run_dir: str | Path, policy: str | Path | None = None, episodes: int = EVAL_EPISODES
+    run_dir: str | Path,
+    policy: str | Path | None = None,
+    episodes: int = EVAL_EPISODES,
+    cached: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """``EVAL_EPISODES`` deterministic episodes of the run's final policy on each recommended
-    body, distance in W₁ and W₂² (the run's ``evaluate``); written to ``recommendation.json``."""
+    body, distance in W₁ and W₂² (the run's ``evaluate``); written to ``recommendation.json``.
+    Bodies ``cached`` (an earlier result for the same policy and episodes) already has
+    distances for are kept, not evaluated again."""
     from coil.experiment.manifest import sha256_file, write_bytes_atomic
     from coil.metrics.wasserstein import demonstrations_baseline
 
@@ -357,16 +385,26 @@ def evaluate_recommendations(
         ),
         "bodies": {},
     }
+    same = cached is not None and all(
+        cached.get(k) == result[k] for k in ("policy_sha256", "episodes", "eval_seed")
+    )
+    kept = cached["bodies"] if same else {}
     for label, body in bodies.items():
         entry = {k: v for k, v in body.items() if k not in ("xi", "refit_xi")}
         entry["xi"] = dict(zip(names, map(float, body["xi"]), strict=True))
         if "refit_xi" in body:
             entry["refit_xi"] = dict(zip(names, map(float, body["refit_xi"]), strict=True))
         if label != "best_y":
+            old = kept.get(label, {})
             for key, ground_run in runs.items():
-                entry[key] = ground_run.evaluate(np.asarray(body["xi"]), episodes, seed=EVAL_SEED)
+                if key in old and old.get("xi") == entry["xi"]:
+                    entry[key] = old[key]
+                else:
+                    entry[key] = ground_run.evaluate(
+                        np.asarray(body["xi"]), episodes, seed=EVAL_SEED
+                    )
         result["bodies"][label] = entry
-    result["wall_s"] = round(time.perf_counter() - started, 1)
+    result["wall_s"] = round(time.perf_counter() - started + (cached or {}).get("wall_s", 0), 1)
     write_bytes_atomic(run_dir / RECOMMENDATION, json.dumps(result, indent=1).encode())
     return result
 
@@ -387,16 +425,18 @@ def read_recommendation(run_dir: Path) -> dict[str, Any] | None:
 def ensure_recommendation(
     run_dir: Path, policy: Path | None = None, log: Callable[[str], None] = print
 ) -> dict[str, Any] | None:
-    """The run's cached recommendation evaluation, computed if missing and a policy exists."""
+    """The run's cached recommendation evaluation, completed (the bodies it lacks) where a
+    policy exists; the cache as it is without one."""
     cached = read_recommendation(run_dir)
-    if cached is not None:
+    todo = unevaluated_bodies(run_dir, cached)
+    if not todo:
         return cached
     policy = policy or run_dir / "policy.pt"
     if not policy.is_file():
-        log(f"no recommendation evaluation for {run_dir} (no policy.pt to evaluate)")
-        return None
-    log(f"evaluating recommended bodies of {run_dir} ({EVAL_EPISODES} episodes each)")
-    result = evaluate_recommendations(run_dir, policy)
+        log(f"{run_dir}: no policy.pt to evaluate the {', '.join(todo)} body on")
+        return cached
+    log(f"evaluating bodies {', '.join(todo)} of {run_dir} ({EVAL_EPISODES} episodes each)")
+    result = evaluate_recommendations(run_dir, policy, episodes=EVAL_EPISODES, cached=cached)
     log(f"  done in {result['wall_s']:.0f} s")
     return result
 

@@ -140,12 +140,15 @@ def reported_key(run: RunRecord) -> str:
     return "box" if get_method(run.method).adapts_morphology else "default"
 
 
-def eval_stat(runs: Sequence[RunRecord], task: str, method: str, ground: str) -> Stat:
-    """The 10-episode re-evaluation of the reported body (``recommendation.json``)."""
+def eval_stat(
+    runs: Sequence[RunRecord], task: str, method: str, ground: str, label: str | None = None
+) -> Stat:
+    """The 10-episode re-evaluation (``recommendation.json``) of the reported body, or of the
+    body labelled ``label`` (``default``, ``tried``, ``box``)."""
     values = []
     for r in _select(runs, task, method):
         rec = _recommendation(r)
-        body = (rec or {}).get("bodies", {}).get(reported_key(r))
+        body = (rec or {}).get("bodies", {}).get(label or reported_key(r))
         if body and ground in body:
             values.append(float(body[ground]["distance_stacked"]))
     return Stat(values)
@@ -337,13 +340,15 @@ def claims(runs: Sequence[RunRecord]) -> list[dict[str, str]]:
 def run_rows(runs: Sequence[RunRecord]) -> list[str]:
     lines = [
         "| run | steps | wall (min) | W₁ final (run, 5 ep.) | W₁ reported (10 ep.) | "
-        "W₂² reported (10 ep.) | W₁ tried (10 ep.) | W₂² tried (10 ep.) | observations |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "W₂² reported (10 ep.) | W₁ tried (10 ep.) | W₂² tried (10 ep.) | "
+        "W₁ default body (10 ep.) | observations |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in sorted(runs, key=lambda r: (r.task, r.method, r.seed)):
         rec = _recommendation(r) or {}
         bodies = rec.get("bodies", {})
         rep, tried = bodies.get(reported_key(r), {}), bodies.get("tried", {})
+        default = bodies.get("default", {})
 
         def d(body: dict[str, Any], key: str) -> str:
             return _f(body[key]["distance_stacked"]) if key in body else "—"
@@ -352,7 +357,8 @@ def run_rows(runs: Sequence[RunRecord]) -> list[str]:
         lines.append(
             f"| {r.task} {r.method} s{r.seed} | {s['steps']} | {s['wall_s'] / 60:.1f} | "
             f"{_f(s['final_distance'])} | {d(rep, 'W1')} | {d(rep, 'W2sq')} | {d(tried, 'W1')} | "
-            f"{d(tried, 'W2sq')} | {rec.get('observations', s.get('morphologies', '—'))} |"
+            f"{d(tried, 'W2sq')} | {d(default, 'W1')} | "
+            f"{rec.get('observations', s.get('morphologies', '—'))} |"
         )
     return lines
 
@@ -487,6 +493,17 @@ def _claims_lines(runs: Sequence[RunRecord], cross: dict[str, Any]) -> list[str]
         "",
         f"**Where coil overtakes sail on 2to3** (mean over finished seeds, per evaluation): "
         f"{cross['text']}.",
+        "",
+        "**The cost of the body search** (W₁, 10 episodes on the default body, the one the "
+        "baselines train on): "
+        + "; ".join(
+            f"{task}: coil's final policy {eval_stat(runs, task, 'coil', 'W1', 'default').text()}"
+            f", sail's {eval_stat(runs, task, 'sail', 'W1', 'default').text()}"
+            for task in ("cheetah-2to3", "cheetah-3to2")
+        )
+        + ". Where coil's policy does as well as sail's here but worse on the body it reports, "
+        "the body search chose a worse body; where it does worse here too, its policy paid "
+        "for being trained on many bodies.",
         "",
     ]
     return lines
