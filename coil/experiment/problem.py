@@ -140,12 +140,14 @@ class Problem:
                 frames, ret = [], 0.0
         return runs, returns
 
-    def score(self, runs: list[np.ndarray], returns: list[float]) -> dict[str, Any]:
-        """Distances of evaluation episodes to the demonstrations: per episode, and stacked."""
-        per_episode = episode_distances(runs, self.demo_positions, self.ground)
-        stacked = wasserstein(
-            np.concatenate(runs), np.concatenate(self.demo_positions), self.ground
-        )
+    def score(
+        self, runs: list[np.ndarray], returns: list[float], ground: str | None = None
+    ) -> dict[str, Any]:
+        """Distances of evaluation episodes to the demonstrations: per episode, and stacked;
+        in the run's ground cost unless ``ground`` names another."""
+        ground = ground or self.ground
+        per_episode = episode_distances(runs, self.demo_positions, ground)
+        stacked = wasserstein(np.concatenate(runs), np.concatenate(self.demo_positions), ground)
         return {
             "distance_mean": float(per_episode.mean()),
             "distance_std": float(per_episode.std()),

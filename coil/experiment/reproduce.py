@@ -441,6 +441,30 @@ def ensure_recommendation(
     return result
 
 
+def demonstrator_check_path(out: Path, task: str) -> Path:
+    return out / f"demonstrator-on-imitator-{task}.json"
+
+
+def ensure_demonstrator_check(
+    out: Path, task: str, log: Callable[[str], None] = print
+) -> dict[str, Any] | None:
+    """The demonstrator's policy on the imitator of ``task`` (:mod:`demonstrator_check`),
+    computed once into ``OUT``; None where its policy cannot drive the imitator."""
+    from coil.experiment.demonstrator_check import demonstrator_on_imitator
+
+    path = demonstrator_check_path(out, task)
+    if path.exists():
+        return json.loads(path.read_text())
+    try:
+        log(f"{task}: the demonstrator's policy on the imitator ({EVAL_EPISODES} episodes)")
+        result = demonstrator_on_imitator(task, episodes=EVAL_EPISODES)
+    except ValueError as exc:
+        log(f"{task}: no demonstrator check ({exc})")
+        return None
+    path.write_text(json.dumps(result, indent=1) + "\n")
+    return result
+
+
 # ----------------------------------------------------------------------------------- the command
 def reproduce(
     name: str = "cheetah",
@@ -477,6 +501,8 @@ def reproduce(
         for spec in specs:
             if evaluate and spec.status == "done":
                 ensure_recommendation(spec.dir, log=log)
+        for task in rep.tasks if evaluate else ():
+            ensure_demonstrator_check(out, task, log=log)
     report = write_report(rep, specs, sched, Path(docs), log=log)
     result.update(report)
     return result

@@ -17,6 +17,7 @@ Verdict rules (W₁, each run's final evaluation, as the paper plots):
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -443,6 +444,7 @@ def render(
     lines = [
         *_header_lines(rep, specs, len(runs), missing),
         *_claims_lines(runs, cross),
+        *_demonstrator_lines(specs),
         *_runs_lines(runs),
         *_schedule_lines(sched),
         "## Figures",
@@ -526,6 +528,34 @@ def _claims_lines(runs: Sequence[RunRecord], cross: dict[str, Any]) -> list[str]
         "for being trained on many bodies.",
         "",
     ]
+    return lines
+
+
+def _demonstrator_lines(specs: Sequence[RunSpec]) -> list[str]:
+    """The demonstrator's own policy on the imitator (``coil.experiment.demonstrator_check``),
+    where ``coil reproduce`` computed it into the run folder."""
+    from coil.experiment.reproduce import demonstrator_check_path
+
+    out_dir = specs[0].dir.parent.parent.parent if specs else None
+    lines = []
+    for task in sorted({s.task for s in specs}):
+        path = demonstrator_check_path(out_dir, task) if out_dir else None
+        if path is None or not path.exists():
+            continue
+        check = json.loads(path.read_text())
+        own, default = check["bodies"]["demonstrator"], check["bodies"]["default"]
+        lines += [
+            f"**The demonstrator's own policy on the imitator** ({task}; its expert "
+            f"`{check['policy']}` drives the imitator through the joints both have, the "
+            f"others passive; {check['episodes']} episodes): W₁ "
+            f"{_f(own['W1']['distance_stacked'])} (W₂² {_f(own['W2sq']['distance_stacked'], 4)}"
+            f") on the demonstrator's body (the imitator's extra segments at ~0), "
+            f"{_f(default['W1']['distance_stacked'])} (W₂² "
+            f"{_f(default['W2sq']['distance_stacked'], 4)}) on the imitator's default body; "
+            f"demonstrations baseline {_f(check['baseline_W1'])}. What a perfect co-imitation "
+            "could reach here, and how much the body alone is worth to this gait.",
+            "",
+        ]
     return lines
 
 
