@@ -103,9 +103,12 @@ def test_figures_only_trains_nothing_and_writes_the_table(repro, tmp_path):
     assert claim.endswith("| holds |")
     assert "s0: back 0.00, front 0.01" in text
     assert "3to2: all methods end even (Fig. 5b) | coil —; sail 0.300 ± 0.000 (n=1)" in text
-    # figures of what finished: Fig. 5a (2to3), Fig. 4 and 5b (3to2 sail only), Fig. 8 (2to3)
+    # figures of what finished: Fig. 5a (2to3), Fig. 4 and 5b (3to2 sail only), Fig. 8 (2to3),
+    # the checks of both tasks
     names = sorted(Path(p).name for p in result["figures"])
     assert names == [
+        "checks_cheetah-2to3.png",
+        "checks_cheetah-3to2.png",
         "fig4_3to2_gail_sail.png",
         "fig5a_2to3.png",
         "fig5b_3to2.png",

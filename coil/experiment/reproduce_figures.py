@@ -241,6 +241,65 @@ def morphology_figures(runs: Sequence[RunRecord], folder: Path) -> list[Path]:
     return written
 
 
+def diagnostics_figure(runs: Sequence[RunRecord], task: str, check: dict[str, Any] | None):
+    """The checks behind a claim that does not hold, per run: BO's observations (the mean
+    training distance of each body tried), the SAIL critic's Wasserstein estimate between agent
+    and demonstrations (the imitation reward is standardised per batch, so its mean says
+    nothing), and the distance of each training episode (5-episode running mean)."""
+    from coil.experiment.plots import _new_figure, _read_csv, method_colour
+
+    fig = _new_figure((13.0, 3.8))
+    ax_bo, ax_critic, ax_train = fig.subplots(1, 3)
+    for r in sorted(runs, key=lambda r: (r.method, r.seed)):
+        colour, style = method_colour(r.method), ("-", "--", ":")[r.seed % 3]
+        label = f"{r.method} s{r.seed}"
+        mo = r.morphologies
+        if get_method(r.method).adapts_morphology and len(mo.get("steps", [])):
+            ax_bo.plot(mo["steps"], mo["y"], style, marker="o", ms=3, color=colour, label=label)
+        losses = _read_csv(r.path / "losses.csv")
+        if "rewarder_critic_w_estimate" in losses:
+            ax_critic.plot(
+                losses["steps"], losses["rewarder_critic_w_estimate"], style, color=colour,
+                label=label,
+            )  # fmt: skip
+        ep = r.episodes
+        if len(ep.get("distance", [])) >= 5:
+            smooth = np.convolve(ep["distance"], np.ones(5) / 5, mode="valid")
+            ax_train.plot(ep["steps"][4:], smooth, style, color=colour, label=label)
+    references = [(r.baseline, "demonstrations", "k") for r in runs[:1]]
+    if check is not None:
+        own = check["bodies"]["demonstrator"]["W1"]["distance_stacked"]
+        references.append((own, "demonstrator's policy on the imitator at its body", "0.4"))
+    for ax in (ax_bo, ax_train):
+        for value, text, colour in references:
+            ax.axhline(value, color=colour, ls="--", lw=1.0, label=text)
+    ax_bo.set_title("BO observations (mean training W₁ per body)", fontsize=9)
+    ax_critic.set_title("SAIL critic's W estimate, agent vs demonstrations", fontsize=9)
+    ax_train.set_title("training-episode W₁ (5-episode running mean)", fontsize=9)
+    for ax in (ax_bo, ax_critic, ax_train):
+        ax.set_xlabel("environment steps")
+        ax.grid(alpha=0.3)
+    handles, labels = ax_train.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(8, len(labels)), fontsize=8)
+    fig.suptitle(f"{task}: checks (per run)", fontsize=10)
+    return fig
+
+
+def diagnostics_figures(runs: Sequence[RunRecord], folder: Path, out: Path | None) -> list[Path]:
+    from coil.experiment.reproduce import demonstrator_check_path
+
+    written = []
+    for task in ("cheetah-2to3", "cheetah-3to2"):
+        chosen = _select(runs, task)
+        if not chosen:
+            continue
+        path = demonstrator_check_path(out, task) if out is not None else None
+        check = json.loads(path.read_text()) if path is not None and path.exists() else None
+        fig = diagnostics_figure(chosen, task, check)
+        written.append(_save_png(fig, folder / f"checks_{task}.png"))
+    return written
+
+
 # ----------------------------------------------------------------------------------- crossover
 def crossover(runs: Sequence[RunRecord], task: str = "cheetah-2to3") -> dict[str, Any]:
     """Where coil's mean distance falls below sail's over steps (finished seeds)."""
@@ -399,7 +458,12 @@ def write_report(
 ) -> dict[str, Any]:
     """Figures into ``docs/`` and the claims table ``docs.md`` (beside the folder)."""
     runs, missing = finished_runs(specs)
-    figures = distance_figures(runs, docs) + morphology_figures(runs, docs)
+    out_dir = specs[0].dir.parent.parent.parent if specs else None
+    figures = (
+        distance_figures(runs, docs)
+        + morphology_figures(runs, docs)
+        + diagnostics_figures(runs, docs, out_dir)
+    )
     cross = crossover(runs)
     table = docs.with_suffix(".md")
     videos = sorted(docs.glob("*.gif")) + sorted(docs.glob("*.mp4"))  # coil video's output
