@@ -266,12 +266,12 @@ def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos, monkeypatch):
     monkeypatch.setattr(rp._PolicyOnProblem, "evaluate", counting)
     monkeypatch.setattr(rp, "EVAL_EPISODES", 1)
     completed = rp.ensure_recommendation(run_dir, log=lambda s: None)
-    assert evaluated == [tuple(DEFAULT_2TO3.values())] * 2  # W₁ and W₂², the default body only
+    assert evaluated == [tuple(DEFAULT_2TO3.values())]  # the default body only, both grounds
     for body in ("box", "tried"):
         assert completed["bodies"][body] == bodies[body]
     assert completed["bodies"]["default"] == bodies["default"]  # same policy, seed: same numbers
     assert rp.ensure_recommendation(run_dir, log=lambda s: None) == completed  # complete: cached
-    assert len(evaluated) == 2
+    assert len(evaluated) == 1
     (run_dir / "summary.json").write_text((run_dir / "summary.json").read_text() + " ")
     assert rp.read_recommendation(run_dir) is None  # a changed summary: stale
 

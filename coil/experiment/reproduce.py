@@ -297,7 +297,7 @@ def unevaluated_bodies(run_dir: Path, cached: dict[str, Any] | None) -> list[str
 
 @dataclass
 class _PolicyOnProblem:
-    """A run's final policy on its imitation problem, scored with one ground cost."""
+    """A run's final policy on its imitation problem."""
 
     config: Any
     problem: Any
@@ -311,14 +311,19 @@ class _PolicyOnProblem:
     def demo_positions(self) -> list[np.ndarray]:
         return self.problem.demo_positions
 
-    def evaluate(self, xi: np.ndarray, episodes: int, seed: int) -> dict[str, Any]:
+    def evaluate(self, xi: np.ndarray, episodes: int, seed: int) -> dict[str, dict[str, Any]]:
+        """The scores of one set of deterministic episodes in each ground cost of ``GROUNDS``
+        (the rollouts do not depend on it, so they are run once)."""
         from coil.experiment.problem import deterministic
 
-        return self.problem.evaluate(deterministic(self.agent), xi, episodes, seed)
+        runs, returns = self.problem.evaluation_episodes(
+            deterministic(self.agent), xi, episodes, seed
+        )
+        return {key: self.problem.score(runs, returns, g) for key, g in GROUNDS.items()}
 
 
-def _load_run(run_dir: Path, policy: Path, ground: str) -> _PolicyOnProblem:
-    """The run's policy ``policy`` on its problem (no learners built), distances in ``ground``."""
+def _load_run(run_dir: Path, policy: Path) -> _PolicyOnProblem:
+    """The run's policy ``policy`` on its problem (no learners built)."""
     import torch
 
     from coil.experiment.manifest import (
@@ -331,7 +336,7 @@ def _load_run(run_dir: Path, policy: Path, ground: str) -> _PolicyOnProblem:
     from coil.experiment.rundir import RunDir
     from coil.rl.sac import SAC
 
-    config = RunDir(run_dir).config().with_overrides({"metric.ground": ground}).validate()
+    config = RunDir(run_dir).config().validate()
     entry = Manifest.read(run_dir).files.get("policy.pt")
     if entry is not None and sha256_file(policy) != entry["sha256"]:
         raise IntegrityError(f"{policy} is not the policy {run_dir}/manifest.json records")
@@ -360,8 +365,7 @@ def evaluate_recommendations(
         raise RunDirectoryError(f"{run_dir}: no policy to evaluate ({policy} is missing)")
     started = time.perf_counter()
     bodies = recommended_bodies(run_dir)
-    runs = {key: _load_run(run_dir, policy, ground) for key, ground in GROUNDS.items()}
-    run = runs["W1"]
+    run = _load_run(run_dir, policy)
     names = run.space.names
     result: dict[str, Any] = {
         "format": "coil-recommendation",
@@ -394,15 +398,13 @@ def evaluate_recommendations(
         entry["xi"] = dict(zip(names, map(float, body["xi"]), strict=True))
         if "refit_xi" in body:
             entry["refit_xi"] = dict(zip(names, map(float, body["refit_xi"]), strict=True))
-        if label != "best_y":
-            old = kept.get(label, {})
-            for key, ground_run in runs.items():
-                if key in old and old.get("xi") == entry["xi"]:
-                    entry[key] = old[key]
-                else:
-                    entry[key] = ground_run.evaluate(
-                        np.asarray(body["xi"]), episodes, seed=EVAL_SEED
-                    )
+        old = kept.get(label, {})
+        if label == "best_y":
+            pass  # for reference, not evaluated
+        elif old.get("xi") == entry["xi"] and all(key in old for key in GROUNDS):
+            entry.update({key: old[key] for key in GROUNDS})
+        else:
+            entry.update(run.evaluate(np.asarray(body["xi"]), episodes, seed=EVAL_SEED))
         result["bodies"][label] = entry
     result["wall_s"] = round(time.perf_counter() - started + (cached or {}).get("wall_s", 0), 1)
     write_bytes_atomic(run_dir / RECOMMENDATION, json.dumps(result, indent=1).encode())
