@@ -394,21 +394,34 @@ def evaluate_recommendations(
     )
     kept = cached["bodies"] if same else {}
     for label, body in bodies.items():
-        entry = {k: v for k, v in body.items() if k not in ("xi", "refit_xi")}
-        entry["xi"] = dict(zip(names, map(float, body["xi"]), strict=True))
-        if "refit_xi" in body:
-            entry["refit_xi"] = dict(zip(names, map(float, body["refit_xi"]), strict=True))
-        old = kept.get(label, {})
-        if label == "best_y":
-            pass  # for reference, not evaluated
-        elif old.get("xi") == entry["xi"] and all(key in old for key in GROUNDS):
-            entry.update({key: old[key] for key in GROUNDS})
-        else:
-            entry.update(run.evaluate(np.asarray(body["xi"]), episodes, seed=EVAL_SEED))
-        result["bodies"][label] = entry
+        result["bodies"][label] = _body_entry(label, body, names, run, episodes, kept.get(label))
     result["wall_s"] = round(time.perf_counter() - started + (cached or {}).get("wall_s", 0), 1)
     write_bytes_atomic(run_dir / RECOMMENDATION, json.dumps(result, indent=1).encode())
     return result
+
+
+def _body_entry(
+    label: str,
+    body: dict[str, Any],
+    names: Sequence[str],
+    run: _PolicyOnProblem,
+    episodes: int,
+    cached: dict[str, Any] | None,
+) -> dict[str, Any]:
+    """One body of ``recommendation.json``: how it was chosen, ξ, and its distances, taken from
+    ``cached`` (the same body's earlier entry) where that has them, else evaluated."""
+    entry = {k: v for k, v in body.items() if k not in ("xi", "refit_xi")}
+    entry["xi"] = dict(zip(names, map(float, body["xi"]), strict=True))
+    if "refit_xi" in body:
+        entry["refit_xi"] = dict(zip(names, map(float, body["refit_xi"]), strict=True))
+    cached = cached or {}
+    if label == "best_y":
+        pass  # for reference, not evaluated
+    elif cached.get("xi") == entry["xi"] and all(key in cached for key in GROUNDS):
+        entry.update({key: cached[key] for key in GROUNDS})
+    else:
+        entry.update(run.evaluate(np.asarray(body["xi"]), episodes, seed=EVAL_SEED))
+    return entry
 
 
 def read_recommendation(run_dir: Path) -> dict[str, Any] | None:

@@ -564,8 +564,13 @@ def _claims_lines(runs: Sequence[RunRecord], cross: dict[str, Any]) -> list[str]
     ]
     for c in claims(runs):
         lines.append(f"| {c['claim']} | {c['W1']} | {c['W1_10']} | {c['W2sq']} | {c['verdict']} |")
-    base = [r.baseline for r in runs if math.isfinite(r.baseline)]
-    base_w2 = [rec["baseline"]["W2sq"] for r in runs if (rec := _recommendation(r))]
+    baselines = []  # per task: its demonstrations' W₁ and W₂² (the first run that has them)
+    for task in sorted({r.task for r in runs}):
+        chosen = [r for r in _select(runs, task) if math.isfinite(r.baseline)]
+        recs = [rec for r in _select(runs, task) if (rec := _recommendation(r))]
+        w1 = f"{chosen[0].baseline:.3f}" if chosen else "—"
+        w2 = f"{recs[0]['baseline']['W2sq']:.4f}" if recs else "—"
+        baselines.append(f"{task} W₁ {w1}, W₂² {w2}")
     lines += [
         "",
         "Verdicts: *A well below B* holds when mean_A + std_A < mean_B − std_B and does not hold "
@@ -573,9 +578,7 @@ def _claims_lines(runs: Sequence[RunRecord], cross: dict[str, Any]) -> list[str]
         f"*shin/foot toward zero* holds when every seed has min(shin, foot) < {NEAR_ZERO} × "
         "default in both legs. Fewer than 3 finished seeds per method: not decidable yet.",
         "",
-        f"Demonstrations baseline (between demonstration episodes): W₁ "
-        f"{', '.join(sorted({f'{b:.3f}' for b in base})) or '—'}, W₂² "
-        f"{', '.join(sorted({f'{b:.4f}' for b in base_w2})) or '—'}.",
+        f"Demonstrations baseline (between demonstration episodes): {'; '.join(baselines) or '—'}.",
         "",
         f"**Where coil overtakes sail on 2to3** (mean over finished seeds, per evaluation): "
         f"{cross['text']}.",
