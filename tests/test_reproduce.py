@@ -255,7 +255,8 @@ def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos, monkeypatch):
     partial = json.loads((run_dir / "recommendation.json").read_text())
     del partial["bodies"]["default"]
     (run_dir / "recommendation.json").write_text(json.dumps(partial))
-    assert rp.unevaluated_bodies(run_dir, rp.read_recommendation(run_dir)) == ["default"]
+    cached = rp.read_recommendation(run_dir)
+    assert rp.unevaluated_bodies(rp.recommended_bodies(run_dir), cached) == ["default"]
     evaluated = []
     original = rp._PolicyOnProblem.evaluate
 

@@ -23,7 +23,7 @@ import numpy as np
 from coil.envs.registration import make
 from coil.experiment.config import RunConfig
 from coil.experiment.problem import EVAL_SEED, Problem
-from coil.experiment.reproduce import GROUNDS
+from coil.experiment.reproduce import scores_in_grounds
 from coil.rl.sac import SAC
 from coil.robots.cheetah import MIN_LENGTH
 
@@ -105,11 +105,10 @@ def demonstrator_on_imitator(
         "bodies": {},
     }
     bodies = {"demonstrator": xi, "default": np.asarray(problem.space.defaults, dtype=float)}
+    names = problem.space.names
     for label, body_xi in bodies.items():
-        runs, returns = problem.evaluation_episodes(act, body_xi, episodes, seed)
-        names = problem.space.names
-        entry: dict[str, Any] = {"xi": dict(zip(names, map(float, body_xi), strict=True))}
-        for key, ground in GROUNDS.items():
-            entry[key] = problem.score(runs, returns, ground)
-        result["bodies"][label] = entry
+        result["bodies"][label] = {
+            "xi": dict(zip(names, map(float, body_xi), strict=True)),
+            **scores_in_grounds(problem, act, body_xi, episodes, seed),
+        }
     return result

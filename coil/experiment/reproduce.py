@@ -185,9 +185,8 @@ def collect_runs(
         src = source / rel
         if run_status(spec.dir) == "done":
             out["kept"].append(str(spec.dir))
-            cached = read_recommendation(spec.dir)
-            if evaluate and unevaluated_bodies(spec.dir, cached) and (src / "policy.pt").is_file():
-                ensure_recommendation(spec.dir, src / "policy.pt", log=log)  # copied unevaluated
+            if evaluate and (src / "policy.pt").is_file():  # completes a partial evaluation
+                ensure_recommendation(spec.dir, src / "policy.pt", log=log)
             continue
         if run_status(src) != "done":
             out["unfinished"].append(str(spec.dir))
@@ -283,16 +282,30 @@ def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
     return bodies
 
 
-def unevaluated_bodies(run_dir: Path, cached: dict[str, Any] | None) -> list[str]:
-    """The bodies of ``recommended_bodies`` that ``cached`` (a ``recommendation.json``) has no
-    distances for; all of them without a cache."""
-    bodies = recommended_bodies(run_dir)
+def unevaluated_bodies(
+    bodies: dict[str, dict[str, Any]], cached: dict[str, Any] | None
+) -> list[str]:
+    """The labels of ``bodies`` (:func:`recommended_bodies`) that ``cached`` (a
+    ``recommendation.json``) has no distances for; all of them without a cache."""
     have = (cached or {}).get("bodies", {})
     return [
         label
         for label in bodies
         if label != "best_y" and not all(key in have.get(label, {}) for key in GROUNDS)
     ]
+
+
+def scores_in_grounds(
+    problem: Any,
+    act: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    xi: np.ndarray,
+    episodes: int,
+    seed: int,
+) -> dict[str, dict[str, Any]]:
+    """``problem``'s scores of one set of ``act`` episodes on ``xi`` in each ground cost of
+    ``GROUNDS`` (the rollouts do not depend on it, so they are run once)."""
+    runs, returns = problem.evaluation_episodes(act, xi, episodes, seed)
+    return {key: problem.score(runs, returns, ground) for key, ground in GROUNDS.items()}
 
 
 @dataclass
@@ -312,14 +325,10 @@ class _PolicyOnProblem:
         return self.problem.demo_positions
 
     def evaluate(self, xi: np.ndarray, episodes: int, seed: int) -> dict[str, dict[str, Any]]:
-        """The scores of one set of deterministic episodes in each ground cost of ``GROUNDS``
-        (the rollouts do not depend on it, so they are run once)."""
+        """Deterministic episodes on ``xi`` in each ground cost (:func:`scores_in_grounds`)."""
         from coil.experiment.problem import deterministic
 
-        runs, returns = self.problem.evaluation_episodes(
-            deterministic(self.agent), xi, episodes, seed
-        )
-        return {key: self.problem.score(runs, returns, g) for key, g in GROUNDS.items()}
+        return scores_in_grounds(self.problem, deterministic(self.agent), xi, episodes, seed)
 
 
 def _load_run(run_dir: Path, policy: Path) -> _PolicyOnProblem:
@@ -351,11 +360,12 @@ def evaluate_recommendations(
     policy: str | Path | None = None,
     episodes: int = EVAL_EPISODES,
     cached: dict[str, Any] | None = None,
+    bodies: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """``EVAL_EPISODES`` deterministic episodes of the run's final policy on each recommended
-    body, distance in W₁ and W₂² (the run's ``evaluate``); written to ``recommendation.json``.
-    Bodies ``cached`` (an earlier result for the same policy and episodes) already has
-    distances for are kept, not evaluated again."""
+    body (``bodies``, default :func:`recommended_bodies`), distance in W₁ and W₂²; written to
+    ``recommendation.json``. Bodies ``cached`` (an earlier result for the same policy and
+    episodes) already has distances for are kept, not evaluated again."""
     from coil.experiment.manifest import sha256_file, write_bytes_atomic
     from coil.metrics.wasserstein import demonstrations_baseline
 
@@ -364,7 +374,7 @@ def evaluate_recommendations(
     if not policy.is_file():
         raise RunDirectoryError(f"{run_dir}: no policy to evaluate ({policy} is missing)")
     started = time.perf_counter()
-    bodies = recommended_bodies(run_dir)
+    bodies = bodies if bodies is not None else recommended_bodies(run_dir)
     run = _load_run(run_dir, policy)
     names = run.space.names
     result: dict[str, Any] = {
@@ -395,7 +405,8 @@ def evaluate_recommendations(
     kept = cached["bodies"] if same else {}
     for label, body in bodies.items():
         result["bodies"][label] = _body_entry(label, body, names, run, episodes, kept.get(label))
-    result["wall_s"] = round(time.perf_counter() - started + (cached or {}).get("wall_s", 0), 1)
+    earlier = cached.get("wall_s", 0) if same else 0  # the time of the bodies kept
+    result["wall_s"] = round(time.perf_counter() - started + earlier, 1)
     write_bytes_atomic(run_dir / RECOMMENDATION, json.dumps(result, indent=1).encode())
     return result
 
@@ -443,7 +454,8 @@ def ensure_recommendation(
     """The run's cached recommendation evaluation, completed (the bodies it lacks) where a
     policy exists; the cache as it is without one."""
     cached = read_recommendation(run_dir)
-    todo = unevaluated_bodies(run_dir, cached)
+    bodies = recommended_bodies(run_dir)
+    todo = unevaluated_bodies(bodies, cached)
     if not todo:
         return cached
     policy = policy or run_dir / "policy.pt"
@@ -451,13 +463,21 @@ def ensure_recommendation(
         log(f"{run_dir}: no policy.pt to evaluate the {', '.join(todo)} body on")
         return cached
     log(f"evaluating bodies {', '.join(todo)} of {run_dir} ({EVAL_EPISODES} episodes each)")
-    result = evaluate_recommendations(run_dir, policy, episodes=EVAL_EPISODES, cached=cached)
+    result = evaluate_recommendations(
+        run_dir, policy, episodes=EVAL_EPISODES, cached=cached, bodies=bodies
+    )
     log(f"  done in {result['wall_s']:.0f} s")
     return result
 
 
 def demonstrator_check_path(out: Path, task: str) -> Path:
     return out / f"demonstrator-on-imitator-{task}.json"
+
+
+def read_demonstrator_check(out: Path | None, task: str) -> dict[str, Any] | None:
+    """The demonstrator check ``coil reproduce`` stored in ``out`` for ``task``, or None."""
+    path = demonstrator_check_path(out, task) if out is not None else None
+    return json.loads(path.read_text()) if path is not None and path.exists() else None
 
 
 def ensure_demonstrator_check(
@@ -467,16 +487,16 @@ def ensure_demonstrator_check(
     computed once into ``OUT``; None where its policy cannot drive the imitator."""
     from coil.experiment.demonstrator_check import demonstrator_on_imitator
 
-    path = demonstrator_check_path(out, task)
-    if path.exists():
-        return json.loads(path.read_text())
+    cached = read_demonstrator_check(out, task)
+    if cached is not None:
+        return cached
     try:
         log(f"{task}: the demonstrator's policy on the imitator ({EVAL_EPISODES} episodes)")
         result = demonstrator_on_imitator(task, episodes=EVAL_EPISODES)
     except ValueError as exc:
         log(f"{task}: no demonstrator check ({exc})")
         return None
-    path.write_text(json.dumps(result, indent=1) + "\n")
+    demonstrator_check_path(out, task).write_text(json.dumps(result, indent=1) + "\n")
     return result
 
 

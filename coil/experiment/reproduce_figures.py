@@ -17,7 +17,6 @@ Verdict rules (W₁, each run's final evaluation, as the paper plots):
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -107,6 +106,11 @@ def shin_foot_verdict(legs: Sequence[dict[str, float]], min_seeds: int = MIN_SEE
 
 
 # ----------------------------------------------------------------------------------- inputs
+def runs_folder(specs: Sequence[RunSpec]) -> Path | None:
+    """The folder that holds the runs' ``TASK/METHOD/sSEED`` directories (``--out``)."""
+    return specs[0].dir.parent.parent.parent if specs else None
+
+
 def finished_runs(specs: Sequence[RunSpec]) -> tuple[list[RunRecord], list[RunSpec]]:
     """The finished runs of ``specs`` (read) and the specs that are not finished."""
     done, missing = [], []
@@ -286,16 +290,14 @@ def diagnostics_figure(runs: Sequence[RunRecord], task: str, check: dict[str, An
 
 
 def diagnostics_figures(runs: Sequence[RunRecord], folder: Path, out: Path | None) -> list[Path]:
-    from coil.experiment.reproduce import demonstrator_check_path
+    from coil.experiment.reproduce import read_demonstrator_check
 
     written = []
     for task in ("cheetah-2to3", "cheetah-3to2"):
         chosen = _select(runs, task)
         if not chosen:
             continue
-        path = demonstrator_check_path(out, task) if out is not None else None
-        check = json.loads(path.read_text()) if path is not None and path.exists() else None
-        fig = diagnostics_figure(chosen, task, check)
+        fig = diagnostics_figure(chosen, task, read_demonstrator_check(out, task))
         written.append(_save_png(fig, folder / f"checks_{task}.png"))
     return written
 
@@ -458,11 +460,10 @@ def write_report(
 ) -> dict[str, Any]:
     """Figures into ``docs/`` and the claims table ``docs.md`` (beside the folder)."""
     runs, missing = finished_runs(specs)
-    out_dir = specs[0].dir.parent.parent.parent if specs else None
     figures = (
         distance_figures(runs, docs)
         + morphology_figures(runs, docs)
-        + diagnostics_figures(runs, docs, out_dir)
+        + diagnostics_figures(runs, docs, runs_folder(specs))
     )
     cross = crossover(runs)
     table = docs.with_suffix(".md")
@@ -532,7 +533,7 @@ def render(
 def _header_lines(
     rep: Any, specs: Sequence[RunSpec], finished: int, missing: Sequence[RunSpec]
 ) -> list[str]:
-    out_dir = specs[0].dir.parent.parent.parent if specs else Path("OUT")
+    out_dir = runs_folder(specs) or Path("OUT")
     unfinished = ", ".join(f"`{_rel(s.dir, out_dir)}`" for s in missing)
     return [
         f"# Reproduction: {rep.name} (issue 16)",
@@ -601,15 +602,13 @@ def _claims_lines(runs: Sequence[RunRecord], cross: dict[str, Any]) -> list[str]
 def _demonstrator_lines(specs: Sequence[RunSpec]) -> list[str]:
     """The demonstrator's own policy on the imitator (``coil.experiment.demonstrator_check``),
     where ``coil reproduce`` computed it into the run folder."""
-    from coil.experiment.reproduce import demonstrator_check_path
+    from coil.experiment.reproduce import read_demonstrator_check
 
-    out_dir = specs[0].dir.parent.parent.parent if specs else None
     lines = []
     for task in sorted({s.task for s in specs}):
-        path = demonstrator_check_path(out_dir, task) if out_dir else None
-        if path is None or not path.exists():
+        check = read_demonstrator_check(runs_folder(specs), task)
+        if check is None:
             continue
-        check = json.loads(path.read_text())
         own, default = check["bodies"]["demonstrator"], check["bodies"]["default"]
         lines += [
             f"**The demonstrator's own policy on the imitator** ({task}; its expert "
