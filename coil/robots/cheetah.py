@@ -131,7 +131,10 @@ def _scale_segment(spec: mujoco.MjSpec, segment: str, length: float, child: str 
 
 
 def _copy_attrs(src, dst, names: tuple[str, ...]) -> None:
+    """Copy the named spec attributes; one this MuJoCo lacks (``solmix`` from 4.0 on) is skipped."""
     for name in names:
+        if not hasattr(src, name):
+            continue
         value = getattr(src, name)
         setattr(dst, name, value.copy() if isinstance(value, np.ndarray) else value)
 
