@@ -8,6 +8,12 @@
 # coil reproduce cheetah --collect runs/reproduce (copies finished runs in, evaluates, figures).
 cd /work/main && . .venv/bin/activate
 [ -d /work/snap3/coil ] || git worktree add --detach /work/snap3 587e424
+# On a new machine runs/ is empty: seed it with the committed finished runs, so the sweeps
+# below skip them instead of training them again.
+for d in docs/results/reproduction/cheetah/*/*/s*; do
+  rel=${d#docs/results/reproduction/cheetah/}
+  [ -e "runs/reproduce/$rel" ] || { mkdir -p "runs/reproduce/$(dirname "$rel")" && cp -r "$d" "runs/reproduce/$rel"; }
+done
 for seeds in 0 1 2; do
   PYTHONPATH=/work/snap3 coil sweep --tasks cheetah-2to3 --methods coil sail --seeds $seeds \
     --steps 60000 --config docs/results/reproduction/cheetah-config.json \
