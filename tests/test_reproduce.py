@@ -289,3 +289,25 @@ def test_collect_evaluates_a_kept_run_from_the_sources_policy(tmp_path, monkeypa
     monkeypatch.setattr(rp, "ensure_recommendation", lambda d, p, log: calls.append((d, p)))
     rp.collect_runs(specs, source, evaluate=True, log=lambda s: None)
     assert calls == [(out / "cheetah-2to3/coil/s0", run / "policy.pt")]
+
+
+def test_scores_in_grounds_match_each_ground_scored_alone():
+    """The grounds are scored in parallel threads: each key keeps its own ground's number."""
+    from coil.metrics.wasserstein import wasserstein
+
+    rng = np.random.default_rng(0)
+    demos = np.concatenate([rng.normal(size=(300, 4)) for _ in range(2)])
+
+    class Toy:
+        def evaluation_episodes(self, act, xi, episodes, seed):
+            r = np.random.default_rng(seed)
+            return [act(r.normal(size=(200, 4)), xi) for _ in range(episodes)], [1.0] * episodes
+
+        def score(self, runs, returns, ground):
+            return {"distance_stacked": wasserstein(np.concatenate(runs), demos, ground)}
+
+    toy, xi = Toy(), np.full(4, 0.5)
+    scores = rp.scores_in_grounds(toy, lambda obs, x: obs + x, xi, episodes=2, seed=3)
+    runs, returns = toy.evaluation_episodes(lambda obs, x: obs + x, xi, 2, 3)
+    assert scores == {key: toy.score(runs, returns, g) for key, g in rp.GROUNDS.items()}
+    assert scores["W1"] != scores["W2sq"]

@@ -20,6 +20,7 @@ import json
 import shutil
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -303,9 +304,18 @@ def scores_in_grounds(
     seed: int,
 ) -> dict[str, dict[str, Any]]:
     """``problem``'s scores of one set of ``act`` episodes on ``xi`` in each ground cost of
-    ``GROUNDS`` (the rollouts do not depend on it, so they are run once)."""
+    ``GROUNDS`` (the rollouts do not depend on it, so they are run once).
+
+    The grounds are scored in parallel threads: almost all of the time is POT's exact solve of
+    the stacked 10 000 × 10 000 problem, which releases the GIL, so two grounds take the time of
+    one on two cores."""
     runs, returns = problem.evaluation_episodes(act, xi, episodes, seed)
-    return {key: problem.score(runs, returns, ground) for key, ground in GROUNDS.items()}
+    with ThreadPoolExecutor(max_workers=len(GROUNDS)) as pool:
+        scores = {
+            key: pool.submit(problem.score, runs, returns, ground)
+            for key, ground in GROUNDS.items()
+        }
+        return {key: future.result() for key, future in scores.items()}
 
 
 @dataclass
