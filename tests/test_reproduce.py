@@ -234,6 +234,7 @@ def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos, monkeypatch):
     result = rp.evaluate_recommendations(run_dir, episodes=1)
     bodies = result["bodies"]
     assert set(bodies) == {"box", "tried", "best_y", "default"}
+    assert rp.body_labels(run_dir) == tuple(rp.recommended_bodies(run_dir))  # without a refit
     assert bodies["default"]["xi"] == DEFAULT_2TO3
     assert result["reported"] == "tried" and bodies["tried"]["reported"]
     assert bodies["tried"]["xi"] == summary["best_morphology"]  # exact, from summary.json
@@ -271,7 +272,11 @@ def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos, monkeypatch):
     for body in ("box", "tried"):
         assert completed["bodies"][body] == bodies[body]
     assert completed["bodies"]["default"] == bodies["default"]  # same policy, seed: same numbers
+    real_bodies = rp.recommended_bodies
+    refit = lambda d: pytest.fail("refitted a complete cache")  # noqa: E731
+    monkeypatch.setattr(rp, "recommended_bodies", refit)
     assert rp.ensure_recommendation(run_dir, log=lambda s: None) == completed  # complete: cached
+    monkeypatch.setattr(rp, "recommended_bodies", real_bodies)
     assert len(evaluated) == 1
     (run_dir / "summary.json").write_text((run_dir / "summary.json").read_text() + " ")
     assert rp.read_recommendation(run_dir) is None  # a changed summary: stale
@@ -311,3 +316,29 @@ def test_scores_in_grounds_match_each_ground_scored_alone():
     runs, returns = toy.evaluation_episodes(lambda obs, x: obs + x, xi, 2, 3)
     assert scores == {key: toy.score(runs, returns, g) for key, g in rp.GROUNDS.items()}
     assert scores["W1"] != scores["W2sq"]
+
+
+def test_gail_discriminator_stats_from_losses(tmp_path):
+    """A saturated GAIL discriminator is reported as such: accuracy from ``losses.csv`` and the
+    mean reward beside the separated optimum log(0.2 / 0.8); other methods have none."""
+    gail = fake_run(tmp_path / "g", "cheetah-3to2", "gail", 1, [0.9, 0.8, 0.7])
+    rows = ["episode,steps,rewarder_disc_accuracy,sac_reward_mean"]
+    rows += ["10,10000,1.0,", "11,11000,0.9,-1.30", "12,12000,1.0,-1.38"]  # warm-up: no SAC yet
+    (gail / "losses.csv").write_text("\n".join(rows) + "\n")
+    stats = rf.discriminator_stats(load_run(gail))
+    assert stats["updates_logged"] == 3
+    assert stats["accuracy_min"] == pytest.approx(0.9)
+    assert stats["accuracy_mean"] == pytest.approx(2.9 / 3)
+    assert stats["reward_mean"] == pytest.approx(-1.34)
+    assert stats["separated_reward"] == pytest.approx(np.log(0.25))
+    (line,) = [x for x in rf._discriminator_lines([load_run(gail)]) if x]
+    assert "cheetah-3to2 s1: accuracy min 0.900" in line and "-1.386" in line
+    sail = fake_run(tmp_path / "s", "cheetah-3to2", "sail", 1, [0.9, 0.8, 0.7])
+    (sail / "losses.csv").write_text("\n".join(rows) + "\n")
+    assert rf.discriminator_stats(load_run(sail)) is None
+    assert rf._discriminator_lines([load_run(sail)]) == []
+
+
+def test_body_labels_of_a_baseline_run(tmp_path):
+    sail = fake_run(tmp_path / "s", "cheetah-3to2", "sail", 0, [0.9, 0.8, 0.7])
+    assert rp.body_labels(sail) == tuple(rp.recommended_bodies(sail)) == ("default",)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -223,13 +223,9 @@ def read_history(run_dir: Path, names: Sequence[str]) -> list[tuple[np.ndarray, 
     return [(x[i], float(table["y"][i])) for i in order]
 
 
-def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
-    """The bodies to evaluate: for a BO run, ``box`` (BO's GP-mean minimiser over the box) and
-    ``tried`` (the tried body with the lowest GP mean); the one the run reported (its rule: the
-    ``bo.recommend`` of its config.json, ``box`` for runs from before the option) is its
-    summary.json body, exact; the other is refitted on morphologies.csv. Every run also gets
-    ``default``, the body the no-adaptation baselines train on: for an adaptive run it tells
-    the cost of its body search (its policy on the baselines' body) from that of its body."""
+def _recommendation_case(run_dir: Path) -> tuple[str, Any, list[tuple[np.ndarray, float]]]:
+    """Which bodies a run is evaluated on: ``"fixed"`` (no adaptation), ``"best"`` (an
+    optimiser other than BO, or no history) or ``"bo"``; with the run's config and history."""
     from coil.experiment.coimitation import load_run_config
     from coil.experiment.plots import task_space
     from coil.experiment.tasks import get_method
@@ -237,21 +233,54 @@ def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
     from coil.morpho.bo import BayesianOptimizer
 
     config = load_run_config(run_dir)
+    method = get_method(config.method)
+    if not method.adapts_morphology:
+        return "fixed", config, []
+    history = read_history(run_dir, task_space(config.task).names)
+    if not issubclass(OPTIMIZERS[method.optimizer], BayesianOptimizer) or not history:
+        return "best", config, history
+    return "bo", config, history
+
+
+BODY_LABELS = {
+    "fixed": ("default",),
+    "best": ("reported", "default"),
+    "bo": ("box", "tried", "best_y", "default"),
+}
+
+
+def body_labels(run_dir: Path) -> tuple[str, ...]:
+    """The labels :func:`recommended_bodies` gives, without fitting a GP: all a cache check
+    needs (the refits cost ~2 s per BO run, most of a regeneration's time)."""
+    return BODY_LABELS[_recommendation_case(run_dir)[0]]
+
+
+def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
+    """The bodies to evaluate: for a BO run, ``box`` (BO's GP-mean minimiser over the box) and
+    ``tried`` (the tried body with the lowest GP mean); the one the run reported (its rule: the
+    ``bo.recommend`` of its config.json, ``box`` for runs from before the option) is its
+    summary.json body, exact; the other is refitted on morphologies.csv. Every run also gets
+    ``default``, the body the no-adaptation baselines train on: for an adaptive run it tells
+    the cost of its body search (its policy on the baselines' body) from that of its body."""
+    from coil.experiment.plots import task_space
+    from coil.experiment.tasks import get_method
+    from coil.morpho.bo import BayesianOptimizer
+
+    case, config, history = _recommendation_case(run_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
     space = task_space(config.task)
     reported = np.array([summary["best_morphology"][n] for n in space.names])
-    method = get_method(config.method)
-    if not method.adapts_morphology:
+    if case == "fixed":
         return {"default": {"xi": reported, "rule": "the default body (no adaptation)"}}
     default = {
         "xi": np.asarray(space.defaults, dtype=float),
         "rule": "the default body (the baselines'), for reference",
         "reported": False,
     }
-    history = read_history(run_dir, space.names)
-    if not issubclass(OPTIMIZERS[method.optimizer], BayesianOptimizer) or not history:
+    if case == "best":
+        optimizer = get_method(config.method).optimizer
         return {
-            "reported": {"xi": reported, "rule": f"{method.optimizer}'s best body"},
+            "reported": {"xi": reported, "rule": f"{optimizer}'s best body"},
             "default": default,
         }
     raw = json.loads((run_dir / "config.json").read_text()).get("bo") or {}
@@ -283,11 +312,9 @@ def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
     return bodies
 
 
-def unevaluated_bodies(
-    bodies: dict[str, dict[str, Any]], cached: dict[str, Any] | None
-) -> list[str]:
-    """The labels of ``bodies`` (:func:`recommended_bodies`) that ``cached`` (a
-    ``recommendation.json``) has no distances for; all of them without a cache."""
+def unevaluated_bodies(bodies: Iterable[str], cached: dict[str, Any] | None) -> list[str]:
+    """The labels of ``bodies`` (:func:`recommended_bodies` or :func:`body_labels`) that
+    ``cached`` (a ``recommendation.json``) has no distances for; all of them without a cache."""
     have = (cached or {}).get("bodies", {})
     return [
         label
@@ -464,6 +491,8 @@ def ensure_recommendation(
     """The run's cached recommendation evaluation, completed (the bodies it lacks) where a
     policy exists; the cache as it is without one."""
     cached = read_recommendation(run_dir)
+    if cached is not None and not unevaluated_bodies(body_labels(run_dir), cached):
+        return cached  # complete: no GP refit needed to know it
     bodies = recommended_bodies(run_dir)
     todo = unevaluated_bodies(bodies, cached)
     if not todo:

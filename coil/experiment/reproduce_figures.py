@@ -17,6 +17,7 @@ Verdict rules (W₁, each run's final evaluation, as the paper plots):
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -510,6 +511,7 @@ def render(
         *_header_lines(rep, specs, len(runs), missing),
         *_claims_lines(runs, cross),
         *_demonstrator_lines(specs),
+        *_discriminator_lines(runs),
         *_runs_lines(runs),
         *_schedule_lines(sched),
         "## Figures",
@@ -623,6 +625,58 @@ def _demonstrator_lines(specs: Sequence[RunSpec]) -> list[str]:
             "",
         ]
     return lines
+
+
+def discriminator_stats(run: RunRecord) -> dict[str, float] | None:
+    """A GAIL run's discriminator over its logged updates (``losses.csv``): the lowest and mean
+    accuracy, the mean reward of the replay batches, and the reward a perfectly separated
+    imitator gets at the smoothed labels' optimum, log(agent_label / expert_label)."""
+    import csv
+
+    from coil.imitation.gail import GAILConfig
+
+    path = run.path / "losses.csv"
+    if run.method != "gail" or not path.is_file():
+        return None
+    with path.open() as f:
+        rows = [r for r in csv.DictReader(f) if r.get("rewarder_disc_accuracy")]
+    if not rows:
+        return None
+    config = json.loads((run.path / "config.json").read_text())
+    extra = (config.get("rewarder") or {}).get("extra") or {}
+    agent = float(extra.get("agent_label", GAILConfig.agent_label))
+    expert = float(extra.get("expert_label", GAILConfig.expert_label))
+    accuracy = np.array([float(r["rewarder_disc_accuracy"]) for r in rows])
+    reward = np.array([float(r["sac_reward_mean"]) for r in rows if r.get("sac_reward_mean")])
+    return {
+        "updates_logged": len(rows),
+        "accuracy_min": float(accuracy.min()),
+        "accuracy_mean": float(accuracy.mean()),
+        "reward_mean": float(reward.mean()) if reward.size else math.nan,
+        "separated_reward": math.log(agent / expert),
+    }
+
+
+def _discriminator_lines(runs: Sequence[RunRecord]) -> list[str]:
+    """GAIL's discriminator per run: saturated (accuracy 1, reward at the separated optimum) means
+    its reward carries next to no signal for the policy."""
+    per_run = [(r, s) for r in runs if (s := discriminator_stats(r)) is not None]
+    if not per_run:
+        return []
+    parts = [
+        f"{r.task} s{r.seed}: accuracy min {s['accuracy_min']:.3f} / mean "
+        f"{s['accuracy_mean']:.3f} over {s['updates_logged']} logged updates, mean reward "
+        f"{_f(s['reward_mean'])}"
+        for r, s in per_run
+    ]
+    optimum = per_run[0][1]["separated_reward"]
+    return [
+        "**GAIL's discriminator** (`losses.csv`): " + "; ".join(parts) + ". A discriminator "
+        f"that separates the imitator perfectly gives it the reward log(agent label / expert "
+        f"label) = {optimum:.3f} at the smoothed labels' optimum: where the mean reward sits "
+        "there, GAIL's reward tells the policy next to nothing.",
+        "",
+    ]
 
 
 def _runs_lines(runs: Sequence[RunRecord]) -> list[str]:
