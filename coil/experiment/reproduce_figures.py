@@ -17,7 +17,6 @@ Verdict rules (W₁, each run's final evaluation, as the paper plots):
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -631,29 +630,25 @@ def discriminator_stats(run: RunRecord) -> dict[str, float] | None:
     """A GAIL run's discriminator over its logged updates (``losses.csv``): the lowest and mean
     accuracy, the mean reward of the replay batches, and the reward a perfectly separated
     imitator gets at the smoothed labels' optimum, log(agent_label / expert_label)."""
-    import csv
+    from coil.experiment.plots import _read_csv
+    from coil.experiment.rundir import RunDir
 
-    from coil.imitation.gail import GAILConfig
-
-    path = run.path / "losses.csv"
-    if run.method != "gail" or not path.is_file():
+    if run.method != "gail":
         return None
-    with path.open() as f:
-        rows = [r for r in csv.DictReader(f) if r.get("rewarder_disc_accuracy")]
-    if not rows:
+    losses = _read_csv(run.path / "losses.csv")
+    accuracy = losses.get("rewarder_disc_accuracy", np.array([]))
+    logged = np.isfinite(accuracy)
+    if not logged.any():
         return None
-    config = json.loads((run.path / "config.json").read_text())
-    extra = (config.get("rewarder") or {}).get("extra") or {}
-    agent = float(extra.get("agent_label", GAILConfig.agent_label))
-    expert = float(extra.get("expert_label", GAILConfig.expert_label))
-    accuracy = np.array([float(r["rewarder_disc_accuracy"]) for r in rows])
-    reward = np.array([float(r["sac_reward_mean"]) for r in rows if r.get("sac_reward_mean")])
+    reward = losses.get("sac_reward_mean", np.full(len(accuracy), math.nan))[logged]
+    reward = reward[np.isfinite(reward)]  # none yet while SAC waits for the warm-up
+    labels = RunDir(run.path).config().rewarder_options()
     return {
-        "updates_logged": len(rows),
-        "accuracy_min": float(accuracy.min()),
-        "accuracy_mean": float(accuracy.mean()),
+        "updates_logged": int(logged.sum()),
+        "accuracy_min": float(accuracy[logged].min()),
+        "accuracy_mean": float(accuracy[logged].mean()),
         "reward_mean": float(reward.mean()) if reward.size else math.nan,
-        "separated_reward": math.log(agent / expert),
+        "separated_reward": math.log(labels["agent_label"] / labels["expert_label"]),
     }
 
 
