@@ -82,9 +82,13 @@ def test_a_new_method_runs_through_the_unchanged_loop(tmp_path, gait_demos) -> N
     bodies = [np.array([float(r[f"xi_{n}"]) for n in names]) for r in rows]
     ys = [float(r["y"]) for r in rows]
     assert len(rows) == 6
-    # after the random warm-up (3 bodies) each body moves one parameter of the best so far
+    # after the random warm-up (3 bodies) each body moves one parameter of the best measured
+    # so far (block 1 acted randomly and block 2 ran a policy with no training yet, the nearest
+    # rewarder having no prior: logged, not the optimiser's)
+    measured = [r["measured"] == "1" for r in rows]
+    assert measured == [False, False] + [True] * (len(rows) - 2)
     for k in range(3, len(rows)):
-        best = bodies[int(np.argmin(ys[:k]))]
+        best = bodies[min((i for i in range(k) if measured[i]), key=lambda i: ys[i])]
         assert np.count_nonzero(~np.isclose(bodies[k], best)) <= 1, (k, bodies[k], best)
 
 

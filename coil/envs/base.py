@@ -25,6 +25,39 @@ _INSTABILITY_WARNINGS = (
     int(mujoco.mjtWarning.mjWARN_BADQACC),
 )
 DEFAULT_CAMERA = {"distance": 4.0, "elevation": -10.0, "azimuth": 90.0}
+# A start whose geoms reach deeper than this into the floor is lifted clear of it (metres). Deeper
+# than HalfCheetah-v5's start for reset seeds 0-9 (1.25 cm at seed 0), so the shipped cheetah3
+# demonstrations (recorded from those seeds) start exactly as they were recorded.
+FLOOR_TOLERANCE = 0.015
+
+
+def root_height_dof(model: mujoco.MjModel) -> int | None:
+    """``qpos`` index of the root body's vertical degree of freedom: the z of a free joint or a
+    slide joint along z on a child of the world; ``None`` when the root has neither."""
+    for joint in range(model.njnt):
+        if model.body_parentid[model.jnt_bodyid[joint]] != 0:
+            continue
+        address = int(model.jnt_qposadr[joint])
+        if model.jnt_type[joint] == mujoco.mjtJoint.mjJNT_FREE:
+            return address + 2
+        if model.jnt_type[joint] == mujoco.mjtJoint.mjJNT_SLIDE and np.allclose(
+            model.jnt_axis[joint], (0.0, 0.0, 1.0)
+        ):
+            return address
+    return None
+
+
+def floor_penetration(model: mujoco.MjModel, data: mujoco.MjData) -> float:
+    """How deep (metres, ≥ 0) the body's geoms reach into the world's geoms (the floor), from
+    the contacts of the last ``mj_forward``: minus the most negative contact ``dist``."""
+    n = data.ncon
+    if n == 0:
+        return 0.0
+    on_world = model.geom_bodyid[data.contact.geom[:n]] == 0
+    with_floor = on_world[:, 0] != on_world[:, 1]
+    if not with_floor.any():
+        return 0.0
+    return max(0.0, -float(data.contact.dist[:n][with_floor].min()))
 
 
 class SimulationDiverged(RuntimeError):
@@ -38,6 +71,13 @@ class MorphologyEnv(gym.Env):
     ``reset`` and every ``step``; ``feature_names`` names its columns. When the state becomes
     non-finite the step returns ``truncated=True`` and ``info["diverged"] = True`` with the last
     finite observation, so a training loop can drop the episode and go on.
+
+    Start (``reset``): Gymnasium's reset noise on the robot's initial pose, then, where a geom
+    reaches more than :data:`FLOOR_TOLERANCE` into the floor, the root is lifted along its vertical
+    degree of freedom until it only touches. Without this a long-legged body starts inside the
+    floor and is thrown upward by the contact solver (the authors' environments drop every body
+    from 2 m and let it settle instead; lifting keeps Gymnasium's start for the default bodies and
+    costs one extra ``mj_forward``, only for a body that needs it).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -89,6 +129,7 @@ class MorphologyEnv(gym.Env):
         self.markers = MarkerReader(self.model, self.robot.layout)
         self.init_qpos = self.data.qpos.copy()
         self.init_qvel = self.data.qvel.copy()
+        self._height_dof = root_height_dof(self.model)
         self._morphology = xi.copy()
         if self._renderer is not None:
             self._renderer.close()
@@ -126,6 +167,17 @@ class MorphologyEnv(gym.Env):
         qvel = self.init_qvel + s * self.np_random.standard_normal(self.model.nv)
         self.set_state(qpos, qvel)
 
+    def _lift_clear_of_floor(self) -> None:
+        """Raise the root so that no geom starts deeper than :data:`FLOOR_TOLERANCE` in the
+        floor (it then just touches); a robot without a vertical root DOF starts as built."""
+        if self._height_dof is None:
+            return
+        depth = floor_penetration(self.model, self.data)
+        if depth > FLOOR_TOLERANCE:
+            qpos = self.data.qpos.copy()
+            qpos[self._height_dof] += depth
+            self.set_state(qpos, self.data.qvel.copy())
+
     def _after_step(self) -> None:
         """Hook after ``mj_step`` and before the observation (Humanoid: contact forces)."""
 
@@ -147,6 +199,7 @@ class MorphologyEnv(gym.Env):
             self._pending = None
         mujoco.mj_resetData(self.model, self.data)
         self._reset_state()
+        self._lift_clear_of_floor()
         obs = self._get_obs()
         self._last_obs = obs
         refresh_kinematics(self.model, self.data)

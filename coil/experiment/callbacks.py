@@ -207,6 +207,7 @@ class RunFiles(Callback):
             steps=st.steps,
             index=len(st.history),
             y=y,
+            measured=int(loop.state.history[-1][2]),
             **{f"xi_{n}": v for n, v in body.items()},
         )
         self.logger.scalars(st.steps, "morphology", {"y": y, **body})

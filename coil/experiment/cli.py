@@ -97,6 +97,14 @@ def _common(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--device", default=None, help="cpu (default), cuda or cuda:N")
     p.add_argument(
+        "--morphology",
+        default=None,
+        metavar="NAME=VALUE,...",
+        help="pin the body of a method without adaptation (sail, gail, pwil): the parameters "
+        "named take these values, the others their default (recorded in config.json as "
+        "'morphology')",
+    )
+    p.add_argument(
         "--resume",
         default=None,
         metavar="DIR",
@@ -146,6 +154,13 @@ def add_experiment_parsers(subparsers) -> None:
     e.add_argument("--seed", type=seed_int, default=2_000_003)
     e.add_argument("--device", default=None, help="device to evaluate on (default: the run's)")
     e.add_argument(
+        "--morphology",
+        default=None,
+        metavar="NAME=VALUE,...",
+        help="score the policy on this body instead of the run's best (parameters not named "
+        "keep their default)",
+    )
+    e.add_argument(
         "--demos",
         default=None,
         help="a copy of the demonstrations the run trained on, if the recorded file moved",
@@ -178,6 +193,7 @@ def _typed_options(args: argparse.Namespace, method_option: str) -> list[str]:
         ("--body", getattr(args, "body", None)),
         (f"--{method_option}", getattr(args, method_option, None)),
         ("--seed", args.seed),
+        ("--morphology", getattr(args, "morphology", None)),
         ("--config", args.config),
         ("--set", args.set or None),
     )
@@ -249,6 +265,8 @@ def build_config(args: argparse.Namespace, method: str | None) -> RunConfig:
     if args.device is not None:
         check_device(args.device, "--device")
         typed["device"] = args.device
+    if args.morphology is not None:
+        typed["morphology"] = args.morphology
     config = config.with_overrides({**typed, **parse_set_arguments(args.set)})
     return config.validate()
 
@@ -452,10 +470,13 @@ def _evaluate(args: argparse.Namespace) -> int:
             f"coil evaluate: warning: {run / 'policy.pt'} has no checksum; not verified",
             file=sys.stderr,
         )
-    xi = run.best_morphology(problem.space)
+    if args.morphology is None:
+        xi, which = run.best_morphology(problem.space), "best morphology"
+    else:
+        xi, which = problem.space.parse(args.morphology, "--morphology"), "given morphology"
     ev = problem.evaluate(deterministic(agent), xi, args.episodes, seed=args.seed)
     per, baseline = (ev["distance_mean"], ev["distance_std"]), problem.baseline
-    print(f"{run.path}: best morphology {problem.space.describe(xi)}")
+    print(f"{run.path}: {which} {problem.space.describe(xi)}")
     print(
         f"  {args.episodes} deterministic episodes: distance per episode {per[0]:.4f} ± "
         f"{per[1]:.4f}; all frames stacked {ev['distance_stacked']:.4f}; demonstrations "

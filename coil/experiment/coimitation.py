@@ -12,7 +12,13 @@ Phases (the authors' schedule, DESIGN §4b; every boundary is a configuration va
   until ``rewarder_warmup_steps``, then **imitation** (rewarder, auxiliary and SAC updates);
 - bodies: **random morphologies** drawn uniformly from the bounds until
   ``morphology_warmup_steps`` (scored, they are BO's initial design), then the **optimiser**.
-  Methods without adaptation keep the default body throughout.
+  Methods without adaptation keep one body throughout: the default, or the one ``morphology``
+  pins.
+
+What BO learns from: a block with an episode on **random actions**, or run before the policy had
+trained at all (no prior, no SAC update yet), says nothing about the body: its y(ξ) is logged
+(``morphologies.csv``, ``measured`` 0) but kept out of the optimiser's history and of the
+reported body.
 
 One loop serves every method: the rewarder and the optimiser come from registries and get what
 they need through context objects (:class:`~coil.imitation.base.RewarderContext`,
@@ -85,7 +91,11 @@ class LoopState:
     steps: int = 0
     episodes: int = 0
     xi: list[float] = field(default_factory=list)
-    history: list[list] = field(default_factory=list)  # [[xi, y], ...]
+    # [[xi, y, measured], ...]; measured False: the block acted randomly or on an untrained
+    # policy, so y is logged but not the optimiser's (entries of older checkpoints lack it)
+    history: list[list] = field(default_factory=list)
+    block_measures_body: bool = True  # every episode of the current block ran a trained policy
+    policy_pretrained: bool = False  # the rewarder's pre-training fitted the policy (SAIL)
     block_distances: list[float] = field(default_factory=list)  # episodes on the current ξ
     initial_states: list[list[float]] = field(default_factory=list)
     diverged_episodes: int = 0
@@ -131,7 +141,7 @@ class CoImitation:
         self.optimizer = make_optimizer(
             self.method.optimizer, self.space, seed=config.seed, **config.optimizer_options()
         )
-        self.state = LoopState(xi=self.space.default.tolist())
+        self.state = LoopState(xi=self.problem.start_body.tolist())
         self.clock = SectionClock()
         self.callbacks = Callbacks([RunFiles(), Checkpoints(), ProgressBar(progress), *callbacks])
         self.resumed = False
@@ -209,6 +219,7 @@ class CoImitation:
     def pretrain(self) -> None:
         """What the rewarder trains before the loop (SAIL: its policy prior); most: nothing."""
         d = self.demos
+        before = self._agent_bytes()
         self.rewarder.pretrain(
             PretrainContext(
                 demos=Demonstrations(
@@ -224,6 +235,7 @@ class CoImitation:
                 cache_dir=str(self.dir.parent / ".cache"),  # shared by the runs beside this one
             )
         )
+        self.state.policy_pretrained = self._agent_bytes() != before
 
     def _random_transitions(self, steps: int) -> tuple[np.ndarray, ...]:
         """``steps`` random-action transitions ``(obs, φ(s), φ(s'), ξ, a)`` for pre-training, on
@@ -232,7 +244,8 @@ class CoImitation:
         rng = np.random.default_rng(self.config.seed + 7919)
         act_dim = self.env.action_space.shape[0]
         for episode in count():
-            xi = self.space.sample(rng) if self.method.adapts_morphology else self.space.default
+            adapts = self.method.adapts_morphology
+            xi = self.space.sample(rng) if adapts else self.problem.start_body
             walk = rollout(self.eval_env, lambda obs: rng.uniform(-1.0, 1.0, act_dim), 1,
                            10_000_019 + episode, morphology=xi)  # fmt: skip
             prev = next(walk)
@@ -373,12 +386,23 @@ class CoImitation:
 
     # ------------------------------------------------------------------ morphology
     def _history(self) -> list[tuple[np.ndarray, float]]:
-        return [(np.asarray(x), float(y)) for x, y in self.state.history]
+        """The optimiser's history: the blocks that measured their body (see the module doc)."""
+        return [
+            (np.asarray(x), float(y)) for x, y, *measured in self.state.history
+            if not measured or measured[0]
+        ]  # fmt: skip
+
+    def episode_measures_body(self) -> bool:
+        """Whether an episode starting now runs a trained policy all the way (no random
+        actions, and a pre-trained prior or SAC updates behind it)."""
+        steps, sched = self.state.steps, self.config.schedule
+        trained = self.state.policy_pretrained or steps >= sched.rewarder_warmup_steps
+        return steps >= sched.random_action_steps and trained
 
     def _next_morphology(self) -> np.ndarray:
         body = self._body_phase(self.state.steps)
         if body == FIXED_BODY:
-            return self.space.default
+            return self.problem.start_body
         if body == RANDOM_MORPHOLOGIES:
             return self.space.sample(self.rng)
         return self.optimizer.propose(self._history(), self._optimizer_context())
@@ -387,7 +411,7 @@ class CoImitation:
         """The body the run reports: the optimiser's recommendation from the history."""
         history = self._history()
         if not history or not self.method.adapts_morphology:
-            return self.space.default
+            return self.problem.start_body
         return self.optimizer.best(history, self._optimizer_context())
 
     # ------------------------------------------------------------------ evaluation
@@ -427,6 +451,7 @@ class CoImitation:
         the next body, an evaluation, a checkpoint."""
         st, sched = self.state, self.config.schedule
         xi = np.asarray(st.xi)
+        st.block_measures_body = st.block_measures_body and self.episode_measures_body()
         t0 = time.perf_counter()
         result = self._run_episode(xi)
         st.episodes += 1
@@ -508,12 +533,14 @@ class CoImitation:
         return measured >= n_block or (st.episodes % n_block == 0 and measured > 0)
 
     def _score_morphology(self, xi: np.ndarray) -> None:
-        """y(ξ) = mean distance of the block's episodes into the history; propose the next ξ."""
+        """y(ξ) = mean distance of the block's episodes into the history (marked unmeasured when
+        the block did not run a trained policy throughout); propose the next ξ."""
         st = self.state
         y = float(np.mean(st.block_distances))
-        st.history.append([list(map(float, xi)), y])
+        st.history.append([list(map(float, xi)), y, st.block_measures_body])
         self.callbacks.on_morphology(self, list(map(float, xi)), y)
         st.block_distances = []
+        st.block_measures_body = True
         st.xi = list(map(float, self._next_morphology()))
 
     def _evaluate_best(self, pending: dict[str, Any] | None = None) -> None:

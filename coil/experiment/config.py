@@ -258,6 +258,9 @@ class _RunConfigBase:
     # "on" compiles it with torch.compile; "auto" compiles runs long enough to win back the
     # compile time where the step covers the method (coil/experiment/learner.py).
     compile: str = "auto"
+    # A pinned body for a method without adaptation: "NAME=VALUE,..." (unnamed parameters at
+    # the default); None trains on the robot's default body.
+    morphology: str | None = None
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     sac: SACConfig = field(default_factory=SACConfig)
     rewarder: RewarderSettings = field(default_factory=RewarderSettings)
@@ -379,6 +382,8 @@ Args:
     threads: torch threads on CPU (1 is fastest for small networks; none = torch's default).
     replay_capacity: transitions the replay buffer holds.
     compile: the learning step: off (eager reference path), on (torch.compile) or auto.
+    morphology: pinned body of a method without adaptation, NAME=VALUE,... (others at the
+        default); none: the robot's default body.
 """
 
 
@@ -838,6 +843,16 @@ def validate_config(config: RunConfig, check_device: bool = True) -> None:
             config_cls(**options)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{rewarder}: {' '.join(str(exc).split())}") from None
+    if config.morphology is not None:
+        if method.adapts_morphology:
+            raise ConfigError(
+                f"morphology = {config.morphology!r} pins the body, but method {config.method!r} "
+                "adapts it; pin the body of a method without adaptation (sail, gail, pwil)"
+            )
+        try:
+            get_task(config.task).space.parse(config.morphology, "morphology")
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
     if check_device:
         _check_device(config.device)
     elif not isinstance(config.device, str) or not config.device:

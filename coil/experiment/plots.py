@@ -367,11 +367,7 @@ def episode_length_figure(
 @functools.lru_cache(maxsize=8)
 def task_space(task: str) -> MorphologySpace:
     """The imitator's morphology space of ``task`` (names, units, bounds, defaults)."""
-    env = get_task(task).make_env()
-    try:
-        return env.unwrapped.robot.space
-    finally:
-        env.close()
+    return get_task(task).space
 
 
 def morphology_figure(runs: Sequence[RunRecord], title: str | None = None) -> Figure:

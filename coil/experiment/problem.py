@@ -48,6 +48,12 @@ class Problem:
         self.eval_env = self.make_env()
         base = self.eval_env.unwrapped
         self.space = base.robot.space
+        #: the body a method without adaptation trains on: the pinned one, else the default
+        self.start_body = (
+            self.space.default
+            if config.morphology is None
+            else self.space.parse(config.morphology, "morphology")
+        )
         selection = self.task.selection(config.metric.positions, config.metric.velocities)
         self.phi_names = selection.names(base.robot.layout)
         self.phi_idx = column_indices(base.feature_names, self.phi_names)

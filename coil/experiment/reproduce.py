@@ -16,10 +16,11 @@ as finished.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,14 +60,27 @@ PAPER = {
 
 
 @dataclass(frozen=True)
+class Arm:
+    """Runs of a method with settings of their own beside a reproduction's groups (a control),
+    in ``OUT/TASK/LABEL/sSEED``."""
+
+    task: str
+    label: str
+    method: str
+    steps: int
+    overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class Reproduction:
-    """A set of runs reproducing one group of the paper's figures."""
+    """A set of runs reproducing one group of the paper's figures (or a study beside them)."""
 
     name: str
     groups: tuple[tuple[str, tuple[str, ...]], ...]  # (task, methods)
     seeds: tuple[int, ...]
     steps: int
     config: Path
+    arms: tuple[Arm, ...] = ()  # planned first: the controls are shorter
 
     @property
     def tasks(self) -> list[str]:
@@ -80,7 +94,29 @@ CHEETAH = Reproduction(
     steps=60_000,
     config=DATA / "cheetah.json",
 )
-REPRODUCTIONS = {"cheetah": CHEETAH}
+#: The body that makes imitation easy on cheetah-2to3: both shins at the lower bound, the other
+#: lengths at the default, so each 3-segment leg moves like the demonstrator's 2-segment one.
+DEMONSTRATOR_LIKE_2TO3 = "bshin=1e-06,fshin=1e-06"
+#: Does co-adaptation pay with enough bodies? 150 000 steps (about 30 bodies a run) on the code
+#: with the settled start and the measured-blocks-only BO history, beside random search, and
+#: the ceiling: sail trained on the demonstrator-like body at the reproduction's 60 000 steps.
+COADAPTATION = Reproduction(
+    name="coadaptation",
+    groups=(("cheetah-2to3", ("coil", "sail", "coil-rs")),),
+    seeds=(0, 1, 2),
+    steps=150_000,
+    config=DATA / "cheetah.json",
+    arms=(
+        Arm(
+            "cheetah-2to3",
+            "sail-demonstrator-body",
+            "sail",
+            60_000,
+            {"morphology": DEMONSTRATOR_LIKE_2TO3},
+        ),
+    ),  # fmt: skip
+)
+REPRODUCTIONS = {"cheetah": CHEETAH, "coadaptation": COADAPTATION}
 
 
 def get_reproduction(name: str) -> Reproduction:
@@ -97,6 +133,11 @@ def plan_runs(rep: Reproduction, out: str | Path) -> list[RunSpec]:
 
     base = RunConfig.load(rep.config)
     specs: list[RunSpec] = []
+    for arm in rep.arms:
+        for spec in plan([arm.task], [arm.method], list(rep.seeds), out, steps=arm.steps,
+                         overrides=dict(arm.overrides), base=base):  # fmt: skip
+            labelled = spec.dir.parent.parent / arm.label / spec.dir.name
+            specs.append(dataclasses.replace(spec, dir=labelled))
     for task, methods in rep.groups:
         specs += plan([task], list(methods), list(rep.seeds), out, steps=rep.steps, base=base)
     return specs

@@ -100,13 +100,14 @@ class RunDir:
         """The run's best body ξ: ``final_morphology.json`` once it finished; while it runs, the
         body of its last evaluation (the loop evaluates its best body so far and logs it in the
         ``xi_*`` columns of ``evaluations.csv``, 6 significant digits); before its first
-        evaluation, the default body."""
+        evaluation, the body the config pins (else the default)."""
         final = self.final_morphology(space.names)
         if final is not None:
             return final
         evaluations = self.table("evaluations")
         if not evaluations:
-            return space.default
+            pinned = self.config().morphology
+            return space.default if pinned is None else space.parse(pinned, "morphology")
         last = evaluations[-1]
         columns = [f"xi_{name}" for name in space.names]
         missing = [c for c in columns if not last.get(c)]

@@ -52,6 +52,15 @@ class Task:
 
         return make(self.env_id, **{**self.env_kwargs, **kwargs})
 
+    @property
+    def space(self):
+        """The imitator's morphology space (names, units, bounds, defaults)."""
+        env = self.make_env()
+        try:
+            return env.unwrapped.robot.space
+        finally:
+            env.close()
+
     def selection(
         self, positions: str = "norm", velocities: str | None = "rel"
     ) -> FeatureSelection:

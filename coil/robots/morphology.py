@@ -75,6 +75,28 @@ class MorphologySpace:
                 )
         return arr
 
+    def parse(self, text: str, what: str = "morphology") -> np.ndarray:
+        """A body from ``"NAME=VALUE,NAME=VALUE"`` (the parameters not named keep their
+        default), validated; an unknown name or a bad value raises ``ValueError`` naming it."""
+        xi = dict(zip(self.names, self.defaults, strict=True))
+        for part in (p.strip() for p in str(text).split(",")):
+            if not part:
+                continue
+            name, sep, value = (s.strip() for s in part.partition("="))
+            if not sep or name not in xi:
+                raise ValueError(
+                    f"{what}: {part!r} is not NAME=VALUE with NAME one of {', '.join(self.names)}"
+                )
+            try:
+                xi[name] = float(value)
+            except ValueError:
+                raise ValueError(f"{what}: {name}={value!r} is not a number") from None
+        return self.validate([xi[n] for n in self.names], what)
+
+    def format(self, xi: np.ndarray) -> str:
+        """``xi`` as :meth:`parse` reads it (every parameter, full precision)."""
+        return ",".join(f"{n}={float(v)!r}" for n, v in zip(self.names, xi, strict=True))
+
     def sample(self, rng: np.random.Generator) -> np.ndarray:
         """A morphology drawn uniformly from the box."""
         return rng.uniform(self.lower, self.upper)
