@@ -12,6 +12,7 @@ import pytest
 from coil.experiment import reproduce as rp
 from coil.experiment import reproduce_figures as rf
 from coil.experiment.config import RunConfig
+from coil.experiment.manifest import sha256_file
 from coil.experiment.plots import load_run
 from coil.experiment.sweep import run_status
 
@@ -60,6 +61,24 @@ def fake_run(path: Path, task: str, method: str, seed: int, curve, body=None) ->
         "wall_s": 2100.0 + seed,
     }
     (path / "summary.json").write_text(json.dumps(summary))
+    final = float(curve[-1])
+
+    def scored(xi: dict[str, float], w1: float) -> dict:
+        return {"xi": xi, "W1": {"distance_stacked": w1}, "W2sq": {"distance_stacked": w1**2}}
+
+    bodies = {"default": scored(body, final)}
+    if method == "coil":  # BO's bodies: the tried one scores the final distance, box worse
+        bodies = {"box": scored(body, final + 0.2),
+                  "tried": {**scored(body, final), "index": 3, "y": 0.8},
+                  "default": scored(body, final + 0.1)}  # fmt: skip
+    recommendation = {
+        "summary_sha256": sha256_file(path / "summary.json"),
+        "observations": 3,
+        "baseline": {"W1": 0.088, "W2sq": 0.012},
+        "reported": "tried" if method == "coil" else "default",
+        "bodies": bodies,
+    }
+    (path / "recommendation.json").write_text(json.dumps(recommendation))
     return path
 
 
@@ -189,6 +208,7 @@ def test_collect_leaves_out_checkpoints_and_stays_finished(tmp_path, monkeypatch
         "episodes.csv",
         "evaluations.csv",
         "morphologies.csv",
+        "recommendation.json",
         "summary.json",
     ]
     assert not (out / "cheetah-2to3/coil/.cache").exists()
@@ -342,3 +362,21 @@ def test_gail_discriminator_stats_from_losses(tmp_path):
 def test_body_labels_of_a_baseline_run(tmp_path):
     sail = fake_run(tmp_path / "s", "cheetah-3to2", "sail", 0, [0.9, 0.8, 0.7])
     assert rp.body_labels(sail) == tuple(rp.recommended_bodies(sail)) == ("default",)
+
+
+def test_every_coil_run_is_scored_on_the_same_rule(repro):
+    """A run that reported its box minimiser (its own rule) is compared on the body the
+    default ``auto`` rule picks for its observation count, like every other run."""
+    run_dir = repro / "cheetah-2to3/coil/s0"
+    rec = json.loads((run_dir / "recommendation.json").read_text())
+    rec["reported"] = "box"
+    for n, rule in ((12, "tried"), (59, "tried"), (60, "box")):  # auto: 10 per parameter
+        rec["observations"] = n
+        (run_dir / "recommendation.json").write_text(json.dumps(rec))
+        run = load_run(run_dir)
+        assert rf.reported_key(run) == "box"
+        assert rf.headline_key(run) == rule
+    rec["observations"] = 12
+    (run_dir / "recommendation.json").write_text(json.dumps(rec))
+    runs = [load_run(repro / f"cheetah-2to3/coil/s{k}") for k in range(3)]
+    assert rf.headline_stat(runs, "cheetah-2to3", "coil").values == pytest.approx([0.3, 0.4, 0.5])

@@ -245,7 +245,8 @@ def collect_runs(
 
 # ------------------------------------------------------------------------ recommendations
 def read_history(run_dir: Path, names: Sequence[str]) -> list[tuple[np.ndarray, float]]:
-    """The run's (ξ, y) history from ``morphologies.csv`` (columns ``index, y, xi_*``)."""
+    """The run's (ξ, y) history as its optimiser saw it, from ``morphologies.csv`` (columns
+    ``index, y, xi_*``; rows with ``measured`` 0 left out, as the loop leaves them out)."""
     from coil.experiment.plots import _read_csv
 
     table = _read_csv(run_dir / "morphologies.csv")
@@ -260,7 +261,9 @@ def read_history(run_dir: Path, names: Sequence[str]) -> list[tuple[np.ndarray, 
             f"{', '.join('xi_' + n for n in names)})"
         )
     order = np.argsort(table["index"])
-    x = np.stack([table[f"xi_{n}"] for n in names], axis=1)[order]
+    if "measured" in table:  # blocks that did not measure their body are not BO's
+        order = order[table["measured"][order] == 1]
+    x = np.stack([table[f"xi_{n}"] for n in names], axis=1)
     return [(x[i], float(table["y"][i])) for i in order]
 
 

@@ -126,10 +126,6 @@ def _select(runs: Sequence[RunRecord], task: str, *methods: str) -> list[RunReco
     return [r for r in runs if r.task == task and (not methods or r.method in methods)]
 
 
-def final_stat(runs: Sequence[RunRecord], task: str, method: str) -> Stat:
-    return Stat([float(r.summary["final_distance"]) for r in _select(runs, task, method)])
-
-
 def _recommendation(run: RunRecord) -> dict[str, Any] | None:
     from coil.experiment.reproduce import read_recommendation
 
@@ -143,6 +139,19 @@ def reported_key(run: RunRecord) -> str:
     if rec is not None and "reported" in rec:
         return rec["reported"]
     return "box" if get_method(run.method).adapts_morphology else "default"
+
+
+def headline_key(run: RunRecord) -> str:
+    """The body the claims compare for every run alike: the README's default rule (BO's
+    ``auto``: the GP-mean minimiser over the box from 10 observations per parameter, else the
+    best tried body) applied to the run's observation count, whatever rule the run itself
+    used; a run without BO: the body it reported."""
+    from coil.morpho.bo import BayesianOptimizer
+
+    rec = _recommendation(run)
+    if rec is None or "box" not in rec.get("bodies", {}):
+        return reported_key(run)
+    return BayesianOptimizer(task_space(run.task), recommend="auto").rule(rec["observations"])
 
 
 def eval_stat(
@@ -342,18 +351,36 @@ def _f(x: float | None, digits: int = 3) -> str:
     return "—" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
 
 
+def headline_stat(runs: Sequence[RunRecord], task: str, method: str, ground: str = "W1") -> Stat:
+    """10-episode distances of each run's :func:`headline_key` body (one rule for all)."""
+    values = []
+    for r in _select(runs, task, method):
+        body = ((_recommendation(r) or {}).get("bodies") or {}).get(headline_key(r), {})
+        if ground in body:
+            values.append(float(body[ground]["distance_stacked"]))
+    return Stat(values)
+
+
 def claims(runs: Sequence[RunRecord]) -> list[dict[str, str]]:
-    """Each cheetah claim of the paper: what the runs show and the verdict."""
+    """Each cheetah claim of the paper: what the runs show and the verdict, every run scored
+    on the same rule (:func:`headline_key`), with BO's two bodies side by side."""
+
+    def per_body(task: str, methods: Sequence[str], label: str) -> str:
+        adaptive = [m for m in methods if get_method(m).adapts_morphology]
+        return "; ".join(f"{m} {eval_stat(runs, task, m, 'W1', label).text()}" for m in adaptive)
 
     def cols(task: str, methods: Sequence[str]) -> dict[str, str]:
         return {
-            "W1": "; ".join(f"{m} {final_stat(runs, task, m).text()}" for m in methods),
-            "W1_10": "; ".join(f"{m} {eval_stat(runs, task, m, 'W1').text()}" for m in methods),
-            "W2sq": "; ".join(f"{m} {eval_stat(runs, task, m, 'W2sq').text()}" for m in methods),
+            "W1": "; ".join(f"{m} {headline_stat(runs, task, m).text()}" for m in methods),
+            "box": per_body(task, methods, "box"),
+            "tried": per_body(task, methods, "tried"),
+            "W2sq": "; ".join(
+                f"{m} {headline_stat(runs, task, m, 'W2sq').text()}" for m in methods
+            ),
         }
 
     out = []
-    a, b = final_stat(runs, "cheetah-2to3", "coil"), final_stat(runs, "cheetah-2to3", "sail")
+    a, b = headline_stat(runs, "cheetah-2to3", "coil"), headline_stat(runs, "cheetah-2to3", "sail")
     out.append(
         {
             "claim": "2to3: coil ends well below sail (Fig. 5a)",
@@ -366,21 +393,23 @@ def claims(runs: Sequence[RunRecord]) -> list[dict[str, str]]:
     legs = []
     seeds = []
     for r in _select(runs, "cheetah-2to3", "coil"):
-        ratios = near_zero_legs(r.summary["best_morphology"], defaults)
+        body = ((_recommendation(r) or {}).get("bodies") or {}).get(headline_key(r), {})
+        ratios = near_zero_legs(body.get("xi") or r.summary["best_morphology"], defaults)
         legs.append(ratios)
         seeds.append(f"s{r.seed}: back {ratios['b']:.2f}, front {ratios['f']:.2f}")
     out.append(
         {
             "claim": "2to3: every coil seed drives one of shin/foot toward zero (Fig. 8)",
-            "W1": "min(shin, foot) / default of the reported body, per leg: "
+            "W1": "min(shin, foot) / default of the body the rule picks, per leg: "
             + ("; ".join(seeds) or "no finished seed"),
-            "W1_10": "",
+            "box": "",
+            "tried": "",
             "W2sq": "",
             "verdict": shin_foot_verdict(legs),
         }
     )
     methods = ("coil", "sail", "gail")
-    stats = [final_stat(runs, "cheetah-3to2", m) for m in methods]
+    stats = [headline_stat(runs, "cheetah-3to2", m) for m in methods]
     out.append(
         {
             "claim": "3to2: all methods end even (Fig. 5b)",
@@ -556,16 +585,24 @@ def _claims_lines(runs: Sequence[RunRecord], cross: dict[str, Any]) -> list[str]
     lines = [
         "## Claims",
         "",
-        "Mean ± std (population) over the finished seeds. W₁: each run's final evaluation "
-        "(5 deterministic episodes, Euclidean ground cost, the paper's definition). W₁ / W₂² "
-        "10 ep.: 10 deterministic episodes of the final policy on the reported body "
-        "(`recommendation.json`; W₂² is the squared-Euclidean cost the authors' code reported).",
+        "Mean ± std (population) over the finished seeds of 10 deterministic episodes of each "
+        "run's final policy (`recommendation.json`), all frames stacked. One rule for every "
+        "run: the body the README's default rule picks (BO's `auto`: its GP-mean minimiser over "
+        "the box from 10 observations per parameter on, else its best tried body — the tried "
+        "body for every run here), whatever rule the run reported with; the verdict is on it. "
+        "BO's two bodies side by side for every seed: *box* and *tried*. W₁: Euclidean ground "
+        "cost, the paper's definition; W₂²: the squared-Euclidean cost the authors' code "
+        "reported. (Each run's own last evaluation, 5 episodes on the body its rule reported, "
+        "is in the runs table.)",
         "",
-        "| claim | W₁ (final) | W₁ (10 ep.) | W₂² (10 ep.) | verdict |",
-        "|---|---|---|---|---|",
+        "| claim | W₁ (rule: auto) | W₁ box | W₁ tried | W₂² (rule: auto) | verdict |",
+        "|---|---|---|---|---|---|",
     ]
     for c in claims(runs):
-        lines.append(f"| {c['claim']} | {c['W1']} | {c['W1_10']} | {c['W2sq']} | {c['verdict']} |")
+        lines.append(
+            f"| {c['claim']} | {c['W1']} | {c['box']} | {c['tried']} | {c['W2sq']} | "
+            f"{c['verdict']} |"
+        )
     baselines = []  # per task: its demonstrations' W₁ and W₂² (the first run that has them)
     for task in sorted({r.task for r in runs}):
         chosen = [r for r in _select(runs, task) if math.isfinite(r.baseline)]
