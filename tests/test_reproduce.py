@@ -12,7 +12,7 @@ import pytest
 from coil.experiment import reproduce as rp
 from coil.experiment import reproduce_figures as rf
 from coil.experiment.config import RunConfig
-from coil.experiment.manifest import sha256_file
+from coil.experiment.manifest import record_run_files, sha256_file
 from coil.experiment.plots import load_run
 from coil.experiment.sweep import run_status
 
@@ -27,9 +27,12 @@ DEFAULT_2TO3 = {
 DEFAULT_3TO2 = {"bthigh": 0.145, "bfoot": 0.094, "fthigh": 0.133, "ffoot": 0.07}
 
 
-def fake_run(path: Path, task: str, method: str, seed: int, curve, body=None) -> Path:
+def fake_run(
+    path: Path, task: str, method: str, seed: int, curve, body=None, every: int = 20_000
+) -> Path:
     """A finished run directory as a run leaves it (config, summary, CSVs), built by hand:
-    evaluations at 20k, 40k, 60k steps with distances ``curve`` (the last is the final)."""
+    evaluations every ``every`` steps (20k, 40k, 60k, ...) with distances ``curve`` (the last
+    is the final)."""
     body = dict(body or (DEFAULT_2TO3 if task == "cheetah-2to3" else DEFAULT_3TO2))
     path.mkdir(parents=True)
     RunConfig(task=task, method=method, seed=seed).save(path / "config.json")
@@ -38,7 +41,7 @@ def fake_run(path: Path, task: str, method: str, seed: int, curve, body=None) ->
     rows[0] += ",".join(f"xi_{n}" for n in names)
     for k, d in enumerate(curve):
         xi = ",".join(str(body[n]) for n in names)
-        rows.append(f"{20 * (k + 1)},{20_000 * (k + 1)},{d},0.01,{d},0.088,{xi}")
+        rows.append(f"{20 * (k + 1)},{every * (k + 1)},{d},0.01,{d},0.088,{xi}")
     (path / "evaluations.csv").write_text("\n".join(rows) + "\n")
     morph = ["episode,steps,index,y," + ",".join(f"xi_{n}" for n in names)]
     for k in range(3):
@@ -61,6 +64,7 @@ def fake_run(path: Path, task: str, method: str, seed: int, curve, body=None) ->
         "wall_s": 2100.0 + seed,
     }
     (path / "summary.json").write_text(json.dumps(summary))
+    record_run_files(path, {n: sha256_file(path / n) for n in ("config.json", "summary.json")})
     final = float(curve[-1])
 
     def scored(xi: dict[str, float], w1: float) -> dict:

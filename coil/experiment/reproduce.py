@@ -81,6 +81,9 @@ class Reproduction:
     steps: int
     config: Path
     arms: tuple[Arm, ...] = ()  # planned first: the controls are shorter
+    out: Path = DEFAULT_OUT  # where its committed runs live (--out)
+    docs: Path = DEFAULT_DOCS  # DOCS.md and DOCS/ (figures)
+    report: str = "paper"  # "paper": the claims table; "study": coadaptation_report
 
     @property
     def tasks(self) -> list[str]:
@@ -114,7 +117,10 @@ COADAPTATION = Reproduction(
             60_000,
             {"morphology": DEMONSTRATOR_LIKE_2TO3},
         ),
-    ),  # fmt: skip
+    ),
+    out=Path("docs/results/coadaptation"),
+    docs=Path("docs/results/coadaptation"),
+    report="study",
 )
 REPRODUCTIONS = {"cheetah": CHEETAH, "coadaptation": COADAPTATION}
 
@@ -163,7 +169,11 @@ def schedule(rep: Reproduction) -> dict[str, Any]:
     ]
     return {
         "reproduction": rep.name,
-        "runs": [f"{task} × {{{', '.join(methods)}}}" for task, methods in rep.groups],
+        "runs": [f"{task} × {{{', '.join(methods)}}}" for task, methods in rep.groups]
+        + [
+            f"{a.task} {a.label} ({a.method}, {a.steps} steps, {dict(a.overrides)})"
+            for a in rep.arms
+        ],
         "seeds": list(rep.seeds),
         "config_file": f"coil/data/reproduce/{rep.config.name}",
         "settings": settings,
@@ -586,8 +596,8 @@ def ensure_demonstrator_check(
 # ----------------------------------------------------------------------------------- the command
 def reproduce(
     name: str = "cheetah",
-    out: str | Path = DEFAULT_OUT,
-    docs: str | Path = DEFAULT_DOCS,
+    out: str | Path | None = None,
+    docs: str | Path | None = None,
     address: str | None = None,
     num_cpus: int | None = None,
     figures_only: bool = False,
@@ -602,7 +612,7 @@ def reproduce(
     from coil.experiment.sweep import run_sweep
 
     rep = get_reproduction(name)
-    out = Path(out)
+    out, docs = Path(out or rep.out), Path(docs or rep.docs)
     sched = schedule(rep)
     log(describe_schedule(sched))
     specs = plan_runs(rep, out)
@@ -621,9 +631,25 @@ def reproduce(
                 ensure_recommendation(spec.dir, log=log)
         for task in rep.tasks if evaluate else ():
             ensure_demonstrator_check(out, task, log=log)
-    report = write_report(rep, specs, sched, Path(docs), log=log)
+    if rep.report == "study":
+        report = _study_report(rep, specs, out, docs, log)
+    else:
+        report = write_report(rep, specs, sched, docs, log=log)
     result.update(report)
     return result
+
+
+def _study_report(
+    rep: Reproduction, specs: Sequence[RunSpec], out: Path, docs: Path, log: Callable
+) -> dict[str, Any]:
+    from coil.experiment.coadaptation_report import write_study_report
+    from coil.experiment.tasks import get_task
+
+    task = rep.tasks[0]
+    space = get_task(task).space
+    target = dict(zip(space.names, map(float, space.parse(DEMONSTRATOR_LIKE_2TO3)), strict=True))
+    check = read_demonstrator_check(out, task) or read_demonstrator_check(DEFAULT_OUT, task)
+    return write_study_report(specs, docs, check, target, log=log)
 
 
 def add_reproduce_parser(subparsers) -> None:
@@ -636,11 +662,15 @@ def add_reproduce_parser(subparsers) -> None:
         "finished (e.g. the committed ones) it only regenerates figures and table.",
     )
     p.add_argument("name", choices=sorted(REPRODUCTIONS), help="which reproduction")
-    p.add_argument("--out", default=str(DEFAULT_OUT), help=f"run folder (default {DEFAULT_OUT})")
+    p.add_argument(
+        "--out", default=None, help=f"run folder (default: the reproduction's, {DEFAULT_OUT} "
+        "for cheetah)",
+    )  # fmt: skip
     p.add_argument(
         "--docs",
-        default=str(DEFAULT_DOCS),
-        help=f"figures go into DOCS/, the claims table to DOCS.md (default {DEFAULT_DOCS})",
+        default=None,
+        help=f"figures go into DOCS/, the tables to DOCS.md (default: the reproduction's, "
+        f"{DEFAULT_DOCS} for cheetah)",
     )
     p.add_argument("--address", default=None, help="an existing Ray cluster (e.g. auto)")
     p.add_argument("--num-cpus", type=_positive, default=None, help="local Ray: runs at once")

@@ -1,0 +1,251 @@
+"""The co-adaptation study's report (``coil reproduce coadaptation``): does the body search pay?
+
+Three seeds each of coil (SAIL + BO), sail (default body) and coil-rs (SAIL + random search) on
+``cheetah-2to3`` for 150 000 steps, and the ceiling control: sail on the demonstrator-like body
+(both shins at the lower bound) for 60 000 steps. Every run uses the same code snapshot, the
+reproduction's schedule and BO's default ``auto`` recommendation rule, so the runs' own periodic
+evaluations (5 deterministic episodes of the policy on the body the rule picks at that moment)
+compare like with like; the 10-episode re-evaluation of each finished run's box and tried bodies
+(``recommendation.json``) is reported beside them.
+
+Written: ``DOCS.md`` (tables and verdicts) and ``DOCS/`` (figures). Unfinished runs are drawn up
+to where they are and counted as missing in the tables.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coil.experiment.plots import RunRecord, distance_figure, load_run
+from coil.experiment.reproduce_figures import (
+    Stat,
+    _f,
+    _recommendation,
+    _save_png,
+    below_verdict,
+    morphology_best_figure,
+)
+from coil.experiment.sweep import RunSpec
+
+TASK = "cheetah-2to3"
+STUDY = ("coil", "sail", "coil-rs")
+CEILING = "sail-demonstrator-body"
+MILESTONES = (60_000, 100_000, 150_000)
+
+
+# ----------------------------------------------------------------------------------- inputs
+def labelled_runs(specs: Sequence[RunSpec]) -> list[RunRecord]:
+    """Every run of ``specs`` that has started, its ``method`` replaced by its folder's label
+    (so the ceiling control, a sail run, is drawn and counted apart from sail)."""
+    runs = []
+    for spec in specs:
+        if (spec.dir / "config.json").exists() and (spec.dir / "evaluations.csv").exists():
+            runs.append(dataclasses.replace(load_run(spec.dir), method=spec.dir.parent.name))
+    return runs
+
+
+def _of(runs: Sequence[RunRecord], label: str) -> list[RunRecord]:
+    return sorted((r for r in runs if r.method == label), key=lambda r: r.seed)
+
+
+def distance_at(run: RunRecord, steps: int) -> float | None:
+    """The run's evaluation at ``steps`` (None if it has not got there)."""
+    ev = run.evaluations
+    hits = np.flatnonzero(ev.get("steps", np.array([])) == steps)
+    return float(ev["distance_stacked"][hits[-1]]) if len(hits) else None
+
+
+def stat_at(runs: Sequence[RunRecord], label: str, steps: int) -> Stat:
+    values = [distance_at(r, steps) for r in _of(runs, label)]
+    return Stat([v for v in values if v is not None])
+
+
+def recommendation_stat(runs: Sequence[RunRecord], label: str, body: str) -> Stat:
+    """10-episode W₁ of each finished run's ``body`` (``box``, ``tried``, ``default``)."""
+    values = []
+    for r in _of(runs, label):
+        entry = ((_recommendation(r) or {}).get("bodies") or {}).get(body, {})
+        if "W1" in entry:
+            values.append(float(entry["W1"]["distance_stacked"]))
+    return Stat(values)
+
+
+# ----------------------------------------------------------------------------------- analysis
+def crossover_steps(runs: Sequence[RunRecord], a: str = "coil", b: str = "sail") -> str:
+    """Where ``a``'s mean over seeds first falls below ``b``'s and stays below."""
+    steps = sorted({int(s) for r in _of(runs, a) + _of(runs, b) for s in r.evaluations["steps"]})
+    below = []
+    for s in steps:
+        sa, sb = stat_at(runs, a, s), stat_at(runs, b, s)
+        if sa.n and sa.n == sb.n == len(_of(runs, a)) == len(_of(runs, b)):
+            below.append((s, sa.mean < sb.mean))
+    if not below:
+        return f"not measurable yet ({a} and {b} share no evaluation of every seed)"
+    stays = next((s for k, (s, _) in enumerate(below) if all(v for _, v in below[k:])), None)
+    first = next((s for s, v in below if v), None)
+    last = below[-1][0]
+    if first is None:
+        return f"{a}'s mean is never below {b}'s up to {last} steps"
+    if stays is None:
+        return f"{a}'s mean first falls below {b}'s at {first} steps, but is above at {last}"
+    return f"{a}'s mean is below {b}'s from {stays} steps to {last} (first at {first})"
+
+
+def best_bodies(runs: Sequence[RunRecord], demonstrator_like: dict[str, float]) -> list[str]:
+    """Per coil/coil-rs seed: the body its last evaluation used and its distance (m, summed
+    over the parameters) to the demonstrator-like body."""
+    lines = []
+    for label in ("coil", "coil-rs"):
+        for r in _of(runs, label):
+            ev = r.evaluations
+            xi = {n: float(ev[f"xi_{n}"][-1]) for n in demonstrator_like}
+            gap = sum(abs(xi[n] - v) for n, v in demonstrator_like.items())
+            body = ", ".join(f"{n} {v:.3f}" for n, v in xi.items())
+            lines.append(
+                f"| {label} s{r.seed} | {int(ev['steps'][-1])} | {body} | {gap:.3f} | "
+                f"{_f(float(ev['distance_stacked'][-1]))} |"
+            )
+    return lines
+
+
+# ----------------------------------------------------------------------------------- figures
+def _hline(ax: Any, value: float | None, style: str, label: str) -> None:
+    if value is not None and math.isfinite(value):
+        ax.axhline(value, color="0.3", ls=style, lw=1.2, label=label)
+        ax.legend(fontsize=8)
+
+
+def study_figures(
+    runs: Sequence[RunRecord], folder: Path, check: dict[str, Any] | None
+) -> list[Path]:
+    """Distance over steps (the study's methods, ceiling and demonstrator lines), BO against
+    random search, and the best body over time per seed."""
+    ceiling = stat_at(runs, CEILING, MILESTONES[0])
+    own = ((check or {}).get("bodies") or {}).get("demonstrator", {}).get("W1", {})
+    written = []
+    for stem, labels, title in (
+        ("distance", STUDY, "cheetah-2to3, 150 000 steps: coil, sail and coil-rs"),
+        ("bo_vs_random_search", ("coil", "coil-rs"), "cheetah-2to3: BO against random search"),
+    ):
+        chosen = [r for r in runs if r.method in labels]
+        if not chosen:
+            continue
+        fig = distance_figure(chosen, title=f"{title} (mean ± std over seeds)")
+        ax = fig.axes[0]
+        _hline(ax, ceiling.mean if ceiling.n else None, "-.",
+               f"ceiling: sail on the demonstrator-like body at 60k (n={ceiling.n})")  # fmt: skip
+        _hline(ax, own.get("distance_stacked"), ":",
+               "demonstrator's own policy on the demonstrator-like body")  # fmt: skip
+        written.append(_save_png(fig, folder / f"{stem}.png"))
+    for label in ("coil", "coil-rs"):
+        chosen = _of(runs, label)
+        if chosen:
+            fig = morphology_best_figure(chosen, TASK)
+            fig.suptitle(f"{TASK}, {label}: the body evaluated (lines) and proposed (dots)")
+            written.append(_save_png(fig, folder / f"bodies_{label}.png"))
+    return written
+
+
+# ----------------------------------------------------------------------------------- report
+def milestone_rows(runs: Sequence[RunRecord]) -> list[str]:
+    lines = [
+        "| method | " + " | ".join(f"W₁ at {s // 1000}k" for s in MILESTONES)
+        + " | W₁ box (10 ep.) | W₁ tried (10 ep.) |",
+        "|---|" + "---|" * (len(MILESTONES) + 2),
+    ]  # fmt: skip
+    for label in (*STUDY, CEILING):
+        cells = [stat_at(runs, label, s).text() for s in MILESTONES]
+        box, tried = (recommendation_stat(runs, label, b).text() for b in ("box", "tried"))
+        if label in ("sail", CEILING):
+            box = tried = "—"
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {box} | {tried} |")
+    return lines
+
+
+def verdict_lines(runs: Sequence[RunRecord]) -> list[str]:
+    end = MILESTONES[-1]
+    coil, sail, rs = (stat_at(runs, m, end) for m in STUDY)
+    return [
+        f"- **coil ends below sail** (W₁ at {end // 1000}k): {below_verdict(coil, sail)} — "
+        f"coil {coil.text()}, sail {sail.text()}.",
+        f"- **BO beats random search** (W₁ at {end // 1000}k): {below_verdict(coil, rs)} — "
+        f"coil {coil.text()}, coil-rs {rs.text()}.",
+        f"- Where coil overtakes sail: {crossover_steps(runs)}.",
+        f"- Where coil overtakes coil-rs: {crossover_steps(runs, 'coil', 'coil-rs')}.",
+        "",
+        "Rule: *A ends below B* holds when mean_A + std_A < mean_B − std_B (population std over "
+        "the 3 seeds) and does not hold when mean_A ≥ mean_B; otherwise not decidable (the "
+        "spreads overlap). Fewer than 3 seeds at that step: not decidable yet. The distance is "
+        "each run's own evaluation at that step: 5 deterministic episodes of its policy on the "
+        "body BO's `auto` rule picks then (the tried body with the lowest GP mean below 60 "
+        "observations), all frames stacked, W₁ (Euclidean ground cost).",
+    ]
+
+
+def render_study(
+    specs: Sequence[RunSpec], runs: Sequence[RunRecord], figures: Sequence[Path],
+    check: dict[str, Any] | None, demonstrator_like: dict[str, float],
+) -> str:  # fmt: skip
+    finished = sum(r.finished for r in runs)
+    own = ((check or {}).get("bodies") or {}).get("demonstrator", {}).get("W1", {})
+    baseline = next((r.baseline for r in runs if math.isfinite(r.baseline)), math.nan)
+    return "\n".join([
+        "# Co-adaptation study: cheetah-2to3, 150 000 steps (issue 22)",
+        "",
+        "Generated by `coil reproduce coadaptation` (do not edit by hand); trained by "
+        "`docs/results/coadaptation/train.py` on a frozen code snapshot (see "
+        "`docs/results/coadaptation/README.md`).",
+        "",
+        f"Finished runs: {finished} of {len(specs)}; started: {len(runs)}.",
+        "",
+        "## Distance to the demonstrations at 60k, 100k and 150k steps",
+        "",
+        *milestone_rows(runs),
+        "",
+        f"Demonstrations baseline W₁ {_f(baseline)}; the demonstrator's own policy on the "
+        f"demonstrator-like body W₁ {_f(own.get('distance_stacked'))} (10 episodes).",
+        "",
+        "## Verdicts",
+        "",
+        *verdict_lines(runs),
+        "",
+        "## The body each adaptive seed evaluates last",
+        "",
+        "| run | steps | body (half-lengths, m) | L1 to the demonstrator-like body (m) | W₁ |",
+        "|---|---|---|---|---|",
+        *best_bodies(runs, demonstrator_like),
+        "",
+        "## Figures",
+        "",
+        *[f"![{p.stem}]({p})" for p in figures],
+        "",
+    ])  # fmt: skip
+
+
+def write_study_report(
+    specs: Sequence[RunSpec], docs: Path, check: dict[str, Any] | None,
+    demonstrator_like: dict[str, float], log: Callable[[str], None] = print,
+) -> dict[str, Any]:  # fmt: skip
+    """Figures into ``docs/`` and the tables into ``docs.md``."""
+    runs = labelled_runs(specs)
+    figures = study_figures(runs, docs, check)
+    text = render_study(
+        specs, runs, [p.relative_to(docs.parent) for p in figures], check, demonstrator_like
+    )
+    table = docs.with_suffix(".md")
+    table.parent.mkdir(parents=True, exist_ok=True)
+    table.write_text(text)
+    log(f"study report: {table}")
+    done = {str(r.path) for r in runs if r.finished}
+    return {
+        "finished": sorted(done),
+        "missing": [str(s.dir) for s in specs if str(s.dir) not in done],
+        "figures": [str(p) for p in figures],
+        "table": str(table),
+    }

@@ -1,0 +1,62 @@
+"""``coil reproduce coadaptation``: the study's plan and its report (milestone table, verdicts,
+crossover, figures) from hand-made run directories; nothing is trained or evaluated."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_reproduce import DEFAULT_2TO3, fake_run
+
+from coil.experiment import reproduce as rp
+
+
+def test_the_study_plans_the_ceiling_first_on_its_pinned_body(tmp_path):
+    specs = rp.plan_runs(rp.COADAPTATION, tmp_path)
+    labels = [(s.dir.parent.name, s.seed) for s in specs]
+    assert labels[:3] == [("sail-demonstrator-body", k) for k in range(3)]
+    assert {label for label, _ in labels} == {"sail-demonstrator-body", "coil", "sail", "coil-rs"}
+    ceiling, coil = specs[0].config, specs[3].config
+    assert ceiling["method"] == "sail" and ceiling["morphology"] == "bshin=1e-06,fshin=1e-06"
+    assert ceiling["schedule"]["total_steps"] == 60_000
+    assert coil["schedule"]["total_steps"] == 150_000 and coil["morphology"] is None
+    assert coil["schedule"]["episodes_per_morphology"] == 5  # the reproduction's schedule
+
+
+@pytest.fixture
+def study(tmp_path, monkeypatch):
+    out = tmp_path / "runs"
+    steps = np.arange(1, 16)  # evaluations every 10k up to 150k
+    curves = {
+        "coil": [1.0 - 0.05 * steps - 0.01 * s for s in range(3)],  # 0.25 .. 0.23 at 150k
+        "sail": [np.full(15, 0.6 + 0.01 * s) for s in range(3)],
+        "coil-rs": [1.0 - 0.03 * steps + 0.01 * s for s in range(3)],  # 0.55 .. 0.57
+    }
+    for label, per_seed in curves.items():
+        for seed, curve in enumerate(per_seed):
+            method = "coil" if label == "coil" else ("coil-rs" if label == "coil-rs" else "sail")
+            fake_run(out / f"cheetah-2to3/{label}/s{seed}", "cheetah-2to3", method, seed,
+                     list(curve), every=10_000)  # fmt: skip
+    for seed in range(3):  # the ceiling: 60k steps, ends at 0.2
+        fake_run(out / f"cheetah-2to3/sail-demonstrator-body/s{seed}", "cheetah-2to3", "sail",
+                 seed, [0.5, 0.3, 0.2 + 0.01 * seed], body=DEFAULT_2TO3)  # fmt: skip
+    monkeypatch.setattr(rp, "evaluate_recommendations", lambda *a, **k: 1 / 0)
+    return out
+
+
+def test_report_gives_milestones_verdicts_and_figures(study, tmp_path):
+    docs = tmp_path / "docs" / "coadaptation"
+    result = rp.reproduce("coadaptation", out=study, docs=docs, figures_only=True,
+                          log=lambda s: None)  # fmt: skip
+    text = docs.with_suffix(".md").read_text()
+    assert len(result["finished"]) == 12 and not result["missing"]
+    coil_row = next(line for line in text.splitlines() if line.startswith("| coil |"))
+    # coil at 60k: 1 - 0.3 - {0, .01, .02} -> 0.690 ± 0.008; at 150k 0.240 ± 0.008
+    assert "0.690 ± 0.008 (n=3)" in coil_row and "0.240 ± 0.008 (n=3)" in coil_row
+    ceiling_row = next(line for line in text.splitlines() if "| sail-demonstrator-body |" in line)
+    assert "0.210 ± 0.008 (n=3)" in ceiling_row  # its final (60k) evaluation
+    assert "**coil ends below sail** (W₁ at 150k): holds" in text
+    assert "**BO beats random search** (W₁ at 150k): holds" in text
+    # coil below sail once 1 - 0.05 k - 0.01 < 0.61: from k = 8 (80k) on
+    assert "coil's mean is below sail's from 80000 steps to 150000" in text
+    for stem in ("distance", "bo_vs_random_search", "bodies_coil", "bodies_coil-rs"):
+        assert (docs / f"{stem}.png").stat().st_size > 10_000
