@@ -1,4 +1,4 @@
-"""One robot registry (env ids, CLI choices, expert bodies), explicit env registration, and the
+"""One robot registry (env ids, CLI choices, expert bodies), env registration on import, and the
 one rollout behind recording, the rollout report and videos."""
 
 from __future__ import annotations
@@ -22,12 +22,13 @@ ROOT = Path(__file__).resolve().parents[1]
 WALKER = ROOT / "examples" / "walker" / "walker.toml"
 
 
-def test_importing_coil_registers_nothing_and_register_envs_is_idempotent():
+def test_importing_coil_registers_every_env_and_register_envs_is_idempotent():
     code = (
-        "import gymnasium as gym, coil, coil.envs, coil.robots\n"
-        "assert not any(i.startswith('coil/') for i in gym.registry), 'registered on import'\n"
+        "import gymnasium as gym, coil\n"
+        "ids = sorted(i for i in gym.registry if i.startswith('coil/'))\n"
         "coil.envs.register_envs(); coil.envs.register_envs()\n"
-        "print(sorted(i for i in gym.registry if i.startswith('coil/')))\n"
+        "assert sorted(i for i in gym.registry if i.startswith('coil/')) == ids\n"
+        "print(ids)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == str(sorted([*env_ids().values(), "coil/Mjcf-v0"]))

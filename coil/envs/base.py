@@ -60,6 +60,11 @@ def floor_penetration(model: mujoco.MjModel, data: mujoco.MjData) -> float:
     return max(0.0, -float(data.contact.dist[:n][with_floor].min()))
 
 
+def _unrewarded(terms: dict[str, Any]) -> dict[str, Any]:
+    """``terms`` with every ``reward_*`` entry 0.0: the info of a step that earned nothing."""
+    return {k: 0.0 if k.startswith("reward_") else v for k, v in terms.items()}
+
+
 class SimulationDiverged(RuntimeError):
     """The physics produced a non-finite state (the episode cannot continue)."""
 
@@ -67,10 +72,21 @@ class SimulationDiverged(RuntimeError):
 class MorphologyEnv(gym.Env):
     """Base class: a robot at a morphology, stepped with MuJoCo.
 
-    ``info["features"]`` holds the full marker feature table (see :mod:`coil.markers`) after
-    ``reset`` and every ``step``; ``feature_names`` names its columns. When the state becomes
-    non-finite the step returns ``truncated=True`` and ``info["diverged"] = True`` with the last
-    finite observation, so a training loop can drop the episode and go on.
+    ``info`` has one key set after ``reset`` and after every ``step`` (recorders such as Minari's
+    ``DataCollector`` need one structure per episode):
+
+    - ``features``: the full marker feature table (see :mod:`coil.markers`); ``feature_names``
+      names its columns;
+    - ``morphology``: ξ of the body being simulated (a copy);
+    - ``diverged``: whether this step's state went non-finite (always ``False`` at ``reset``);
+    - the task's terms (``x_position``, ``x_velocity``, ``reward_forward``, ...): at ``reset``
+      those of the start state, with every ``reward_*`` term 0.0 (no step was rewarded) and
+      velocities 0.0 (no time has passed).
+
+    Scalar terms are Python floats. When the state becomes non-finite the step returns reward
+    0.0, ``truncated=True``, the last finite observation and the last finite ``info`` with
+    ``diverged=True`` and its ``reward_*`` terms 0.0, so a training loop can drop the episode
+    and go on (its features are the last finite ones, not the diverged state's).
 
     Start (``reset``): Gymnasium's reset noise on the robot's initial pose, then, where a geom
     reaches more than :data:`FLOOR_TOLERANCE` into the floor, the root is lifted along its vertical
@@ -112,6 +128,7 @@ class MorphologyEnv(gym.Env):
         obs = self._get_obs()
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=obs.shape, dtype=np.float64)
         self._last_obs = obs
+        self._last_info = self._info(self._start_terms())  # replaced at every reset and step
 
     # ----- morphology ---------------------------------------------------------------------
     @property
@@ -202,8 +219,10 @@ class MorphologyEnv(gym.Env):
         self._lift_clear_of_floor()
         obs = self._get_obs()
         self._last_obs = obs
+        terms = self._start_terms()
         refresh_kinematics(self.model, self.data)
-        return obs, {"features": self.markers.read(self.data), "morphology": self.morphology}
+        self._last_info = self._info(terms)
+        return obs, self._last_info
 
     def step(self, action):
         action = np.asarray(action, dtype=np.float64)
@@ -222,15 +241,34 @@ class MorphologyEnv(gym.Env):
         if not math.isfinite(self.data.qpos.sum() + self.data.qvel.sum()) or any(
             self.data.warning[w].number for w in _INSTABILITY_WARNINGS
         ):
-            return self._last_obs, 0.0, False, True, {"diverged": True, "features": None}
+            info = _unrewarded(self._last_info)
+            info["features"] = info["features"].copy()  # the last finite ones
+            info["diverged"] = True
+            return self._last_obs, 0.0, False, True, info
         self._after_step()
         obs = self._get_obs()
         reward, terms = self._reward(before, action)
         terminated = self._terminated()
         refresh_kinematics(self.model, self.data)
         self._last_obs = obs
-        terms["features"] = self.markers.read(self.data)
-        return obs, float(reward), bool(terminated), False, terms
+        self._last_info = self._info(terms)
+        return obs, float(reward), bool(terminated), False, self._last_info
+
+    def _start_terms(self) -> dict[str, Any]:
+        """The step's task terms at the start state, so ``reset``'s info has ``step``'s keys:
+        ``_reward`` of a step that has not moved (velocities 0.0) with a zero action, every
+        ``reward_*`` term then 0.0. Override it if a task's ``_reward`` is not a pure read."""
+        _, terms = self._reward(self._state_summary(), np.zeros(self.action_space.shape))
+        return _unrewarded(terms)
+
+    def _info(self, terms: dict[str, Any]) -> dict[str, Any]:
+        """One step's (or the reset's) info: the task's terms (NumPy scalars as floats), then
+        the features after ``refresh_kinematics``, the body and ``diverged=False``."""
+        info = {k: float(v) if isinstance(v, np.generic) else v for k, v in terms.items()}
+        info["features"] = self.markers.read(self.data)
+        info["morphology"] = self.morphology
+        info["diverged"] = False
+        return info
 
     def render(self):
         if self.render_mode != "rgb_array":

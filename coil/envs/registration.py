@@ -1,9 +1,13 @@
 """Gymnasium registration of the coil environments, and :func:`make`.
 
-Registration is explicit and idempotent: :func:`register_envs` registers every robot of
-:data:`coil.robots.ROBOTS` (and the MJCF environment) once; :func:`make` calls it, so code that
-builds its environments through :func:`make` never depends on an import having run first.
-Importing this module is cheap (no MuJoCo model is built).
+Importing :mod:`coil` (or :mod:`coil.envs`) registers every robot of :data:`coil.robots.ROBOTS`
+and the MJCF environment, as Gymnasium packages do since 1.0: Gymnasium 1.x loads no plugin
+entry points (the ``gymnasium.envs`` group of 0.26-0.29 and ``load_plugin_envs`` are gone), so
+a ``pyproject.toml`` entry point would do nothing. A process that never imports coil can name
+the module in the id, ``gym.make("coil:coil/Cheetah3-v0")``: Gymnasium imports ``coil`` first. A
+spawned worker (``AsyncVectorEnv(context="spawn")``, Stable-Baselines3's ``SubprocVecEnv``)
+imports the main script again, so an ``import coil`` at its top registers there as well.
+:func:`register_envs` is idempotent and builds no MuJoCo model; :func:`make` calls it too.
 """
 
 from __future__ import annotations

@@ -56,7 +56,8 @@ class Step:
     """One visited state of a rollout.
 
     ``t`` counts the steps taken in the episode (0: the reset state, ``action`` None).
-    ``diverged``: the simulation went non-finite on this step (no features; the episode ends).
+    ``diverged``: the simulation went non-finite on this step (its info repeats the last finite
+    features, which are not this step's; the episode ends).
     """
 
     episode: int

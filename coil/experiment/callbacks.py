@@ -8,10 +8,11 @@ run's ``finally`` still closes every callback (:meth:`Callback.on_close`).
 
 from __future__ import annotations
 
+import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TextIO
 
 from tqdm.auto import tqdm
 
@@ -137,36 +138,101 @@ class SectionClock:
 
 
 class ProgressBar(Callback):
-    """A tqdm bar over environment steps; its text shows the episode, the body and its distance."""
+    """The run's progress on stderr: a tqdm bar over environment steps on a terminal (or in a
+    notebook), else one plain line at most every ``interval_s`` seconds and one at the end.
 
-    def __init__(self, enabled: bool = True) -> None:
+    A bar redraws itself many times a second; sent to a file (``nohup coil train ... > log``)
+    every redraw stays there, hundreds of KB of them. The plain line says what the bar says:
+    steps of the total, the episode, the last episode's distance, the rate and the time left.
+    ``stream`` (default ``sys.stderr`` when the run starts) and ``clock`` are there for tests.
+    """
+
+    def __init__(
+        self,
+        enabled: bool = True,
+        stream: TextIO | None = None,
+        interval_s: float = 60.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.enabled = enabled
+        self.stream = stream
+        self.interval_s = interval_s
+        self.clock = clock
         self.bar: tqdm | None = None
+        self._plain: TextIO | None = None  # the stream of plain lines, when not a terminal
+        self._distance: float | None = None
 
     def on_run_start(self, loop: CoImitation) -> None:
         cfg = loop.config
-        self.bar = tqdm(
-            total=cfg.schedule.total_steps,
-            initial=loop.state.steps,
-            unit="step",
-            desc=f"{cfg.method} {cfg.task}",
-            disable=not self.enabled,
-            smoothing=0.05,
-            dynamic_ncols=True,
-        )
+        if not self.enabled:
+            return
+        stream = self.stream if self.stream is not None else sys.stderr
+        if _interactive(stream):
+            self.bar = tqdm(
+                total=cfg.schedule.total_steps,
+                initial=loop.state.steps,
+                unit="step",
+                desc=f"{cfg.method} {cfg.task}",
+                file=stream,
+                smoothing=0.05,
+                dynamic_ncols=True,
+            )
+            return
+        self._plain = stream
+        self._started = self._last = self.clock()
+        self._first_step = loop.state.steps
 
     def on_step(self, loop: CoImitation) -> None:
-        self.bar.update(1)
+        if self.bar is not None:
+            self.bar.update(1)
+        elif self._plain is not None and self.clock() - self._last >= self.interval_s:
+            self._line(loop)
 
     def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
-        xi = " ".join(f"{v:.2g}" for v in loop.state.xi)
-        self.bar.set_postfix_str(
-            f"ep {row['episode']} ξ[{xi}] dist {row['distance']:.3f}", refresh=False
-        )
+        self._distance = row["distance"]
+        if self.bar is not None:
+            xi = " ".join(f"{v:.2g}" for v in loop.state.xi)
+            self.bar.set_postfix_str(
+                f"ep {row['episode']} ξ[{xi}] dist {row['distance']:.3f}", refresh=False
+            )
 
     def on_close(self, loop: CoImitation) -> None:
         if self.bar is not None:
             self.bar.close()
+        elif self._plain is not None:
+            self._line(loop)  # where the run stopped, finished or not
+            self._plain = None
+
+    def _line(self, loop: CoImitation) -> None:
+        """One plain progress line: steps, episodes, last distance, rate and ETA."""
+        now, cfg, st = self.clock(), loop.config, loop.state
+        self._last = now
+        total = cfg.schedule.total_steps
+        done = st.steps - self._first_step
+        rate = done / (now - self._started) if now > self._started else 0.0
+        eta = _duration((total - st.steps) / rate) if rate > 0 else "unknown"
+        distance = "none yet" if self._distance is None else f"{self._distance:.3f}"
+        self._plain.write(
+            f"{cfg.method} {cfg.task}: step {st.steps}/{total} ({100 * st.steps / total:.1f} %), "
+            f"episode {st.episodes}, last distance {distance}, {rate:.1f} steps/s, ETA {eta}\n"
+        )
+        self._plain.flush()
+
+
+def _interactive(stream: TextIO) -> bool:
+    """Whether a progress bar can redraw on ``stream``: a terminal, or a Jupyter kernel's."""
+    try:
+        if stream.isatty():
+            return True
+    except (AttributeError, ValueError):  # no isatty, or a closed file
+        return False
+    return "ipykernel" in sys.modules and stream is sys.stderr
+
+
+def _duration(seconds: float) -> str:
+    """``seconds`` as ``H:MM:SS`` (an ETA)."""
+    whole = max(0, round(seconds))
+    return f"{whole // 3600}:{whole % 3600 // 60:02d}:{whole % 60:02d}"
 
 
 class RunFiles(Callback):

@@ -27,6 +27,7 @@ from coil.experiment.config import (
     read_config_file,
     settings_help,
 )
+from coil.experiment.presets import demo_config  # coil demo's run (importable without the CLI)
 from coil.experiment.tasks import METHODS, TASKS, get_method
 
 # What a run directory holds once a run has started in it.
@@ -70,8 +71,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--config",
         default=None,
-        help="JSON file of settings (see config.json of any run for the keys); options typed "
-        "on the command line take precedence over it",
+        help="JSON, TOML or YAML file of settings (see config.json of any run for the keys); "
+        "options typed on the command line take precedence over it",
     )
     p.add_argument(
         "--set",
@@ -353,39 +354,6 @@ def _train(args: argparse.Namespace) -> int:
 
 def _imitate(args: argparse.Namespace) -> int:
     return _run(build_config(args, args.rewarder), args)
-
-
-def demo_config(steps: int | None = None, method: str = "coil", seed: int = 0) -> RunConfig:
-    """A short but real co-imitation on cheetah-2to3 sized for ~10 minutes on 2 cores.
-
-    Smaller than the paper's in every budget (stated here, saved in config.json): 12 episodes of
-    1000 steps, 2 episodes per morphology (4 random warm-up bodies, then 2 from BO), batch 256,
-    2 × 128 networks, SAIL prior pre-trained on 5 000 random steps, 2 evaluation episodes.
-    """
-    overrides: dict = {
-        "task": "cheetah-2to3",
-        "method": method,
-        "seed": seed,
-        "schedule.total_steps": steps or 12_000,
-        "schedule.episodes_per_morphology": 2,
-        "schedule.random_action_steps": 2_000,
-        "schedule.rewarder_warmup_steps": 3_000,
-        "schedule.morphology_warmup_steps": 8_000,
-        "schedule.eval_every_episodes": 8,
-        "schedule.eval_episodes": 2,
-        "schedule.checkpoint_every_episodes": 4,
-        "sac.batch_size": 256,
-        "sac.hidden_sizes": (128, 128),
-        "rewarder.batch_size": 256,
-        "prior.pretrain_steps": 5_000,
-        "prior.vae_epochs": 30,
-        "prior.inverse_epochs": 10,
-        # BO's acquisition search, smaller (read only by methods whose optimiser is BO)
-        "bo.num_restarts": 4,
-        "bo.raw_samples": 128,
-    }
-    config = RunConfig().with_overrides(overrides)
-    return config
 
 
 # Files a finished or interrupted ``coil demo`` leaves in its directory: the only ones it removes.

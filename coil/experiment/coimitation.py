@@ -594,6 +594,7 @@ class CoImitation:
             "position_features": self.config.metric.positions,
             "wall_s": round(st.wall_s, 1),
             "tool_version": coil.__version__,
+            "versions": coil.versions(),  # coil, torch, mujoco, gymnasium, numpy, ot, botorch
         }
         for name, value in (
             ("final_morphology.json", summary["best_morphology"]),

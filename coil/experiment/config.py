@@ -20,7 +20,7 @@ derived from the registries, so a new rewarder or optimiser file gets its sectio
 here. Only the selected method's sections reach the run: :meth:`RunConfig.rewarder_options` and
 :meth:`RunConfig.optimizer_options`.
 
-A JSON (or TOML) file or ``--set section.key=value`` pairs override the defaults; an unknown key
+A JSON, TOML or YAML file or ``--set section.key=value`` pairs override the defaults; an unknown key
 fails with the list of valid keys. Old files (``"optimizer": {...}``,
 ``"rewarder": {"extra": {...}}``, as in docs/results/*/config.json) load onto the selected
 method's sections. Overrides make a new config (:meth:`RunConfig.with_overrides`,
@@ -642,7 +642,7 @@ def settings_help() -> str:
     defaults = _flatten(RunConfig().to_dict())
     lines = [
         "settings (--set KEY=VALUE, repeatable; or the same keys nested in a --config "
-        "JSON/TOML file):"
+        "JSON, TOML or YAML file):"
     ]
     for action in parser._actions:
         key = action.dest.removeprefix("cfg.")
@@ -657,8 +657,8 @@ def settings_help() -> str:
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:
-    """The JSON (or, for ``.toml``, TOML) object of a ``--config`` file or a run's
-    ``config.json``, unconverted."""
+    """The JSON (or, for ``.toml``, TOML; for ``.yaml``/``.yml``, YAML) object of a ``--config``
+    file or a run's ``config.json``, unconverted."""
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{path} is a directory; expected a JSON file of settings")
@@ -668,6 +668,8 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
         raise FileNotFoundError(f"{path}: no such configuration file") from None
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not a text (JSON) file") from None
+    if path.suffix.lower() in (".yaml", ".yml"):
+        return _yaml_object(text, path)
     if path.suffix.lower() == ".toml":
         import tomllib
 
@@ -684,6 +686,45 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
             f"{path}: expected a JSON object of settings, got a {type(data).__name__}"
         )
     return data
+
+
+def _yaml_object(text: str, path: Path) -> dict[str, Any]:
+    """A YAML file's mapping of settings, its plain scalars read as YAML 1.2's core schema.
+
+    PyYAML implements YAML 1.1, where ``compile: off`` is the bool ``False`` (not the setting's
+    ``"off"``) and ``1e-6`` is a string (no dot); here only true/false are bools and every
+    number JSON spells is a number, so a file means what its JSON twin means.
+    """
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        yaml_implicit_resolvers = {
+            first: [(tag, rx) for tag, rx in resolvers if tag not in _YAML11_TAGS]
+            for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+        }
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:bool", re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"),
+        list("tTfF"),
+    )  # fmt: skip
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+                   r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"),
+        list("-+0123456789."),
+    )  # fmt: skip
+    try:
+        data = yaml.load(text, Loader=Loader)  # noqa: S506  (a SafeLoader: no Python objects)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{path}: expected a YAML mapping of settings, got a {type(data).__name__}"
+        )
+    return data
+
+
+_YAML11_TAGS = ("tag:yaml.org,2002:bool", "tag:yaml.org,2002:float")
 
 
 # --------------------------------------------------------------------------------- validation
