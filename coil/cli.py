@@ -116,7 +116,7 @@ class _Parser(argparse.ArgumentParser):
     """Usage errors as one line (``coil train: error: argument --steps: ...``), status 2."""
 
     def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
+        self.exit(2, f"{self.prog}: error: {fit_line(message)}\n")
 
 
 def _debug(args: argparse.Namespace | None) -> bool:
@@ -124,8 +124,13 @@ def _debug(args: argparse.Namespace | None) -> bool:
     return flag or bool(getattr(args, "debug", False))
 
 
+#: The longest error line (a message quoting a huge value is cut in its middle).
+MAX_LINE = 1000
+
+
 def _one_line(exc: BaseException) -> str:
-    """An exception as one line: its message, whitespace folded."""
+    """An exception as one line: its message, whitespace folded, at most :data:`MAX_LINE`
+    characters."""
     if isinstance(exc, KeyError) and len(exc.args) == 1:
         text = f"missing key {exc.args[0]!r}"
     elif isinstance(exc, OSError) and exc.strerror:  # no "[Errno 28]" prefix
@@ -133,7 +138,18 @@ def _one_line(exc: BaseException) -> str:
         text = f"{name}: {exc.strerror}" if name and str(name) not in exc.strerror else exc.strerror
     else:
         text = str(exc)
-    return " ".join(text.split()) or type(exc).__name__
+    return fit_line(text) or type(exc).__name__
+
+
+def fit_line(text: str) -> str:
+    """``text`` with whitespace folded, cut in its middle to at most :data:`MAX_LINE`."""
+    size = len(text)
+    if size > 4 * MAX_LINE:  # never fold a 100 MB message whole
+        text = text[: 2 * MAX_LINE] + " " + text[-MAX_LINE:]
+    line = " ".join(text.split())
+    if len(line) > MAX_LINE:
+        line = f"{line[: MAX_LINE - 200]} …[a message of {size:,} characters, cut]… {line[-150:]}"
+    return line
 
 
 def expected_failure(exc: BaseException) -> bool:
@@ -160,8 +176,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     name = f"coil {args.command}"
+    from coil.experiment.manifest import accepting_unverified
+
     try:
-        return int(args.func(args) or 0)
+        with accepting_unverified(getattr(args, "unverified", False)):  # --unverified
+            return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print(f"{name}: interrupted", file=sys.stderr)
         return 130

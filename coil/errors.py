@@ -22,3 +22,38 @@ class IntegrityError(CoilError):
 
 class RunDirectoryError(CoilError):
     """A run directory is missing, already used, or not what the command expects."""
+
+
+class MissingDependencyError(CoilError):
+    """An optional part of coil needs a package that is not installed (the message says how to
+    install it)."""
+
+
+#: The longest value an error message quotes (a 100 MB setting must not become a 100 MB line).
+QUOTE_LIMIT = 80
+
+
+def quote(value: object, limit: int = QUOTE_LIMIT) -> str:
+    """``repr(value)`` cut to ``limit`` characters, saying how long it was, so an error line
+    stays readable whatever the user passed."""
+    if isinstance(value, str) and len(value) > limit:  # no repr of a 100 MB string
+        return f"{value[:limit]!r}… ({len(value):,} characters)"
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit]}… ({len(text):,} characters)"
+
+
+def require_module(module: str, command: str, pip: str) -> object:
+    """Import ``module`` for ``command``; a missing package is a one-line
+    :class:`MissingDependencyError` naming what to ``pip install``."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        top = module.split(".")[0]
+        if exc.name is None or exc.name.split(".")[0] != top:
+            raise  # the package is there but broken inside: not a missing extra
+        raise MissingDependencyError(
+            f"{command} needs the package {top!r}, which is not installed; install it with: "
+            f"pip install {pip}"
+        ) from None

@@ -224,11 +224,13 @@ def test_a_damaged_checkpoint_file_is_refused_by_resume(ws, capsys, name):
 def test_a_truncated_checkpoint_without_checksums_names_the_file(ws, capsys, name):
     (ws / "run" / "checkpoint" / "manifest.json").unlink()  # as an older coil wrote it
     truncate(ws / "run" / "checkpoint" / name)
-    capsys.readouterr()
+    # without checksums the checkpoint is refused as a whole ...
+    refused(capsys, ws, _resume(ws, "--steps", "120"), "checkpoint/manifest.json", "--unverified")
+    # ... and with --unverified, read with a warning: the damaged file is named
     before = snapshot(ws)
-    assert main(_resume(ws, "--steps", "120")) == 2
+    assert main(_resume(ws, "--steps", "120", "--unverified")) == 2
     lines = capsys.readouterr().err.strip().splitlines()
-    assert "not verified" in lines[0]  # the one warning: no checksums to check
+    assert "not verified (--unverified)" in lines[0]  # the one warning: no checksums to check
     assert len(lines) == 2 and f"checkpoint/{name}" in lines[1], lines
     assert changed(before, snapshot(ws)) == []
 
@@ -261,9 +263,9 @@ def _move_demos(ws: Path) -> Path:
     """Point the copied run at its own copy of the demonstrations."""
     path = ws / "mydemos.npz"
     shutil.copy(ws / "demos.npz", path)
-    manifest = json.loads((ws / "run" / "manifest.json").read_text())
-    manifest["demonstrations"]["path"] = str(path)
-    (ws / "run" / "manifest.json").write_text(json.dumps(manifest))
+    manifest = Manifest.read(ws / "run")  # rewritten by coil: its own checksum holds
+    manifest.data["demonstrations"]["path"] = str(path)
+    manifest.write()
     return path
 
 

@@ -223,6 +223,8 @@ def _assert_same_outputs(full: Path, cut: Path, n_episodes: int) -> None:
         torch.load(cut / "policy.pt", weights_only=True),
         "policy.pt",
     )
+    # ... and its bytes: serialisation depends on the values only (manifest.canonical)
+    assert (full / "policy.pt").read_bytes() == (cut / "policy.pt").read_bytes(), "policy.pt"
 
 
 def kill_after_checkpoint(proc, run_dir, episodes: int, timeout_s: float) -> None:
@@ -289,7 +291,7 @@ def killed_and_resumed(request, gait_demos, tmp_path_factory) -> tuple[Path, Pat
 def test_sigkill_and_resume_reproduce_the_uninterrupted_run(killed_and_resumed):
     """Every output file of the killed-and-resumed run equals the uninterrupted run's:
     episodes, morphologies, evaluations and losses CSV, summary.json (wall time aside),
-    final_morphology.json, config.json and every tensor of policy.pt."""
+    final_morphology.json, config.json, every tensor of policy.pt and its bytes."""
     _assert_same_outputs(*killed_and_resumed, n_episodes=8)
 
 

@@ -252,6 +252,10 @@ class RunFiles(Callback):
         # evaluations the checkpoint left pending are scored again: drop what the killed run
         # may have logged of them after its checkpoint
         self.logger.drop_rows("evaluations", {r["episode"] for r in st.pending_evaluations})
+        if loop.resumed and st.episodes % loop.config.schedule.eval_every_episodes != 0:
+            # off the schedule, an evaluation at the checkpoint's episode can only be the final
+            # one, made after the last checkpoint by a run killed while finishing: made again
+            self.logger.drop_rows("evaluations", {st.episodes})
 
     def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
         self.logger.row("episodes", **row)

@@ -3,15 +3,17 @@
 ``checkpoint/`` holds ``agent.pt``, ``rewarder.pt`` (``torch.load(weights_only=True)``),
 ``replay.npz`` (no pickle), ``state.json`` (the loop's progress, optimiser and RNG states, numpy
 arrays tagged) and a manifest of their sha256. A new checkpoint is built in ``checkpoint.tmp``
-and swapped in with two renames, so a kill at any moment leaves a complete one.
+and swapped in with two renames, so a kill at any moment leaves a complete one. ``state.json`` is
+strict JSON: a NaN or infinite float is tagged (``{"__float__": "nan"}``) and comes back exactly.
+A checkpoint without its manifest is refused (``--unverified`` uses it with a warning).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
-import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -32,9 +34,11 @@ FILES = ("agent.pt", "rewarder.pt", "replay.npz", "state.json")
 def encode(value: Any) -> Any:
     """JSON with numpy arrays tagged (optimiser and RNG states hold them)."""
     if isinstance(value, np.ndarray):
-        return {"__ndarray__": value.tolist(), "dtype": str(value.dtype)}
+        return {"__ndarray__": encode(value.tolist()), "dtype": str(value.dtype)}
     if isinstance(value, np.generic):
-        return value.item()
+        return encode(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return {"__float__": repr(value)}  # 'nan', 'inf', '-inf': strict JSON has none
     if isinstance(value, dict):
         return {k: encode(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -45,7 +49,9 @@ def encode(value: Any) -> Any:
 def decode(value: Any) -> Any:
     if isinstance(value, dict):
         if "__ndarray__" in value:
-            return np.asarray(value["__ndarray__"], dtype=value["dtype"])
+            return np.asarray(decode(value["__ndarray__"]), dtype=value["dtype"])
+        if "__float__" in value and len(value) == 1:
+            return float(value["__float__"])
         return {k: decode(v) for k, v in value.items()}
     if isinstance(value, list):
         return [decode(v) for v in value]
@@ -76,18 +82,12 @@ def open_checkpoint(run_dir: Path) -> tuple[Path, dict[str, Any]]:
     source = final if (final / "state.json").exists() else old
     if not (source / "state.json").exists():
         raise RunDirectoryError(f"{run_dir} has no checkpoint to resume from")
-    manifest = Manifest.read(source, CHECKPOINT_FORMAT)
+    manifest = Manifest.require(source, CHECKPOINT_FORMAT)  # none: refused, or --unverified
     if manifest.exists:
-        manifest.verify_all(FILES)
-    else:
-        print(
-            f"coil: warning: {source} has no {manifest.path.name} (written by an older coil); "
-            "its files are not verified",
-            file=sys.stderr,
-        )
+        manifest.verify_all(FILES, required=True)
     return source, decode(read_json_object(source / "state.json", "checkpoint state"))
 
 
 def state_bytes(state: Mapping[str, Any]) -> bytes:
     """``state.json``'s bytes."""
-    return json.dumps(encode(dict(state))).encode()
+    return json.dumps(encode(dict(state)), allow_nan=False).encode()

@@ -5,6 +5,10 @@ typed on the command line (``--task``, ``--method``, ``--seed``, ``--steps``, ``
 ``--set``); an option not typed never overrides the file. Everything is validated before
 anything is written. ``--resume DIR`` continues DIR with its own settings: it applies
 ``--steps`` and ``--device`` (saying so) and refuses every other setting option.
+
+One writer per run directory (:mod:`coil.experiment.runlock`): ``train``, ``imitate`` and ``demo``
+refuse a directory another process writes; ``evaluate`` reads a live run and says it is
+unfinished. A run without a manifest is refused unless ``--unverified`` is given.
 """
 
 from __future__ import annotations
@@ -27,11 +31,9 @@ from coil.experiment.config import (
     read_config_file,
     settings_help,
 )
+from coil.experiment.manifest import RUN_MARKERS  # what a run directory holds once started
 from coil.experiment.presets import demo_config  # coil demo's run (importable without the CLI)
 from coil.experiment.tasks import METHODS, TASKS, get_method
-
-# What a run directory holds once a run has started in it.
-RUN_MARKERS = ("config.json", "manifest.json", "checkpoint", "summary.json", "policy.pt")
 
 
 def positive_int(text: str) -> int:
@@ -113,6 +115,21 @@ def _common(p: argparse.ArgumentParser) -> None:
         "--device: on that device)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--unverified",
+        action="store_true",
+        help="with --resume: continue a run whose manifest (or its checkpoint's) is missing, "
+        "with a warning (its files cannot be verified)",
+    )
+
+
+def _add_unverified(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--unverified",
+        action="store_true",
+        help="read a run without a manifest (from before coil wrote them, or damaged), with a "
+        "warning: its files cannot be verified",
+    )
 
 
 _SETTINGS = "(settings: filled in when help is printed)"
@@ -166,6 +183,7 @@ def add_experiment_parsers(subparsers) -> None:
         default=None,
         help="a copy of the demonstrations the run trained on, if the recorded file moved",
     )
+    _add_unverified(e)
     e.set_defaults(func=_evaluate)
 
     d = subparsers.add_parser(
@@ -233,6 +251,8 @@ def build_config(args: argparse.Namespace, method: str | None) -> RunConfig:
     method_option = "rewarder" if hasattr(args, "rewarder") else "method"
     if args.resume:
         return _resume_config(args, method_option)
+    if getattr(args, "unverified", False):
+        raise ConfigError("--unverified applies to --resume DIR only (a new run writes a manifest)")
     file = read_config_file(args.config) if args.config else {}
     typed: dict = {}  # the typed options, applied to the file's settings before it is read
     if args.task is not None:
@@ -287,10 +307,14 @@ def _writable_parent(out: Path, option: str) -> None:
 
 
 def check_new_run_dir(out: Path, option: str = "--out") -> None:
-    """Refuse a directory that already holds a run, or one that cannot be written."""
+    """Refuse a directory that another process writes, that already holds a run, or that
+    cannot be written (the run's lock decides again when it starts)."""
+    from coil.experiment.runlock import refuse_if_live
+
     if out.exists() and not out.is_dir():
         raise RunDirectoryError(f"{option} {out} is a file, not a directory")
-    held = [m for m in RUN_MARKERS if (out / m).exists()]
+    refuse_if_live(out, "start a run there")
+    held = [m for m in RUN_MARKERS if (out / m).exists() or (out / m).is_symlink()]
     if held:
         raise RunDirectoryError(
             f"{option} {out} already holds a run ({held[0]}); use --resume {out} to continue "
@@ -308,6 +332,9 @@ def _run(config: RunConfig, args: argparse.Namespace) -> int:
         args.resume or args.out or f"runs/{_task_label(config)}/{config.method}/s{config.seed}"
     )
     if args.resume:
+        from coil.experiment.runlock import refuse_if_live
+
+        refuse_if_live(out, "resume it")
         demos = run_demonstrations(out, args.demos)
     else:
         check_new_run_dir(out)
@@ -343,9 +370,16 @@ def _report(summary: dict, out: str, wall: float) -> None:
         print(
             f"distance to the demonstrations (W, {summary['ground']}, positions "
             f"'{summary['position_features']}'): {final:.4f}  (demonstrations baseline "
-            f"{summary['demonstrations_baseline']:.4f})"
+            f"{_baseline_text(summary['demonstrations_baseline'])})"
         )
     print(f"results: {out}/summary.json, metrics: {out}/*.csv, TensorBoard: {out}/tensorboard")
+
+
+def _baseline_text(baseline: float | None) -> str:
+    """The baseline as a report prints it (none with a single demonstration episode)."""
+    if baseline is None or not np.isfinite(baseline):
+        return "none: a single demonstration episode"
+    return f"{baseline:.4f}"
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -364,12 +398,13 @@ def _clear_previous_demo(out: Path) -> None:
     and only the files a run writes; anything else in it (a user's notes) is kept. A directory
     holding something else is refused.
     """
-    from coil.experiment.manifest import clear_run_files
+    from coil.experiment.manifest import check_run_entries, clear_run_files
 
     if not out.exists():
         return
     if not out.is_dir():
         raise RunDirectoryError(f"--out {out} is a file, not a directory")
+    check_run_entries(out, "replace the previous demo")  # a link: refused, nothing removed
     if not (out / "config.json").exists():
         if any((out / m).exists() for m in RUN_MARKERS):
             raise RunDirectoryError(
@@ -403,14 +438,19 @@ def _is_demo(config_file: Path) -> bool:
 
 def _demo(args: argparse.Namespace) -> int:
     from coil.experiment.coimitation import CoImitation
+    from coil.experiment.runlock import RunLock, refuse_if_live
 
     get_method(args.method)  # unknown: one line with the valid ones
     config = demo_config(args.steps, args.method, args.seed).validate()
     out = Path(args.out)
     _writable_parent(out, "--out")
-    _clear_previous_demo(out)  # only after every argument was checked
-    started = time.perf_counter()
-    summary = CoImitation(config, out, progress=not args.no_progress).run()
+    if out.is_dir():
+        refuse_if_live(out, "replace it")
+    run = CoImitation(config, out, progress=not args.no_progress)  # checks sizes, writes nothing
+    with RunLock(out):  # held from clearing the old demo to the end of the new one
+        _clear_previous_demo(out)  # only after every argument was checked
+        started = time.perf_counter()
+        summary = run.run()
     _report(summary, str(out), time.perf_counter() - started)
     return 0
 
@@ -421,7 +461,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     policy.pt or the checkpoint's agent, final_morphology.json or the last evaluation's body), so a
     finished run needs no checkpoint/; only the imitation problem (envs, features,
     demonstrations) is built."""
-    from coil.experiment.manifest import Manifest, check_demonstrations, run_demonstrations
+    from coil.experiment.manifest import check_demonstrations, run_demonstrations, strict
     from coil.experiment.problem import Problem, deterministic
     from coil.experiment.rundir import RunDir
 
@@ -431,11 +471,13 @@ def _evaluate(args: argparse.Namespace) -> int:
         config = config.replace(device=check_device(args.device, "--device"))
     config.validate()
     problem = Problem(config, run_demonstrations(run.path, args.demos))
+    problem.check_sizes(args.episodes, "--episodes")
     check_demonstrations(run.path, problem.demos)
+    note = run.unfinished_note()
     agent = run.agent(config.device)
-    if (run / "policy.pt").exists() and "policy.pt" not in Manifest.read(run.path).files:
+    if note is not None:
         print(
-            f"coil evaluate: warning: {run / 'policy.pt'} has no checksum; not verified",
+            f"coil evaluate: note: {note}; scoring the policy of its last checkpoint",
             file=sys.stderr,
         )
     if args.morphology is None:
@@ -448,8 +490,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     print(
         f"  {args.episodes} deterministic episodes: distance per episode {per[0]:.4f} ± "
         f"{per[1]:.4f}; all frames stacked {ev['distance_stacked']:.4f}; demonstrations "
-        f"baseline {baseline:.4f} (W, {config.metric.ground}); return {ev['return_mean']:.1f}"
+        f"baseline {_baseline_text(baseline)} (W, {config.metric.ground}); return "
+        f"{ev['return_mean']:.1f}"
     )
     report = {"run": str(run.path), **ev, "baseline": baseline, "xi": np.asarray(xi).tolist()}
-    print(json.dumps(report))
+    print(json.dumps(strict(report), allow_nan=False))
     return 0

@@ -57,20 +57,26 @@ from coil.experiment.callbacks import (
     SectionClock,
 )
 from coil.experiment.checkpoint import open_checkpoint, state_bytes, write_checkpoint
-from coil.experiment.config import RunConfig
+from coil.experiment.config import RunConfig, replay_size
 from coil.experiment.learner import make_learning_step
 from coil.experiment.manifest import (
+    RUN_NAMES,
     check_demonstrations,
+    check_run_entries,
+    json_bytes,
     load_npz,
     load_torch,
     npz_bytes,
     record_run_files,
     record_run_start,
+    remove_stale_temporaries,
+    strict,
     torch_bytes,
     write_bytes_atomic,
 )
 from coil.experiment.problem import EVAL_SEED, Problem, deterministic
 from coil.experiment.rundir import RunDir
+from coil.experiment.runlock import RunLock
 from coil.experiment.tasks import Method, get_method
 from coil.imitation import PretrainContext, RewarderContext, build_rewarder
 from coil.metrics.background import BackgroundScores, EpisodeDistances
@@ -156,7 +162,7 @@ class CoImitation:
         act_dim = self.env.action_space.shape[0]
         sac = dataclasses.replace(cfg.sac, absorbing=p.absorbing, device=cfg.device, seed=cfg.seed)
         agent = SAC(obs_dim, act_dim, p.space.dim, sac)
-        capacity = min(cfg.replay_capacity, cfg.schedule.total_steps + 10_000)
+        capacity = replay_size(cfg)
         replay = ReplayBuffer(capacity, obs_dim, act_dim, p.space.dim, p.feat_dim, seed=cfg.seed)
         return agent, replay
 
@@ -424,7 +430,18 @@ class CoImitation:
         """Algorithm 1 up to ``schedule.total_steps``: episodes on the current body ξ, its score
         y(ξ) when its block ends, the next body from the optimiser; evaluations and checkpoints
         on schedule; a final evaluation of the best body. Episode distances are computed on a
-        worker beside the learner and collected before anything needs them."""
+        worker beside the learner and collected before anything needs them. The run directory's
+        lock (:mod:`coil.experiment.runlock`) is held from the first write to the last."""
+        try:
+            return self._run(resume)
+        finally:
+            if self._lock is not None:
+                self._lock.release()
+
+    _lock: RunLock | None = None  # held while the run writes its directory
+
+    def _run(self, resume: bool) -> dict[str, Any]:
+        """The run itself; :meth:`run` releases the lock that :meth:`_prepare` takes."""
         self._prepare(resume)
         st, sched = self.state, self.config.schedule
         self._started = time.perf_counter() - st.wall_s
@@ -478,21 +495,29 @@ class CoImitation:
         return st.episodes % sched.checkpoint_every_episodes == 0 or st.steps >= sched.total_steps
 
     def _prepare(self, resume: bool) -> None:
-        """Validate, then load the checkpoint or start the run directory and pre-train."""
+        """Validate, take the run directory's lock, then load the checkpoint or start the run
+        directory and pre-train. What can refuse is decided before a file is written: settings
+        and sizes (checked by the :class:`Problem` already), another live writer, links among
+        the run's files, a run already there."""
         self.config.validate()  # before anything is written
         self.resumed = resume
         if resume:
             check_demonstrations(self.dir, self.demos)
+        self._lock = RunLock(self.dir).acquire()  # creates the directory; one writer at a time
+        check_run_entries(self.dir, "resume the run" if resume else "start a run there")
+        remove_stale_temporaries(self.dir)  # of writes a kill cut short
+        if resume:
             self.load_checkpoint()
             return
-        if (self.dir / "checkpoint").exists():
+        held = [m for m in RUN_NAMES if (self.dir / m).exists()]  # a fresh run: none of them
+        if held:
             raise RunDirectoryError(
-                f"{self.dir} already holds a run; use --resume to continue "
+                f"{self.dir} already holds a run ({held[0]}); use --resume to continue "
                 "it or choose another --out"
             )
-        self.dir.mkdir(parents=True, exist_ok=True)
-        self.config.save(self.dir / "config.json")
-        record_run_start(self.dir, self.demos)
+        config = json.dumps(self.config.to_dict(), indent=2).encode()  # as RunConfig.save
+        record_run_start(self.dir, self.demos, config)  # the manifest first, then the file
+        write_bytes_atomic(self.dir / "config.json", config)
         self.pretrain()
 
     def _queue_episode(
@@ -573,10 +598,11 @@ class CoImitation:
             self.callbacks.on_evaluation(self, {**ev, **record})
 
     def finish(self) -> dict[str, Any]:
-        """Write ``policy.pt``, ``final_morphology.json`` and ``summary.json`` (in the manifest)."""
+        """Write ``policy.pt`` and ``final_morphology.json``, record them and ``summary.json``
+        in the manifest, then write ``summary.json`` (strict JSON: a missing number is null):
+        a run with a summary.json is finished and verifies; one killed before it resumes."""
         st = self.state
         xi_best = self.best_morphology()
-        hashes = {"policy.pt": write_bytes_atomic(self.dir / "policy.pt", self._agent_bytes())}
         evals = self.run_dir.table("evaluations")
         summary = {
             "task": self.config.task,
@@ -596,13 +622,16 @@ class CoImitation:
             "tool_version": coil.__version__,
             "versions": coil.versions(),  # coil, torch, mujoco, gymnasium, numpy, ot, botorch
         }
-        for name, value in (
-            ("final_morphology.json", summary["best_morphology"]),
-            ("summary.json", summary),
-        ):
-            hashes[name] = write_bytes_atomic(self.dir / name, json.dumps(value, indent=1).encode())
-        record_run_files(self.dir, hashes)
-        return summary
+        files = {
+            "policy.pt": self._agent_bytes(),
+            "final_morphology.json": json_bytes(summary["best_morphology"]),
+            "summary.json": json_bytes(summary),
+        }
+        for name in ("policy.pt", "final_morphology.json"):
+            write_bytes_atomic(self.dir / name, files[name])
+        record_run_files(self.dir, files)
+        write_bytes_atomic(self.dir / "summary.json", files["summary.json"])  # last: finished
+        return strict(summary)
 
     def _agent_bytes(self) -> bytes:
         """The agent's checkpoint (what ``SAC.save`` writes), in memory."""

@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from coil.errors import ConfigError
+from coil.errors import ConfigError, quote
 from coil.rl.sac import SACConfig
 
 # The sections and RunConfig are frozen dataclasses: a config is changed by making a new one
@@ -444,7 +444,9 @@ def _type_error(message: str, given: dict[str, Any]) -> ConfigError:
     match = re.search(r'key "cfg\.([\w.]+)"', message)
     if match and match.group(1) in given:
         key = match.group(1)
-        return ConfigError(f"{key}: expected {_describe(_key_types()[key])}, got {given[key]!r}")
+        return ConfigError(
+            f"{key}: expected {_describe(_key_types()[key])}, got {quote(given[key])}"
+        )
     return ConfigError(f"invalid settings: {' '.join(message.split())[:300]}")
 
 
@@ -663,9 +665,17 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
     if path.is_dir():
         raise ConfigError(f"{path} is a directory; expected a JSON file of settings")
     try:
-        text = path.read_text()
+        with path.open("rb") as f:  # at most the limit: /dev/zero is not read to the end
+            raw = f.read(MAX_CONFIG_BYTES + 1)
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: no such configuration file") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(
+            f"{path}: larger than {MAX_CONFIG_BYTES // 1024} KiB; a file of settings is a few "
+            "KiB (is this the right file?)"
+        )
+    try:
+        text = raw.decode()
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not a text (JSON) file") from None
     if path.suffix.lower() in (".yaml", ".yml"):
@@ -813,7 +823,7 @@ def check_setting(key: str, value: Any) -> None:
     """Refuse a value :data:`CONSTRAINTS` does not allow, naming the setting and the rule."""
     rule = CONSTRAINTS.get(key)
     if rule is not None and not rule[0](value):
-        raise ConfigError(f"{key} = {value!r} is not allowed; expected {rule[1]}")
+        raise ConfigError(f"{key} = {quote(value)} is not allowed; expected {rule[1]}")
 
 
 def _get(config: Any, key: str) -> Any:
@@ -881,9 +891,10 @@ def validate_config(config: RunConfig, check_device: bool = True) -> None:
         names = {f.name for f in dataclasses.fields(config_cls)}
         options = {k: v for k, v in config.rewarder_options().items() if k in names}
         try:
-            config_cls(**options)
+            rewarder_config = config_cls(**options)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{rewarder}: {' '.join(str(exc).split())}") from None
+        check_batch_sizes(config, getattr(rewarder_config, "batch_size", None))
     if config.morphology is not None:
         if method.adapts_morphology:
             raise ConfigError(
@@ -901,3 +912,31 @@ def validate_config(config: RunConfig, check_device: bool = True) -> None:
 
 
 _check_device = check_device
+
+
+# --------------------------------------------------------------------------------- sizes
+#: The largest ``--config`` file read: settings are a few KiB, so a bigger file is a mistake.
+MAX_CONFIG_BYTES = 1 << 20
+
+
+def replay_size(config: RunConfig) -> int:
+    """Transitions the run's replay holds: ``replay_capacity``, but no more than the run can
+    fill (its steps, plus room for a resume to a longer budget)."""
+    return min(config.replay_capacity, config.schedule.total_steps + 10_000)
+
+
+def check_batch_sizes(config: RunConfig, rewarder_batch: int | None) -> None:
+    """Refuse a batch the replay can never fill: the learning step waits for one, so the run
+    would end without a single update. ``rewarder_batch``: the rewarder's batch in effect."""
+    size = replay_size(config)
+    rewarder = (
+        "rewarder.batch_size" if config.rewarder.batch_size is not None else "the rewarder's batch"
+    )
+    for name, batch in (("sac.batch_size", config.sac.batch_size), (rewarder, rewarder_batch)):
+        if isinstance(batch, int) and batch > size:
+            raise ConfigError(
+                f"{name} = {batch:,} is larger than the replay buffer ({size:,} transitions: "
+                f"min(replay_capacity {config.replay_capacity:,}, schedule.total_steps "
+                f"{config.schedule.total_steps:,} + 10 000)), so no update would ever run; "
+                f"expected ≤ {size:,}"
+            )

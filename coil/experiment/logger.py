@@ -1,15 +1,23 @@
 """Run metrics: CSV tables (one per kind of row) and TensorBoard scalars.
 
 Rows carry the episode they belong to, so a resumed run can cut every table back to its last
-checkpoint and continue without lost or duplicated episodes.
+checkpoint and continue without lost or duplicated episodes. Every rewrite (the cut, a table's
+header) goes to a temporary file renamed over the table, so a kill at any moment leaves the old
+table or the new one; rows are appended to a table opened without following links, and a table
+with another hard link is copied first (the other name keeps its content). A row cut short by a
+kill is dropped when the table is read or cut.
 """
 
 from __future__ import annotations
 
 import csv
+import io
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from coil.experiment.manifest import NO_SPACE, write_bytes_atomic
 
 TABLES = ("episodes", "morphologies", "evaluations", "losses")
 
@@ -41,19 +49,17 @@ class RunLogger:
         """
         path = self.path(table)
         if table not in self._columns:
-            if path.exists() and path.stat().st_size > 0:
-                with path.open() as f:
-                    self._columns[table] = next(csv.reader(f))
+            header = _complete_rows(path)[:1] if path.exists() else []
+            if header:
+                self._columns[table] = header[0]
             else:
                 self._columns[table] = list(values)
-                with path.open("w", newline="") as f:
-                    csv.writer(f).writerow(self._columns[table])
+                write_bytes_atomic(path, _csv_bytes([self._columns[table]]))
         columns = self._columns[table]
         unknown = set(values) - set(columns)
         if unknown and not lenient:
             raise KeyError(f"{table}.csv has no columns {sorted(unknown)}")
-        with path.open("a", newline="") as f:
-            csv.writer(f).writerow([_fmt(values.get(c, "")) for c in columns])
+        _append(path, _csv_bytes([[_fmt(values.get(c, "")) for c in columns]]))
 
     def scalars(self, step: int, prefix: str, values: dict[str, float]) -> None:
         if self._tb is None:
@@ -76,15 +82,13 @@ class RunLogger:
         path = self.path(table)
         if not path.exists():
             return
-        with path.open() as f:
-            rows = list(csv.reader(f))
+        rows = _complete_rows(path)
         if not rows:
             return
         header, body = rows[0], rows[1:]
         col = header.index("episode")
-        kept = [r for r in body if r and keep(int(float(r[col])))]
-        with path.open("w", newline="") as f:
-            csv.writer(f).writerows([header, *kept])
+        kept = [r for r in body if len(r) == len(header) and keep(int(float(r[col])))]
+        write_bytes_atomic(path, _csv_bytes([header, *kept]))  # the old table until renamed
 
     def close(self) -> None:
         if self._tb is not None:
@@ -93,8 +97,48 @@ class RunLogger:
 
 
 def read_table(path: Path) -> list[dict[str, str]]:
-    with Path(path).open() as f:
-        return list(csv.DictReader(f))
+    """The rows of a table, without a last row cut short (a kill, or a writer still at it)."""
+    rows = _complete_rows(Path(path))
+    if not rows:
+        return []
+    header = rows[0]
+    return [dict(zip(header, r, strict=True)) for r in rows[1:] if len(r) == len(header)]
+
+
+def _complete_rows(path: Path) -> list[list[str]]:
+    """The CSV rows of ``path`` up to its last complete line."""
+    text = path.read_text()
+    if not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]  # a last line without its newline was cut short
+    return [r for r in csv.reader(io.StringIO(text)) if r]
+
+
+def _csv_bytes(rows: list[list[Any]]) -> bytes:
+    buf = io.StringIO()
+    csv.writer(buf).writerows(rows)
+    return buf.getvalue().encode()
+
+
+def _append(path: Path, data: bytes) -> None:
+    """Append ``data`` to ``path`` (which exists), never through a symbolic link; a file with
+    other hard links is first replaced by a copy of its own, so they keep their content."""
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC)
+    try:
+        if os.fstat(fd).st_nlink > 1:
+            os.close(fd)
+            fd = -1
+            write_bytes_atomic(path, path.read_bytes())  # a file of its own, same content
+            fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC)
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view) :]
+    except OSError as exc:
+        if exc.errno in NO_SPACE:
+            raise OSError(exc.errno, f"no space left writing {path} ({exc.strerror})") from None
+        raise
+    finally:
+        if fd >= 0:
+            os.close(fd)
 
 
 def _fmt(value: Any) -> Any:

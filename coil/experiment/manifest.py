@@ -15,6 +15,12 @@ file is never silently used.
 Writes go through :func:`write_bytes_atomic` (a temporary file in the same directory, then a
 rename), so an interrupted write leaves the previous file, and a full disk is an ``OSError`` that
 names the file.
+
+Manifests are required: a run or checkpoint without one is refused (its files cannot be told
+from damaged ones) unless the command runs inside :func:`accepting_unverified` (``--unverified``),
+which warns once and goes on. A manifest carries the sha256 of its own content
+(``self_sha256``), so an edited manifest is told apart from an edited file. JSON that coil writes
+is strict (:func:`json_bytes`: a NaN or infinity is written as ``null``).
 """
 
 from __future__ import annotations
@@ -23,9 +29,13 @@ import errno
 import hashlib
 import io
 import json
+import math
 import os
+import sys
 import tempfile
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Any
 
@@ -78,12 +88,53 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> str:
 
 
 def torch_bytes(obj: Any) -> bytes:
-    """``torch.save`` into memory (then written with :func:`write_bytes_atomic`)."""
+    """``torch.save`` of :func:`canonical` ``obj`` into memory (then written with
+    :func:`write_bytes_atomic`): equal content gives equal bytes, so a resumed run's
+    ``policy.pt`` is byte for byte the uninterrupted run's."""
     import torch
 
     buf = io.BytesIO()
-    torch.save(obj, buf)
+    torch.save(canonical(obj), buf)
     return buf.getvalue()
+
+
+def canonical(obj: Any) -> Any:
+    """``obj`` rebuilt so that pickling it depends on its values only.
+
+    Pickle refers back to an object it has already written by identity, so two equal state
+    dicts serialise differently when one shares a string or container the other holds twice
+    (an optimiser's ``'lr'`` key is the interned literal in a fresh run, a new string after
+    ``load_state_dict``). Here every string is interned, every container is new and every tensor
+    owns its storage: no sharing but that of equal strings, in both."""
+    import torch
+
+    if isinstance(obj, torch.Tensor):
+        return obj.detach().clone()
+    if isinstance(obj, str):
+        return sys.intern(str(obj))
+    if isinstance(obj, dict):
+        return {canonical(k): canonical(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [canonical(v) for v in obj]
+    if isinstance(obj, tuple):
+        return tuple(canonical(v) for v in obj)
+    return obj
+
+
+def strict(value: Any) -> Any:
+    """``value`` with every NaN or infinite float replaced by ``None`` (JSON has no NaN)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [strict(v) for v in value]
+    return value
+
+
+def json_bytes(value: Any, indent: int | None = 1, sort_keys: bool = False) -> bytes:
+    """Strict JSON of ``value`` (:func:`strict`: NaN and infinities as ``null``)."""
+    return json.dumps(strict(value), indent=indent, sort_keys=sort_keys, allow_nan=False).encode()
 
 
 def npz_bytes(arrays: Mapping[str, Any]) -> bytes:
@@ -109,18 +160,60 @@ RUN_FILES = (
     "losses.csv",
 )
 RUN_DIRS = ("checkpoint", "checkpoint.tmp", "checkpoint.old", "tensorboard")
+#: What a run directory holds once a run has started in it.
+RUN_MARKERS = ("config.json", "manifest.json", "checkpoint", "summary.json", "policy.pt")
+#: Every name a run writes: a fresh run starts in a directory holding none of them.
+RUN_NAMES = (*RUN_FILES, *RUN_DIRS)
+
+
+def check_run_entries(directory: str | os.PathLike, action: str = "write there") -> None:
+    """Refuse ``directory`` if one of a run's own names in it is a symbolic link (coil would
+    write, rewrite or remove through it, perhaps outside the run) or not the kind of entry a run
+    writes; decided before anything is touched. The run directory itself may be a link."""
+    directory = Path(directory)
+    for name in RUN_NAMES:
+        path = directory / name
+        if path.is_symlink():
+            raise RunDirectoryError(
+                f"{path} is a symbolic link (to {os.readlink(path)}); coil writes a run's files "
+                f"only inside its directory, so it will not {action} (replace the link by the "
+                "file or folder itself)"
+            )
+        if path.exists() and (path.is_dir() != (name in RUN_DIRS)):
+            kind = "folder" if name in RUN_DIRS else "file"
+            raise RunDirectoryError(
+                f"{path} is not a {kind} as a run writes it; coil will not {action}"
+            )
+
+
+def remove_stale_temporaries(directory: str | os.PathLike) -> list[str]:
+    """Remove the temporary files (``.NAME.XXXXXXXX.tmp``, :func:`write_bytes_atomic`) that a
+    writer killed mid-write left beside a run's own files; call it holding the run's lock.
+    Returns the names removed."""
+    removed = []
+    for path in Path(directory).glob(".*.tmp"):
+        name = path.name[1:].removesuffix(".tmp").rpartition(".")[0]
+        if name in RUN_FILES and path.is_file() and not path.is_symlink():
+            path.unlink(missing_ok=True)
+            removed.append(path.name)
+    return removed
 
 
 def clear_run_files(directory: str | os.PathLike) -> None:
     """Remove a run's own files from ``directory`` so a run can start there afresh; anything
-    else (a user's notes, a sweep's log) is kept."""
+    else (a user's notes, a sweep's log) is kept.
+
+    Whether it may is decided first (:func:`check_run_entries`: a link refuses it all, nothing
+    removed); ``config.json`` goes last, so a clear cut short is recognised and done again."""
     import shutil
 
     directory = Path(directory)
-    for name in RUN_FILES:
-        (directory / name).unlink(missing_ok=True)
+    check_run_entries(directory, "remove the run's files")
     for name in RUN_DIRS:
-        shutil.rmtree(directory / name, ignore_errors=True)
+        if (directory / name).exists():
+            shutil.rmtree(directory / name)
+    for name in sorted(RUN_FILES, key=lambda n: n == "config.json"):
+        (directory / name).unlink(missing_ok=True)
 
 
 # --------------------------------------------------------------------------------- reading
@@ -180,6 +273,38 @@ def _first_line(exc: BaseException) -> str:
 
 
 # --------------------------------------------------------------------------------- manifests
+_ACCEPT_UNVERIFIED: ContextVar[bool] = ContextVar("accept_unverified", default=False)
+_WARNED: set[str] = set()
+
+
+@contextmanager
+def accepting_unverified(accept: bool = True) -> Iterator[None]:
+    """Within: a run or checkpoint without a manifest (or a file it does not record) is used
+    with a warning instead of refused: what ``--unverified`` asks for."""
+    token = _ACCEPT_UNVERIFIED.set(bool(accept))
+    try:
+        yield
+    finally:
+        _ACCEPT_UNVERIFIED.reset(token)
+
+
+def _unverified(problem: str) -> None:
+    """Refuse ``problem`` (a missing manifest or checksum), or warn once under ``--unverified``."""
+    if not _ACCEPT_UNVERIFIED.get():
+        raise IntegrityError(
+            f"{problem}; refusing to use files coil cannot verify (pass --unverified to use "
+            "them anyway)"
+        )
+    if problem not in _WARNED:
+        _WARNED.add(problem)
+        print(f"coil: warning: {problem}; not verified (--unverified)", file=sys.stderr)
+
+
+def _self_sha256(data: Mapping[str, Any]) -> str:
+    body = {k: v for k, v in data.items() if k != "self_sha256"}
+    return sha256_bytes(json.dumps(body, sort_keys=True).encode())
+
+
 class Manifest:
     """The checksums of one directory's files (a run directory or a checkpoint)."""
 
@@ -191,7 +316,10 @@ class Manifest:
 
     @classmethod
     def read(cls, directory: str | os.PathLike, kind: str = RUN_FORMAT) -> Manifest:
-        """The directory's manifest; an empty one if it has none (a run from an older coil)."""
+        """The directory's manifest; an empty one if it has none (see :attr:`exists`).
+
+        A manifest whose own checksum (``self_sha256``, written since coil checks it) does not
+        match its content was edited or damaged, and is refused."""
         m = cls(directory, kind)
         if m.path.exists():
             data = read_json_object(m.path, "manifest")
@@ -199,7 +327,22 @@ class Manifest:
                 raise IntegrityError(
                     f"{m.path}: not a {kind} (format {data.get('format')!r}); damaged file?"
                 )
+            if "self_sha256" in data and data["self_sha256"] != _self_sha256(data):
+                raise IntegrityError(
+                    f"{m.path} was edited or damaged after coil wrote it (its content no longer "
+                    "matches its own sha256); refusing to trust the checksums in it"
+                )
             m.data = data
+        return m
+
+    @classmethod
+    def require(cls, directory: str | os.PathLike, kind: str = RUN_FORMAT) -> Manifest:
+        """:meth:`read`, refusing a directory without a manifest (unless
+        :func:`accepting_unverified`)."""
+        m = cls.read(directory, kind)
+        if not m.exists:
+            what = "run" if kind == RUN_FORMAT else "checkpoint"
+            _unverified(f"{m.path} is missing, so the {what}'s files cannot be verified")
         return m
 
     @property
@@ -218,23 +361,31 @@ class Manifest:
             "bytes": path.stat().st_size,
         }
 
+    def record_bytes(self, name: str, data: bytes) -> None:
+        """Record ``name`` as holding ``data`` (written after the manifest, or before)."""
+        self.files[name] = {"sha256": sha256_bytes(data), "bytes": len(data)}
+
     def write(self) -> None:
+        self.data["self_sha256"] = _self_sha256(self.data)
         write_bytes_atomic(self.path, json.dumps(self.data, indent=1, sort_keys=True).encode())
 
     def verify(self, name: str, required: bool = False) -> bool:
         """Check ``name`` against its recorded sha256; True when it was recorded and matches.
 
         A mismatch raises :class:`IntegrityError` naming the file. An unrecorded file passes
-        (returns False) unless ``required``.
+        (returns False) unless ``required``: then it is refused (or, under
+        :func:`accepting_unverified`, used with a warning).
         """
         path = self.directory / name
         entry = self.files.get(name)
         if entry is None:
-            if required:
-                raise IntegrityError(
-                    f"{path}: no checksum recorded in {self.path}; coil did not finish writing "
-                    "it (an interrupted run?)"
+            if required and self.exists:
+                _unverified(
+                    f"{path} has no checksum in {self.path} (coil did not finish writing it: an "
+                    "interrupted run? coil train --resume finishes it)"
                 )
+            elif required:
+                _unverified(f"{self.path} is missing, so {path} cannot be verified")
             return False
         if not path.is_file():
             raise IntegrityError(f"{path} is missing (recorded in {self.path})")
@@ -246,10 +397,10 @@ class Manifest:
             )
         return True
 
-    def verify_all(self, names: Iterable[str] | None = None) -> list[str]:
+    def verify_all(self, names: Iterable[str] | None = None, required: bool = False) -> list[str]:
         """Verify ``names`` (default: every recorded file); returns the names verified."""
         names = list(self.files) if names is None else list(names)
-        return [n for n in names if self.verify(n)]
+        return [n for n in names if self.verify(n, required)]
 
 
 # --------------------------------------------------------------------------------- demonstrations
@@ -294,10 +445,18 @@ def run_demonstrations(run_dir: str | os.PathLike, explicit: str | os.PathLike |
             f"{run_dir} trained on the demonstrations {recorded}, which no longer exists; "
             f"pass --demos with a copy of it (sha256 {sha[:16]}…)"
         )
-    if sha256_file(recorded) != sha:
+    actual = sha256_file(recorded)
+    if actual != sha:
+        # the manifest checked its own sha256 when it was read (if it has one): then the file
+        # changed; an older manifest cannot tell which of the two did
+        which = (
+            f"{recorded} changed since {run_dir} trained on it"
+            if "self_sha256" in manifest.data
+            else f"{recorded} or {manifest.path} changed since {run_dir} trained on it"
+        )
         raise IntegrityError(
-            f"{recorded} changed since {run_dir} trained on it (sha256 recorded {sha[:16]}…); "
-            "refusing to mix demonstrations (pass --demos with the original file)"
+            f"{which} (sha256 now {actual[:16]}…, recorded {sha[:16]}…); refusing to mix "
+            "demonstrations (pass --demos with the original file)"
         )
     return Demonstrations.load(recorded)
 
@@ -313,24 +472,32 @@ def check_demonstrations(run_dir: str | os.PathLike, demos: Any) -> None:
         )
 
 
-def record_run_start(run_dir: str | os.PathLike, demos: Any) -> None:
-    """Record ``config.json`` and the demonstrations at the start of a fresh run."""
+def record_run_start(run_dir: str | os.PathLike, demos: Any, config: bytes) -> None:
+    """Record ``config.json`` (its bytes, written after) and the demonstrations at the start of
+    a fresh run: the manifest comes first, so a run directory with a config.json always has
+    one."""
     manifest = Manifest.read(run_dir)
-    manifest.record("config.json")
+    manifest.record_bytes("config.json", config)
     manifest.data["demonstrations"] = demonstrations_record(demos)
     manifest.write()
 
 
-def record_run_files(run_dir: str | os.PathLike, hashes: Mapping[str, str | None]) -> None:
-    """Add (or update) files of a run to its manifest."""
+def record_run_files(run_dir: str | os.PathLike, hashes: Mapping[str, str | bytes | None]) -> None:
+    """Add (or update) files of a run to its manifest: by sha256 (the file is written), or by
+    content (``bytes``: the file is written after the manifest)."""
     manifest = Manifest.read(run_dir)
-    for name, sha in hashes.items():
-        manifest.record(name, sha)
+    for name, value in hashes.items():
+        if isinstance(value, bytes):
+            manifest.record_bytes(name, value)
+        else:
+            manifest.record(name, value)
     manifest.write()
 
 
 def verify_run(run_dir: str | os.PathLike, names: Iterable[str] = ("config.json",)) -> Manifest:
-    """Verify a run's ``names`` against its manifest (unrecorded files pass)."""
-    manifest = Manifest.read(run_dir)
-    manifest.verify_all(names)
+    """Verify a run's ``names`` (those that exist) against its manifest: a run without a
+    manifest, or a file it does not record, is refused unless :func:`accepting_unverified`."""
+    manifest = Manifest.require(run_dir)
+    if manifest.exists:
+        manifest.verify_all([n for n in names if (manifest.directory / n).exists()], True)
     return manifest

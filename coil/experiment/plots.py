@@ -451,12 +451,18 @@ def plot_runs(
     paths: Iterable[str | os.PathLike],
     out_prefix: str | os.PathLike | None = None,
     metric: str = "distance_stacked",
+    note: Callable[[str], None] | None = None,
 ) -> list[Path]:
     """The distance figure (and, where a method adapts the body, the morphology figure; on a
     terminating task, the episode-length figure) of the runs in ``paths`` (one task), saved as
     ``PREFIX_distance``, ``PREFIX_morphology`` and ``PREFIX_episode_length`` (PNG + PDF).
-    Returns the files written."""
+    ``note`` hears of each run that is unfinished (live or interrupted): it shows its rows so
+    far. Returns the files written."""
     runs = load_runs(paths)
+    for run in runs:
+        text = RunDir(run.path).unfinished_note() if note is not None else None
+        if text is not None:
+            note(f"{text}; plotting its rows so far")
     task = check_one_task(runs)
     prefix = Path(out_prefix) if out_prefix is not None else default_prefix(runs)
     written = save_figure(distance_figure(runs, metric), f"{prefix}_distance")

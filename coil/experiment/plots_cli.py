@@ -1,4 +1,9 @@
-"""``coil plot``, ``coil video``, ``coil sweep``: figures, videos and sweeps of runs."""
+"""``coil plot``, ``coil video``, ``coil sweep``: figures, videos and sweeps of runs.
+
+They read runs (a live one too: they say it is unfinished), verified against the runs' manifests
+(``--unverified`` reads a run without one). ``video`` and ``sweep`` need optional packages; a
+missing one is a one-line error naming what to ``pip install``.
+"""
 
 from __future__ import annotations
 
@@ -41,6 +46,7 @@ def _add_plot(subparsers) -> None:
         choices=["distance_stacked", "distance_mean"],
         help="all evaluation frames stacked (default), or the mean over episodes",
     )
+    _add_unverified(p)
     p.set_defaults(func=_plot)
 
 
@@ -83,6 +89,7 @@ def _add_video(subparsers) -> None:
         help="body: re-simulate the shipped expert that recorded the demonstrations (cheetah "
         "tasks); markers: a stick figure from the file's markers (mocap); auto: body if possible",
     )
+    _add_unverified(v)
     v.set_defaults(func=_video)
 
 
@@ -149,6 +156,18 @@ def _add_sweep(subparsers) -> None:
     s.set_defaults(func=_sweep)
 
 
+def _add_unverified(p: argparse.ArgumentParser) -> None:
+    from coil.experiment.cli import _add_unverified as add
+
+    add(p)
+
+
+#: What ``coil video`` and ``coil sweep`` import beyond coil's own dependencies, and how to get it.
+VIDEO_PACKAGES = ("imageio_ffmpeg",)
+VIDEO_PIP = "imageio-ffmpeg (coil's [video] extra)"
+SWEEP_PIP = "'ray[default]' (coil's [ray] extra)"
+
+
 def _positive(text: str) -> int:
     from coil.experiment.cli import positive_int
 
@@ -172,20 +191,31 @@ def _plot(args: argparse.Namespace) -> int:
     from coil.experiment.plots import plot_runs
 
     # The runs' config.json and summary.json are verified as they are read.
-    for path in plot_runs(args.runs, args.out, args.metric):
+    for path in plot_runs(args.runs, args.out, args.metric, note=_note("coil plot")):
         print(path)
     return 0
 
 
+def _note(command: str):
+    """A reader's note about a run it reads before it finished, printed on stderr."""
+    return lambda text: print(f"{command}: note: {text}", file=sys.stderr)
+
+
 def _video(args: argparse.Namespace) -> int:
-    from coil.experiment.manifest import run_demonstrations
+    from coil.errors import require_module
+    from coil.experiment.manifest import run_demonstrations, strict
     from coil.experiment.rundir import RunDir
     from coil.experiment.video import RendererUnavailable, render_video
 
+    for module in VIDEO_PACKAGES:  # MP4 and GIF both go through ffmpeg: before any work
+        require_module(module, "coil video", VIDEO_PIP)
     run = RunDir(args.run_dir)
     run.config()  # a run directory, its config.json as it was written
     run.policy_path()  # policy.pt (or the checkpoint's agent) as it was written
     demos = run_demonstrations(args.run_dir, args.demos)  # the recorded file, checked
+    note = run.unfinished_note()
+    if note is not None:
+        _note("coil video")(f"{note}; rendering the policy of its last checkpoint")
     try:
         result = render_video(
             args.run_dir,
@@ -203,7 +233,7 @@ def _video(args: argparse.Namespace) -> int:
         return 2
     for path in result["files"]:
         print(path)
-    print(json.dumps(result))
+    print(json.dumps(strict(result), allow_nan=False))
     return 0
 
 
@@ -243,6 +273,9 @@ def _sweep(args: argparse.Namespace) -> int:
         for spec in specs:
             print(f"{spec.status:7s} {spec.dir}")
         return 0
+    from coil.errors import require_module
+
+    require_module("ray", "coil sweep", SWEEP_PIP)
     try:
         result = run_sweep(
             specs, address=args.address, num_cpus=args.num_cpus, gpus_per_run=args.gpus_per_run

@@ -3,19 +3,29 @@
 Everything here follows from the task and the metric settings alone — no networks, no replay —
 so evaluating a policy, rendering a video or measuring a baseline builds a :class:`Problem` and
 nothing else. The training loop builds one too and adds the learners around it.
+
+What the demonstrations must be is checked here, before any distance is computed: their ``dt``
+must be the environment's (frames are compared one to one, so demonstrations at another rate are
+refused, not resampled), they must hold the features the task compares (the error names the
+file), and every exact distance the run will solve must fit :data:`MAX_COST_CELLS` (the
+network simplex needs a dense cost matrix: time and memory grow with its cells). With one
+demonstration episode there is no baseline (``nan`` here, ``null`` in JSON files).
 """
 
 from __future__ import annotations
 
 import functools
+import math
+import os
 from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from coil.demos.format import Demonstrations
+from coil.demos.format import DemonstrationFormatError, Demonstrations
 from coil.envs.rollout import UnitActions, rollout
+from coil.errors import ConfigError
 from coil.experiment.config import RunConfig
 from coil.experiment.tasks import Task, get_task
 from coil.markers import column_indices, is_position
@@ -23,6 +33,27 @@ from coil.metrics.wasserstein import demonstrations_baseline, episode_distances,
 
 #: Reset seeds of evaluation episodes (episode ``i`` uses ``EVAL_SEED + i``).
 EVAL_SEED = 2_000_003
+
+#: The largest exact distance a run solves, in cost-matrix cells (rows × columns), unless the
+#: environment variable ``COIL_MAX_COST_CELLS`` says otherwise. 4·10⁸ cells: about 6.4 GB for
+#: the cost and transport matrices (8 bytes each per cell); the cheetah's evaluation, 10 010 ×
+#: 10 010 frames (10⁸ cells), takes 2–3 minutes of network simplex.
+MAX_COST_CELLS = 400_000_000
+BYTES_PER_CELL = 16
+
+
+def max_cost_cells() -> int:
+    """:data:`MAX_COST_CELLS`, or ``COIL_MAX_COST_CELLS`` when set (a positive integer)."""
+    text = os.environ.get("COIL_MAX_COST_CELLS", "").strip()
+    if not text:
+        return MAX_COST_CELLS
+    try:
+        value = int(float(text))
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ConfigError(f"COIL_MAX_COST_CELLS = {text[:40]!r}; expected a positive integer")
+    return value
 
 
 def deterministic(agent: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
@@ -60,13 +91,85 @@ class Problem:
         self.pos_cols = np.array([i for i, n in enumerate(self.phi_names) if is_position(n)])
         self.absorbing = self.task.absorbing
         self.feat_dim = len(self.phi_names) + int(self.absorbing)
-        self.demos = (demos if demos is not None else self.task.demos()).select(self.phi_names)
+        given = demos if demos is not None else self.task.demos()
+        self.check_dt(given, base.dt)
+        self.demos = self._select(given)
         self.demo_positions = [e[:, self.pos_cols] for e in self.demos.episodes]
-        self.baseline = (
+        self.check_sizes(config.schedule.eval_episodes, "schedule.eval_episodes")
+        self.baseline = (  # nan: one episode has no baseline (null in summary.json)
             demonstrations_baseline(self.demo_positions, self.ground)
             if len(self.demo_positions) > 1
             else float("nan")
         )
+
+    # ------------------------------------------------------------------ checks
+    def _where(self, demos: Demonstrations) -> str:
+        source = demos.source or {}
+        return source.get("path") or f"the demonstrations of task {self.config.task}"
+
+    def check_dt(self, demos: Demonstrations, env_dt: float) -> None:
+        """Refuse demonstrations recorded at another rate than the environment steps: the
+        distance compares frames one to one, so their speeds would not be comparable."""
+        if not math.isclose(demos.dt, env_dt, rel_tol=1e-6):
+            raise DemonstrationFormatError(
+                f"{self._where(demos)}: dt = {demos.dt:g} s per frame, but task "
+                f"{self.config.task}'s environment steps {env_dt:g} s; demonstrations must be "
+                f"recorded (or resampled) at {env_dt:g} s per frame"
+            )
+
+    def _select(self, demos: Demonstrations) -> Demonstrations:
+        """``demos`` restricted to the features this problem compares, or an error naming the
+        file and what it lacks."""
+        try:
+            return demos.select(self.phi_names)
+        except KeyError as exc:
+            have = set(demos.feature_names)
+            missing = [n for n in self.phi_names if n not in have]
+            more = f" and {len(missing) - 3} more" if len(missing) > 3 else ""
+            shown = ", ".join(missing[:3]) + more
+            raise DemonstrationFormatError(
+                f"{self._where(demos)} lacks {len(missing)} of the {len(self.phi_names)} "
+                f"features task {self.config.task} compares ({shown}); recorded on another "
+                "robot, or with other metric.positions / metric.velocities?"
+            ) from exc
+
+    def episode_frames(self) -> int | None:
+        """Frames of the longest episode (its steps + the initial state); ``None`` when the
+        environment sets no limit."""
+        limit = self.config.schedule.max_episode_steps or self.eval_env.spec.max_episode_steps
+        return None if limit is None else int(limit) + 1
+
+    def check_sizes(self, eval_episodes: int, setting: str) -> None:
+        """Refuse, before any work, an exact distance larger than :func:`max_cost_cells`: the
+        baseline's (two longest demonstration episodes), an episode's, and an evaluation's
+        (``eval_episodes`` episodes stacked; ``setting`` names where that number comes from)."""
+        lengths = sorted((len(e) for e in self.demo_positions), reverse=True)
+        frames, demo = self.episode_frames(), sum(lengths)
+        where = self._where(self.demos)
+        steps = "schedule.max_episode_steps + 1"
+        checks = []
+        if frames is not None:
+            checks += [
+                (
+                    eval_episodes * frames,
+                    demo,
+                    f"an evaluation ({setting} = {eval_episodes} episodes × {frames} frames, "
+                    f"{steps}) against the {demo:,} frames of {where}",
+                ),
+                (frames, demo, f"a training episode ({frames} frames) against {where}"),
+            ]
+        if len(lengths) > 1:
+            checks.append((lengths[0], lengths[1], f"the baseline between two episodes of {where}"))
+        limit = max_cost_cells()
+        for rows, cols, what in checks:
+            cells = rows * cols
+            if cells > limit:
+                raise ConfigError(
+                    f"the exact distance of {what} needs a {rows:,} × {cols:,} cost matrix "
+                    f"({cells:.2g} cells, about {cells * BYTES_PER_CELL / 1e9:.3g} GB); the limit "
+                    f"is {limit:.2g} cells (COIL_MAX_COST_CELLS): use fewer or shorter "
+                    "episodes, or raise the limit"
+                )
 
     def make_env(self) -> gym.Env:
         """A fresh imitator environment, acting in [-1, 1]ⁿ (SAC's action box).

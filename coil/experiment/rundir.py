@@ -3,12 +3,16 @@
 ``coil evaluate``, ``coil video``, ``coil plot`` and ``coil sweep`` read a run through this class:
 the body from ``final_morphology.json``, the policy from ``policy.pt`` (or the checkpoint's agent
 while the run is unfinished), tables from their CSV files. Every file is checked against the run's
-manifest before it is used; nothing here builds environments or networks beyond the one asked for.
+manifest before it is used (a run without one is refused unless the command accepts unverified
+runs, ``--unverified``); nothing here builds environments or networks beyond the one asked for.
+A run may be read while it is written (its writer renames whole files into place): readers say
+so (:meth:`RunDir.unfinished_note`) and retry a checkpoint swapped away under them.
 """
 
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +28,7 @@ from coil.experiment.manifest import (
     read_json_object,
     verify_run,
 )
+from coil.experiment.runlock import live_writer, unfinished_note
 from coil.rl.sac import SAC
 from coil.robots.morphology import MorphologySpace
 
@@ -58,6 +63,15 @@ class RunDir:
             if (self.path / name / "state.json").exists():
                 return self.path / name
         return None
+
+    @property
+    def writer(self) -> dict[str, Any] | None:
+        """The process writing this run now (pid, host, command, started), or ``None``."""
+        return live_writer(self.path)
+
+    def unfinished_note(self) -> str | None:
+        """What a reader says of a run it reads before it finished (live or interrupted)."""
+        return unfinished_note(self.path, self.finished)
 
     @property
     def status(self) -> str:
@@ -125,13 +139,29 @@ class RunDir:
         checkpoint = self.checkpoint
         if checkpoint is None:
             raise RunDirectoryError(f"{self.path} has no policy.pt and no checkpoint yet")
-        Manifest.read(checkpoint, CHECKPOINT_FORMAT).verify("agent.pt")
+        manifest = Manifest.require(checkpoint, CHECKPOINT_FORMAT)
+        if manifest.exists:
+            manifest.verify("agent.pt", required=True)
         return checkpoint / "agent.pt"
 
     def agent(self, device: str = "cpu") -> SAC:
-        """The run's policy as a :class:`SAC` agent on ``device`` (see :meth:`policy_path`)."""
-        path = self.policy_path()
-        load_torch(path, device)  # a damaged file is a one-line IntegrityError naming it
+        """The run's policy as a :class:`SAC` agent on ``device`` (see :meth:`policy_path`).
+
+        While another process writes the run, a checkpoint it swaps away under this read is
+        read again (a few tries)."""
+        for attempt in range(5):
+            try:
+                path = self.policy_path()
+                load_torch(path, device)  # a damaged file: one line naming it
+                return self._sac(path, device)
+            except (FileNotFoundError, IntegrityError, RunDirectoryError):
+                if attempt == 4 or self.finished or self.writer is None:
+                    raise
+                time.sleep(0.2)
+        raise AssertionError("unreachable")
+
+    @staticmethod
+    def _sac(path: Path, device: str) -> SAC:
         try:
             return SAC.load(path, device=device)
         except (KeyError, TypeError, ValueError) as exc:

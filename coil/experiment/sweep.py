@@ -118,10 +118,13 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     from coil.demos.format import Demonstrations
     from coil.experiment.coimitation import CoImitation
     from coil.experiment.manifest import clear_run_files
+    from coil.experiment.runlock import refuse_if_live
 
     status = spec.status
     if status == "done":
         return spec.run.summary()
+    if spec.dir.exists():
+        refuse_if_live(spec.dir, f"{'restart' if status == 'new' else 'resume'} it")
     if status == "new" and spec.dir.exists():
         clear_run_files(spec.dir)  # killed before its first checkpoint: nothing to resume
     spec.dir.mkdir(parents=True, exist_ok=True)
