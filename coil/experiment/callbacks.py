@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 from tqdm.auto import tqdm
 
-from coil.experiment.logger import RunLogger
+from coil.experiment.logger import RunLogger, read_table
 
 if TYPE_CHECKING:
     from coil.experiment.coimitation import CoImitation
@@ -36,6 +36,10 @@ class Callback:
 
     def on_morphology(self, loop: CoImitation, xi: list[float], y: float) -> None:
         """When a body's block is scored: ``y(ξ)`` joined the history."""
+
+    def on_probe(self, loop: CoImitation, row: dict[str, Any]) -> None:
+        """When a probed candidate body is scored (``row``: its ``probes.csv`` row; a probe
+        round runs between a block's score and the next body, see coil/experiment/probes.py)."""
 
     def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
         """When a periodic (or the final) evaluation of the best body is scored (its distances
@@ -78,6 +82,10 @@ class Callbacks(Callback):
     def on_morphology(self, loop: CoImitation, xi: list[float], y: float) -> None:
         for cb in self.callbacks:
             cb.on_morphology(loop, xi, y)
+
+    def on_probe(self, loop: CoImitation, row: dict[str, Any]) -> None:
+        for cb in self.callbacks:
+            cb.on_probe(loop, row)
 
     def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
         for cb in self.callbacks:
@@ -256,6 +264,15 @@ class RunFiles(Callback):
             # off the schedule, an evaluation at the checkpoint's episode can only be the final
             # one, made after the last checkpoint by a run killed while finishing: made again
             self.logger.drop_rows("evaluations", {st.episodes})
+        self._truncate_probes(st.episodes)
+
+    def _truncate_probes(self, episode: int) -> None:
+        """Drop ``probes.csv`` rows of rounds after ``episode`` (a killed run's, after its
+        checkpoint; a run without probes has no such table)."""
+        path = self.logger.path("probes")
+        if path.exists():
+            later = {int(r["episode"]) for r in read_table(path) if int(r["episode"]) > episode}
+            self.logger.drop_rows("probes", later)
 
     def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
         self.logger.row("episodes", **row)
@@ -281,6 +298,11 @@ class RunFiles(Callback):
             **{f"xi_{n}": v for n, v in body.items()},
         )
         self.logger.scalars(st.steps, "morphology", {"y": y, **body})
+
+    def on_probe(self, loop: CoImitation, row: dict[str, Any]) -> None:
+        self.logger.row("probes", **row)
+        if row["used"]:  # one tag per candidate: a round's probes share their step
+            self.logger.scalars(row["steps"], "probe", {f"y_{row['probe']}": row["y"]})
 
     def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
         xi, episode, steps = result["xi"], result["episode"], result["steps"]

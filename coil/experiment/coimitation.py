@@ -20,6 +20,11 @@ trained at all (no prior, no SAC update yet), says nothing about the body: its y
 (``morphologies.csv``, ``measured`` 0) but kept out of the optimiser's history and of the
 reported body.
 
+Probe episodes (issue 23; off unless ``probe.bodies`` or the method, ``coil-probe``, turns them
+on): after a block, deterministic episodes of the current policy on candidate bodies the
+optimiser names, with no learning and nothing stored; their distances join the optimiser's
+history as probe observations before it proposes the next body (:mod:`coil.experiment.probes`).
+
 One loop serves every method: the rewarder and the optimiser come from registries and get what
 they need through context objects (:class:`~coil.imitation.base.RewarderContext`,
 :class:`~coil.morpho.base.OptimizerContext`); logs, checkpoints and the progress bar are
@@ -74,6 +79,7 @@ from coil.experiment.manifest import (
     torch_bytes,
     write_bytes_atomic,
 )
+from coil.experiment.probes import probe_round, probes_due
 from coil.experiment.problem import EVAL_SEED, Problem, deterministic
 from coil.experiment.rundir import RunDir
 from coil.experiment.runlock import RunLock
@@ -81,6 +87,7 @@ from coil.experiment.tasks import Method, get_method
 from coil.imitation import PretrainContext, RewarderContext, build_rewarder
 from coil.metrics.background import BackgroundScores, EpisodeDistances
 from coil.morpho import OptimizerContext, make_optimizer
+from coil.morpho.base import PROBE
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC
 
@@ -110,6 +117,9 @@ class LoopState:
     # evaluations whose distances were still being computed at the checkpoint: {episode, steps,
     # xi}; a resumed run replays their episodes (same policy, same body) and scores them again
     pending_evaluations: list[dict] = field(default_factory=list)
+    # probe observations in the optimiser's history (coil/experiment/probes.py): [[xi, y, after],
+    # ...], after = blocks in ``history`` before them; empty without probes
+    probes: list[list] = field(default_factory=list)
 
 
 class CoImitation:
@@ -391,12 +401,26 @@ class CoImitation:
             }
 
     # ------------------------------------------------------------------ morphology
-    def _history(self) -> list[tuple[np.ndarray, float]]:
-        """The optimiser's history: the blocks that measured their body (see the module doc)."""
-        return [
-            (np.asarray(x), float(y)) for x, y, *measured in self.state.history
-            if not measured or measured[0]
-        ]  # fmt: skip
+    def _history(self) -> list[tuple]:
+        """The optimiser's history: the blocks that measured their body (see the module doc),
+        ``(ξ, y)``, and after each block the probes that followed it, ``(ξ, y, "probe")``."""
+        probes: dict[int, list[tuple]] = {}
+        for x, y, after in self.state.probes:
+            probes.setdefault(int(after), []).append((np.asarray(x), float(y), PROBE))
+        out: list[tuple] = list(probes.get(0, []))
+        for i, (x, y, *measured) in enumerate(self.state.history):
+            if not measured or measured[0]:
+                out.append((np.asarray(x), float(y)))
+            out += probes.get(i + 1, [])
+        return out
+
+    # What the probe rounds (coil/experiment/probes.py) ask of the loop.
+    optimizer_history = _history
+    optimizer_context = _optimizer_context
+
+    def next_body_from_optimizer(self) -> bool:
+        """Whether the body after a block that ends now is the optimiser's proposal."""
+        return self._body_phase(self.state.steps) == OPTIMISER
 
     def episode_measures_body(self) -> bool:
         """Whether an episode starting now runs a trained policy all the way (no random
@@ -478,8 +502,7 @@ class CoImitation:
             self._last_losses = {}  # a row per reading: none repeated into later episodes
         if self._block_complete(distances):
             self._collect(distances, wait=True)
-            with self.clock.section("morphology"):
-                self._score_morphology(xi)
+            self._end_block(xi, distances)
         if st.episodes % sched.eval_every_episodes == 0:
             self._evaluate_best()
         st.wall_s = time.perf_counter() - self._started
@@ -557,16 +580,27 @@ class CoImitation:
         measured = len(st.block_distances) + distances.measured
         return measured >= n_block or (st.episodes % n_block == 0 and measured > 0)
 
+    def _end_block(self, xi: np.ndarray, distances: EpisodeDistances) -> None:
+        """The block's score, a probe round when one is due, then the next body."""
+        with self.clock.section("morphology"):
+            self._score_morphology(xi)
+        if probes_due(self):
+            with self.clock.section("probe"):
+                rows = probe_round(self, distances)
+            for row in rows:
+                self.callbacks.on_probe(self, row)
+        with self.clock.section("morphology"):
+            self.state.xi = list(map(float, self._next_morphology()))
+
     def _score_morphology(self, xi: np.ndarray) -> None:
         """y(ξ) = mean distance of the block's episodes into the history (marked unmeasured when
-        the block did not run a trained policy throughout); propose the next ξ."""
+        the block did not run a trained policy throughout)."""
         st = self.state
         y = float(np.mean(st.block_distances))
         st.history.append([list(map(float, xi)), y, st.block_measures_body])
         self.callbacks.on_morphology(self, list(map(float, xi)), y)
         st.block_distances = []
         st.block_measures_body = True
-        st.xi = list(map(float, self._next_morphology()))
 
     def _evaluate_best(self, pending: dict[str, Any] | None = None) -> None:
         """Evaluation episodes of the policy on the best body now (or on a ``pending`` one's

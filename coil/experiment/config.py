@@ -7,7 +7,7 @@ One :class:`RunConfig` is composed of sections, each a dataclass::
      "schedule": {...},            # ScheduleConfig: when each phase of Algorithm 1 starts
      "sac": {...},                 # coil.rl.sac.SACConfig
      "rewarder": {...},            # RewarderSettings: options every rewarder shares
-     "prior": {...}, "metric": {...},
+     "prior": {...}, "metric": {...}, "probe": {...},
      "gail": {...}, "sail": {...}, "pwil": {...},     # each rewarder's own options
      "bo": {...}, "hillclimb": {...}, "cmaes": {...}, "qfunction": {...}}  # each optimiser's
 
@@ -154,6 +154,27 @@ class MetricSettings:
     velocities: str = "rel"
 
 
+@dataclass(frozen=FROZEN)
+class ProbeSettings:
+    """Probe episodes (issue 23): between training blocks, the optimiser names candidate bodies
+    and the current policy runs deterministic episodes on each, with no learning and nothing
+    stored; their distances join the optimiser's history as probe observations, and the next
+    training body is chosen from that enlarged history. Off unless the method turns them on
+    (``coil-probe``: 4 bodies) or ``probe.bodies`` is set: the evidence run is pending.
+
+    Args:
+        bodies: candidate bodies probed after a block the optimiser follows (0: no probes); none
+            takes the method's (coil-probe 4, every other method 0).
+        episodes: deterministic episodes of the current policy on each candidate (their mean
+            distance is the probe's y).
+        every: optimiser blocks between two probe rounds (1: after every block).
+    """
+
+    bodies: int | None = None
+    episodes: int = 1
+    every: int = 1
+
+
 # ------------------------------------------------------------------------ component sections
 _PLAIN = (bool, int, float, str)
 # Keyword arguments the run supplies itself, never a setting of an optimiser's section.
@@ -266,6 +287,7 @@ class _RunConfigBase:
     rewarder: RewarderSettings = field(default_factory=RewarderSettings)
     prior: PriorSettings = field(default_factory=PriorSettings)
     metric: MetricSettings = field(default_factory=MetricSettings)
+    probe: ProbeSettings = field(default_factory=ProbeSettings)
 
     # -- what the run reads -------------------------------------------------------------------
     def rewarder_options(self) -> dict[str, Any]:
@@ -300,6 +322,14 @@ class _RunConfigBase:
 
         section = getattr(self, get_method(self.method).optimizer, None)
         return {} if section is None else dataclasses.asdict(section)
+
+    def probe_bodies(self) -> int:
+        """Bodies probed per round: ``probe.bodies``, or the method's own when that is none."""
+        from coil.experiment.tasks import get_method
+
+        if self.probe.bodies is not None:
+            return self.probe.bodies
+        return get_method(self.method).probe_bodies
 
     # -- new configs from this one --------------------------------------------------------------
     def with_overrides(self, overrides: dict[str, Any]) -> RunConfig:
@@ -810,6 +840,9 @@ CONSTRAINTS: dict[str, tuple[Any, str]] = {
     "prior.inverse_updates_per_step": _int_at_least(1),
     "prior.policy_epochs": _int_at_least(0),
     "prior.policy_batch_size": _int_at_least(1),
+    "probe.bodies": _int_at_least(0, optional=True),
+    "probe.episodes": _int_at_least(1),
+    "probe.every": _int_at_least(1),
     "metric.ground": _one_of("euclidean", "sqeuclidean"),
     "metric.positions": _one_of("norm", "rel", "abs"),
     "metric.velocities": (
@@ -905,6 +938,11 @@ def validate_config(config: RunConfig, check_device: bool = True) -> None:
             get_task(config.task).space.parse(config.morphology, "morphology")
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
+    if config.probe_bodies() and not method.adapts_morphology:
+        raise ConfigError(
+            f"probe.bodies = {config.probe_bodies()} probes candidate bodies, but method "
+            f"{config.method!r} keeps one body; set probe.bodies=0 or use a method that adapts it"
+        )
     if check_device:
         _check_device(config.device)
     elif not isinstance(config.device, str) or not config.device:

@@ -171,12 +171,17 @@ TASKS: dict[str, Task] = {
 
 @dataclass(frozen=True)
 class Method:
-    """An imitation rewarder paired with a morphology optimiser."""
+    """An imitation rewarder paired with a morphology optimiser.
+
+    ``probe_bodies``: candidate bodies the loop probes with the current policy between training
+    blocks unless ``probe.bodies`` says otherwise (0: none; see ``ProbeSettings``).
+    """
 
     name: str
     rewarder: str
     optimizer: str
     description: str
+    probe_bodies: int = 0
 
     @property
     def adapts_morphology(self) -> bool:
@@ -195,6 +200,14 @@ METHODS: dict[str, Method] = {
         Method("sail", "sail", "fixed", "SAIL, default morphology (no adaptation)"),
         Method("gail", "gail", "fixed", "GAIL, default morphology (no adaptation)"),
         Method("pwil", "pwil", "fixed", "PWIL, default morphology (no adaptation)"),
+        # last, so the colours of the methods before it stay as in the recorded figures
+        Method(
+            "coil-probe",
+            "sail",
+            "bo",
+            "SAIL + BO, candidate bodies probed with the current policy between blocks",
+            probe_bodies=4,
+        ),
     )
 }
 

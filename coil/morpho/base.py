@@ -7,6 +7,15 @@ re-fit on the most recent window. Lower ``y`` is better (it is a distance).
 
 Initial design: with an empty history *every* optimiser proposes the robot's default morphology,
 the ξ₀ of Algorithm 1 (random search included, so all methods start from the same body).
+
+Probe observations (issue 23): the loop may score candidate bodies with deterministic episodes of
+the current policy between blocks. It asks :meth:`MorphologyOptimizer.probe_candidates` which
+bodies, and hands the results back inside the history as ``(ξ, y, "probe")`` triples beside the
+blocks' ``(ξ, y)`` pairs. A probe's y is another quantity than a block's (one deterministic
+episode of a policy that did not train on that body, against a block of stochastic, learning
+episodes), so an optimiser sees the kind and decides: by default it gets the blocks alone and
+behaves as without probes; BO models probes with an input flag; random search trains on the
+best-probing of its uniform candidates.
 """
 
 from __future__ import annotations
@@ -21,7 +30,12 @@ import numpy as np
 
 from coil.robots.morphology import MorphologySpace
 
-HistoryEntry = tuple[Sequence[float] | np.ndarray, float]
+#: The kind of a history entry: a training block's y(ξ) (a pair, or a triple ending in
+#: ``BLOCK``) or a probe's (a triple ending in ``PROBE``).
+BLOCK, PROBE = "block", "probe"
+HistoryEntry = (
+    tuple[Sequence[float] | np.ndarray, float] | tuple[Sequence[float] | np.ndarray, float, str]
+)
 History = Sequence[HistoryEntry]
 
 
@@ -42,13 +56,30 @@ class OptimizerContext:
 
 
 def validate_history(space: MorphologySpace, history: History) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``(X, y)`` arrays of shape ``(n, d)`` and ``(n,)``, or raise naming the bad entry."""
-    xs, ys = [], []
+    """Return ``(X, y)`` arrays of shape ``(n, d)`` and ``(n,)`` of every entry, whatever its
+    kind, or raise naming the bad entry."""
+    x, y, _ = validate_observations(space, history)
+    return x, y
+
+
+def validate_observations(
+    space: MorphologySpace, history: History
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(X, y, probe)``: as :func:`validate_history`, and ``probe[i]`` true where entry ``i``
+    is a probe observation ``(ξ, y, "probe")``."""
+    xs, ys, probe = [], [], []
     for i, entry in enumerate(history):
         try:
-            xi, y = entry
+            xi, y, *kind = entry
         except (TypeError, ValueError) as err:
             raise ValueError(f"history entry {i} is not an (xi, y) pair: {entry!r}") from err
+        if len(kind) > 1 or (kind and not isinstance(kind[0], str)):
+            raise ValueError(
+                f"history entry {i} is not an (xi, y) pair or an (xi, y, kind) triple: {entry!r}"
+            )
+        if kind and kind[0] not in (BLOCK, PROBE):
+            raise ValueError(f"history entry {i}: kind {kind[0]!r} is not {BLOCK!r} or {PROBE!r}")
+        probe.append(bool(kind) and kind[0] == PROBE)
         xs.append(space.validate(xi, what=f"history entry {i}"))
         try:
             y = float(y)
@@ -58,7 +89,7 @@ def validate_history(space: MorphologySpace, history: History) -> tuple[np.ndarr
             raise ValueError(f"history entry {i}: y = {y} is not finite")
         ys.append(y)
     x = np.stack(xs) if xs else np.zeros((0, space.dim))
-    return x, np.asarray(ys, dtype=np.float64)
+    return x, np.asarray(ys, dtype=np.float64), np.asarray(probe, dtype=bool)
 
 
 def rng_state(rng: np.random.Generator) -> dict[str, Any]:
@@ -100,18 +131,37 @@ class MorphologyOptimizer(ABC):
 
     # -- public API -------------------------------------------------------------------------
     def propose(self, history: History, ctx: OptimizerContext | None = None) -> np.ndarray:
-        """The next morphology to evaluate (the default body when ``history`` is empty)."""
+        """The next morphology to evaluate (the default body while no block is in ``history``)."""
         self._use_context(ctx)
-        x, y = validate_history(self.space, history)
-        xi = self.space.default if len(y) == 0 else self._propose(x, y)
+        x, y, probe = validate_observations(self.space, history)
+        if probe.all():  # no block yet (probes alone do not replace the initial design)
+            return self._inside(self.space.default)
+        xi = self._propose(x, y) if not probe.any() else self._propose_with_probes(x, y, probe)
         return self._inside(xi)
 
     def best(self, history: History, ctx: OptimizerContext | None = None) -> np.ndarray:
         """Current best estimate of the minimiser (for evaluation episodes)."""
         self._use_context(ctx)
-        x, y = validate_history(self.space, history)
-        xi = self.space.default if len(y) == 0 else self._best(x, y)
+        x, y, probe = validate_observations(self.space, history)
+        if probe.all():
+            return self._inside(self.space.default)
+        xi = self._best(x, y) if not probe.any() else self._best_with_probes(x, y, probe)
         return self._inside(xi)
+
+    def probe_candidates(
+        self, history: History, q: int, ctx: OptimizerContext | None = None, seed: int = 0
+    ) -> np.ndarray:
+        """``q`` bodies ``(q, d)`` worth a probe episode before the next proposal.
+
+        Draws come from a generator seeded by ``seed`` (the loop's, per round), never from the
+        optimiser's own, so probing leaves its proposal sequence and its checkpoint state alone.
+        """
+        if q < 1:
+            raise ValueError(f"q must be >= 1, got {q}")
+        self._use_context(ctx)
+        x, y, probe = validate_observations(self.space, history)
+        cands = self._probe_candidates(x, y, probe, q, np.random.default_rng(seed))
+        return np.stack([self._inside(np.asarray(c, dtype=np.float64)) for c in cands])
 
     def set_env_steps(self, steps: int) -> None:
         """Tell the optimiser how many environment steps have run (schedules use it).
@@ -154,6 +204,23 @@ class MorphologyOptimizer(ABC):
     def _best(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Default: the best observed morphology."""
         return x[int(np.argmin(y))]
+
+    def _propose_with_probes(self, x: np.ndarray, y: np.ndarray, probe: np.ndarray) -> np.ndarray:
+        """Next ξ from a history with probe observations (``probe`` marks them; at least one
+        block). Default: the blocks alone, so an optimiser that does not model probes proposes
+        exactly as without them."""
+        return self._propose(x[~probe], y[~probe])
+
+    def _best_with_probes(self, x: np.ndarray, y: np.ndarray, probe: np.ndarray) -> np.ndarray:
+        """Best ξ from a history with probe observations. Default: from the blocks alone."""
+        return self._best(x[~probe], y[~probe])
+
+    def _probe_candidates(
+        self, x: np.ndarray, y: np.ndarray, probe: np.ndarray, q: int, rng: np.random.Generator
+    ) -> np.ndarray:
+        """``q`` candidates for probing. Default: uniform draws from the box (any optimiser can
+        probe; one that has a model of y(ξ) should name the bodies it is considering)."""
+        return np.stack([self.space.sample(rng) for _ in range(q)])
 
     def _extra_state(self) -> dict[str, Any]:
         return {}

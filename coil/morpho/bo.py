@@ -17,6 +17,21 @@ episodes of the same final policy on each body): with 6 observations the tried b
 better in 5 of 6 runs (W₁ mean 0.63 against 1.02 for the box minimiser, which twice lay at the
 bounds, never tried, scoring 1.35 and 2.29), with 12 observations in 2 of 2 (0.70 against 0.83); no
 run had the paper's ~75 observations, so from 10 per parameter the paper's rule stays.
+
+Probe observations (issue 23; see :mod:`coil.morpho.base`) are a different measurement of a
+related quantity: one deterministic episode of the current policy on a body it may never have
+trained on, against a training block's stochastic episodes while the policy learns on it. So they
+are neither merged with the blocks nor given a guessed noise level: while the GP window holds a
+probe, the GP gets a 7th input, the kind flag (0 block, 1 probe), with its own ARD lengthscale, and
+a mean with a learnt offset for probes (:class:`KindMean`). The offset takes the systematic gap
+(deterministic actions, no learning on the body); the flag's lengthscale lets the marginal
+likelihood decide how much the two kinds share beyond it (long: the same function, short:
+unrelated, and probes stop steering). Everything BO decides is still about blocks: the next body
+minimises the LCB on the block slice (flag 0), probe candidates are the top-q of the batch LCB
+(qUCB of −y, BoTorch) on that slice, i.e. the bodies BO is considering for training, and the
+recommendation ranks the window's bodies (probed ones included: an episode ran on them) by the
+block slice's posterior mean. Without a probe in the window every step is the plain GP above,
+bit for bit.
 """
 
 from __future__ import annotations
@@ -26,13 +41,16 @@ from typing import Any
 
 import numpy as np
 import torch
-from botorch.acquisition import PosteriorMean, UpperConfidenceBound
+from botorch.acquisition import PosteriorMean, UpperConfidenceBound, qUpperConfidenceBound
+from botorch.acquisition.fixed_feature import FixedFeatureAcquisitionFunction
+from botorch.acquisition.objective import ScalarizedPosteriorTransform
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import SingleTaskGP
 from botorch.models.transforms.outcome import Standardize
 from botorch.optim import optimize_acqf
+from botorch.sampling import SobolQMCNormalSampler
 from gpytorch.kernels import MaternKernel, ScaleKernel
-from gpytorch.means import ConstantMean
+from gpytorch.means import ConstantMean, Mean
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
 from coil.morpho.base import MorphologyOptimizer
@@ -93,16 +111,26 @@ class BayesianOptimizer(MorphologyOptimizer):
         """Fit (or reuse) the GP on the last ``window`` points; deterministic given the data."""
         x, y = x[-self.window :], y[-self.window :]
         key = x.tobytes() + y.tobytes()
+        train_x = torch.as_tensor(self.space.to_unit(x), dtype=DTYPE)
+        return self._fit(key, train_x, y, ConstantMean)
+
+    def fit_kinds(self, x: np.ndarray, y: np.ndarray, probe: np.ndarray) -> SingleTaskGP:
+        """The GP of blocks and probes together (last ``window`` points): inputs ξ in the unit
+        cube and the kind flag (1: probe), mean :class:`KindMean`; fitted as :meth:`fit`."""
+        x, y, probe = x[-self.window :], y[-self.window :], probe[-self.window :]
+        flag = probe.astype(np.float64)[:, None]
+        train_x = torch.as_tensor(np.hstack([self.space.to_unit(x), flag]), dtype=DTYPE)
+        return self._fit(b"kinds" + train_x.numpy().tobytes() + y.tobytes(), train_x, y, KindMean)
+
+    def _fit(self, key: bytes, train_x: torch.Tensor, y: np.ndarray, mean: type) -> SingleTaskGP:
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
-        train_x = torch.as_tensor(self.space.to_unit(x), dtype=DTYPE)
         train_y = torch.as_tensor(y, dtype=DTYPE).unsqueeze(-1)
-        d = self.space.dim
         model = SingleTaskGP(
             train_x,
             train_y,
-            covar_module=ScaleKernel(MaternKernel(nu=2.5, ard_num_dims=d)),
-            mean_module=ConstantMean(),
+            covar_module=ScaleKernel(MaternKernel(nu=2.5, ard_num_dims=train_x.shape[-1])),
+            mean_module=mean(),
             outcome_transform=Standardize(m=1),
         )
         mll = ExactMarginalLogLikelihood(model.likelihood, model)
@@ -160,8 +188,9 @@ class BayesianOptimizer(MorphologyOptimizer):
             values = acq(cands.unsqueeze(1))
         return self.space.from_unit(cands[int(torch.argmax(values))].numpy())
 
-    def _minimise(self, acq: Any, seed: int) -> np.ndarray:
-        """Multi-start L-BFGS-B on the unit cube, maximising ``acq``; returns ξ in real units."""
+    def _minimise(self, acq: Any, seed: int, q: int = 1) -> np.ndarray:
+        """Multi-start L-BFGS-B on the unit cube, maximising ``acq``; returns ξ in real units
+        (``q`` > 1: the jointly optimised batch, ``(q, d)``)."""
         d = self.space.dim
         bounds = torch.stack([torch.zeros(d, dtype=DTYPE), torch.ones(d, dtype=DTYPE)])
         with torch.random.fork_rng(), warnings.catch_warnings():
@@ -170,12 +199,65 @@ class BayesianOptimizer(MorphologyOptimizer):
             cand, _ = optimize_acqf(
                 acq,
                 bounds=bounds,
-                q=1,
+                q=q,
                 num_restarts=self.num_restarts,
                 raw_samples=self.raw_samples,
                 options={"seed": seed, "maxiter": self.maxiter},
             )
-        return self.space.from_unit(cand.detach().squeeze(0).numpy())
+        cand = cand.detach()
+        return self.space.from_unit((cand.squeeze(0) if q == 1 else cand).numpy())
+
+    # -- probe observations -----------------------------------------------------------------
+    def _window(self, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+        return tuple(a[-self.window :] for a in arrays)
+
+    def _block_slice(self, acq: Any) -> Any:
+        """``acq`` of the kinds GP on blocks (flag fixed at 0), over ξ alone."""
+        d = self.space.dim
+        return FixedFeatureAcquisitionFunction(acq, d=d + 1, columns=[d], values=[0.0])
+
+    def _propose_with_probes(self, x: np.ndarray, y: np.ndarray, probe: np.ndarray) -> np.ndarray:
+        x, y, probe = self._window(x, y, probe)
+        if not probe.any():  # probes only before the window: the plain GP
+            return self._propose(x, y)
+        acq = UpperConfidenceBound(self.fit_kinds(x, y, probe), beta=self.beta**2, maximize=False)
+        return self._minimise(self._block_slice(acq), seed=int(self.rng.integers(2**31 - 1)))
+
+    def _best_with_probes(self, x: np.ndarray, y: np.ndarray, probe: np.ndarray) -> np.ndarray:
+        n = len(y)
+        x, y, probe = self._window(x, y, probe)
+        if not probe.any():
+            return self._best(x, y)
+        mean = self._block_slice(PosteriorMean(self.fit_kinds(x, y, probe), maximize=False))
+        units = torch.as_tensor(self.space.to_unit(x), dtype=DTYPE)
+        box = self.rule(n) == "box"
+        if box:  # the paper's rule: the box minimiser, the observed bodies as candidates too
+            u = torch.as_tensor(self.space.to_unit(self._minimise(mean, seed=self.seed)))
+            units = torch.cat([u.to(DTYPE).unsqueeze(0), units])
+        with torch.no_grad():
+            i = int(torch.argmax(mean(units.unsqueeze(1))))  # PosteriorMean(maximize=False): −μ
+        if box and i == 0:
+            return self.space.from_unit(units[0].numpy())
+        return x[i - int(box)].copy()
+
+    def _probe_candidates(
+        self, x: np.ndarray, y: np.ndarray, probe: np.ndarray, q: int, rng: np.random.Generator
+    ) -> np.ndarray:
+        """The top ``q`` of the batch LCB on the block slice: the bodies BO would train next."""
+        seed = int(rng.integers(2**31 - 1))
+        x, y, probe = self._window(x, y, probe)
+        if probe.all():  # no block to model yet
+            return super()._probe_candidates(x, y, probe, q, rng)
+        kinds = bool(probe.any())
+        model = self.fit_kinds(x, y, probe) if kinds else self.fit(x, y)
+        acq = qUpperConfidenceBound(
+            model,
+            beta=self.beta**2,  # qUCB's spread term averages to √beta σ per point, as UCB's
+            sampler=SobolQMCNormalSampler(torch.Size([256]), seed=seed),
+            posterior_transform=ScalarizedPosteriorTransform(torch.tensor([-1.0], dtype=DTYPE)),
+        )
+        cands = self._minimise(self._block_slice(acq) if kinds else acq, seed=seed, q=q)
+        return cands.reshape(q, self.space.dim)
 
     def _extra_state(self) -> dict[str, Any]:
         return {
@@ -200,6 +282,19 @@ class BayesianOptimizer(MorphologyOptimizer):
         self.recommend = check_recommend(state.get("recommend", "box"))
         self.auto_threshold = check_auto_threshold(state.get("auto_threshold"))
         self._cache = None
+
+
+class KindMean(Mean):
+    """A constant mean plus a learnt offset where the last input (the kind flag) is 1: the
+    systematic gap between probe and block observations (see the module text)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.register_parameter("constant", torch.nn.Parameter(torch.zeros(())))
+        self.register_parameter("offset", torch.nn.Parameter(torch.zeros(())))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.constant + self.offset * x[..., -1]
 
 
 def check_recommend(rule: str) -> str:

@@ -13,12 +13,23 @@ class RandomSearch(MorphologyOptimizer):
 
     Each proposal is drawn uniformly from the bounds, independent of the history; the best observed
     morphology is kept as the estimate. The first proposal is the default body (see ``base``).
+
+    With probes, the candidates are uniform draws (the base rule) and the proposal is the
+    best-probing body of the latest round: random screening, the one use of a probe that needs
+    no model. The estimate stays the best observed block.
     """
 
     name = "random"
 
     def _propose(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         return self.space.sample(self.rng)
+
+    def _propose_with_probes(self, x: np.ndarray, y: np.ndarray, probe: np.ndarray) -> np.ndarray:
+        last_block = int(np.flatnonzero(~probe)[-1])
+        latest = np.arange(last_block + 1, len(y))  # the round after the newest block
+        if len(latest) == 0:
+            return self._propose(x[~probe], y[~probe])
+        return x[latest[int(np.argmin(y[latest]))]]
 
 
 class HillClimb(MorphologyOptimizer):
