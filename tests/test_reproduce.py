@@ -211,6 +211,7 @@ def test_collect_leaves_out_checkpoints_and_stays_finished(tmp_path, monkeypatch
         "config.json",
         "episodes.csv",
         "evaluations.csv",
+        "manifest.json",
         "morphologies.csv",
         "recommendation.json",
         "summary.json",
