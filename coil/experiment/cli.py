@@ -452,7 +452,19 @@ def _demo(args: argparse.Namespace) -> int:
         started = time.perf_counter()
         summary = run.run()
     _report(summary, str(out), time.perf_counter() - started)
+    print(DEMO_EVIDENCE)
     return 0
+
+
+#: What the demo's number means, from the committed evidence (README "First results").
+DEMO_EVIDENCE = (
+    "what this shows: the pipeline at work, not that co-adaptation pays. At 60 000 steps (three "
+    "seeds, docs/results/reproduction.md) coil ends at W1 0.589 ± 0.231 against sail's 0.628 ± "
+    "0.039 on the default body (not decidable: the spreads overlap), while sail trained on the "
+    "demonstrator-like body (both shins ~0) reaches 0.10-0.16: a good body is worth a factor of "
+    "four at that budget. Whether BO finds it given 150 000 steps is the study in "
+    "docs/results/coadaptation.md (in progress)."
+)
 
 
 def _evaluate(args: argparse.Namespace) -> int:

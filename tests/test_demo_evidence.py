@@ -1,0 +1,29 @@
+"""``coil demo``'s closing text quotes the committed evidence: its numbers must be the ones the
+generated reports hold (a regenerated report with other numbers fails here)."""
+
+import json
+import re
+from pathlib import Path
+
+from coil.experiment.cli import DEMO_EVIDENCE
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "results"
+
+
+def test_demo_text_quotes_the_claims_table():
+    table = (DOCS / "reproduction.md").read_text()
+    coil, sail = re.search(
+        r"coil ends at W1 (\d\.\d+ ± \d\.\d+).*?sail's (\d\.\d+ ± \d\.\d+)", DEMO_EVIDENCE
+    ).groups()
+    row = next(line for line in table.splitlines() if "coil ends well below sail" in line)
+    assert f"coil {coil} (n=3)" in row and f"sail {sail} (n=3)" in row
+
+
+def test_demo_text_quotes_the_ceiling_runs():
+    low, high = map(float, re.search(r"reaches (\d\.\d+)-(\d\.\d+)", DEMO_EVIDENCE).groups())
+    finals = [
+        json.loads(p.read_text())["final_distance"]
+        for p in (DOCS / "coadaptation/cheetah-2to3/sail-demonstrator-body").glob("s*/summary.json")
+    ]
+    assert finals and all(low - 0.005 <= f <= high + 0.005 for f in finals)
+    assert round(min(finals), 2) == low and round(max(finals), 2) == high
