@@ -84,6 +84,26 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="override a setting, e.g. --set sac.batch_size=256 (repeatable)",
     )
     p.add_argument("--demos", default=None, help="demonstrations .npz (default: the task's)")
+    _body_options(p)
+    p.add_argument("--device", default=None, help="cpu (default), cuda or cuda:N")
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="DIR",
+        help="continue the run in DIR with its own settings (--steps: up to that new budget; "
+        "--device: on that device)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--unverified",
+        action="store_true",
+        help="with --resume: continue a run whose manifest (or its checkpoint's) is missing, "
+        "with a warning (its files cannot be verified)",
+    )
+
+
+def _body_options(p: argparse.ArgumentParser) -> None:
+    """Which body trains: a robot given by files, or a pinned morphology."""
     p.add_argument(
         "--robot",
         default=None,
@@ -98,7 +118,6 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="train a robot given by files instead of a --task: its body file (parameters, "
         "markers, mass rule, task; see examples/walker/walker.toml); needs --demos",
     )
-    p.add_argument("--device", default=None, help="cpu (default), cuda or cuda:N")
     p.add_argument(
         "--morphology",
         default=None,
@@ -106,20 +125,6 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="pin the body of a method without adaptation (sail, gail, pwil): the parameters "
         "named take these values, the others their default (recorded in config.json as "
         "'morphology')",
-    )
-    p.add_argument(
-        "--resume",
-        default=None,
-        metavar="DIR",
-        help="continue the run in DIR with its own settings (--steps: up to that new budget; "
-        "--device: on that device)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument(
-        "--unverified",
-        action="store_true",
-        help="with --resume: continue a run whose manifest (or its checkpoint's) is missing, "
-        "with a warning (its files cannot be verified)",
     )
 
 

@@ -134,9 +134,7 @@ def _add_sweep(subparsers) -> None:
         default=0.0,
         help="GPUs Ray reserves per run (e.g. 0.25); use with --set device=cuda",
     )
-    s.add_argument(
-        "--config", default=None, help="JSON, TOML or YAML file of settings for every run"
-    )
+    s.add_argument("--config", default=None, help="JSON, TOML or YAML settings for every run")
     s.add_argument(
         "--set",
         action="append",

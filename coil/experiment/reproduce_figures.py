@@ -388,26 +388,7 @@ def claims(runs: Sequence[RunRecord]) -> list[dict[str, str]]:
             "verdict": below_verdict(a, b),
         }
     )
-    space = task_space("cheetah-2to3")
-    defaults = dict(zip(space.names, space.defaults, strict=True))
-    legs = []
-    seeds = []
-    for r in _select(runs, "cheetah-2to3", "coil"):
-        body = ((_recommendation(r) or {}).get("bodies") or {}).get(headline_key(r), {})
-        ratios = near_zero_legs(body.get("xi") or r.summary["best_morphology"], defaults)
-        legs.append(ratios)
-        seeds.append(f"s{r.seed}: back {ratios['b']:.2f}, front {ratios['f']:.2f}")
-    out.append(
-        {
-            "claim": "2to3: every coil seed drives one of shin/foot toward zero (Fig. 8)",
-            "W1": "min(shin, foot) / default of the body the rule picks, per leg: "
-            + ("; ".join(seeds) or "no finished seed"),
-            "box": "",
-            "tried": "",
-            "W2sq": "",
-            "verdict": shin_foot_verdict(legs),
-        }
-    )
+    out.append(_shin_foot_claim(runs))
     methods = ("coil", "sail", "gail")
     stats = [headline_stat(runs, "cheetah-3to2", m) for m in methods]
     out.append(
@@ -426,6 +407,28 @@ def claims(runs: Sequence[RunRecord]) -> list[dict[str, str]]:
         }
     )
     return out
+
+
+def _shin_foot_claim(runs: Sequence[RunRecord]) -> dict[str, str]:
+    """Fig. 8's claim on the body the rule picks for each 2to3 coil seed."""
+    space = task_space("cheetah-2to3")
+    defaults = dict(zip(space.names, space.defaults, strict=True))
+    legs = []
+    seeds = []
+    for r in _select(runs, "cheetah-2to3", "coil"):
+        body = ((_recommendation(r) or {}).get("bodies") or {}).get(headline_key(r), {})
+        ratios = near_zero_legs(body.get("xi") or r.summary["best_morphology"], defaults)
+        legs.append(ratios)
+        seeds.append(f"s{r.seed}: back {ratios['b']:.2f}, front {ratios['f']:.2f}")
+    return {
+        "claim": "2to3: every coil seed drives one of shin/foot toward zero (Fig. 8)",
+        "W1": "min(shin, foot) / default of the body the rule picks, per leg: "
+        + ("; ".join(seeds) or "no finished seed"),
+        "box": "",
+        "tried": "",
+        "W2sq": "",
+        "verdict": shin_foot_verdict(legs),
+    }
 
 
 def run_rows(runs: Sequence[RunRecord]) -> list[str]:
