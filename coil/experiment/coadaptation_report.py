@@ -29,6 +29,7 @@ from coil.experiment.reproduce_figures import (
     _recommendation,
     _save_png,
     below_verdict,
+    crossover,
     morphology_best_figure,
 )
 from coil.experiment.sweep import RunSpec
@@ -78,18 +79,12 @@ def recommendation_stat(runs: Sequence[RunRecord], label: str, body: str) -> Sta
 
 # ----------------------------------------------------------------------------------- analysis
 def crossover_steps(runs: Sequence[RunRecord], a: str = "coil", b: str = "sail") -> str:
-    """Where ``a``'s mean over seeds first falls below ``b``'s and stays below."""
-    steps = sorted({int(s) for r in _of(runs, a) + _of(runs, b) for s in r.evaluations["steps"]})
-    below = []
-    for s in steps:
-        sa, sb = stat_at(runs, a, s), stat_at(runs, b, s)
-        if sa.n and sa.n == sb.n == len(_of(runs, a)) == len(_of(runs, b)):
-            below.append((s, sa.mean < sb.mean))
-    if not below:
-        return f"not measurable yet ({a} and {b} share no evaluation of every seed)"
-    stays = next((s for k, (s, _) in enumerate(below) if all(v for _, v in below[k:])), None)
-    first = next((s for s, v in below if v), None)
-    last = below[-1][0]
+    """Where ``a``'s mean over seeds first falls below ``b``'s and stays below
+    (:func:`~coil.experiment.reproduce_figures.crossover`, in the study's words)."""
+    cross = crossover(runs, TASK, a, b)
+    if "last_step" not in cross:
+        return cross["text"]
+    first, stays, last = cross["first_below"], cross["below_from"], cross["last_step"]
     if first is None:
         return f"{a}'s mean is never below {b}'s up to {last} steps"
     if stays is None:

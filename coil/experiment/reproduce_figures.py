@@ -312,30 +312,32 @@ def diagnostics_figures(runs: Sequence[RunRecord], folder: Path, out: Path | Non
 
 
 # ----------------------------------------------------------------------------------- crossover
-def crossover(runs: Sequence[RunRecord], task: str = "cheetah-2to3") -> dict[str, Any]:
-    """Where coil's mean distance falls below sail's over steps (finished seeds)."""
+def crossover(
+    runs: Sequence[RunRecord], task: str = "cheetah-2to3", a: str = "coil", b: str = "sail"
+) -> dict[str, Any]:
+    """Where ``a``'s mean distance over its seeds falls below ``b``'s over steps."""
     curves = {}
-    for method in ("coil", "sail"):
+    for method in (a, b):
         chosen = _select(runs, task, method)
         curves[method] = mean_std_over_seeds(
             [(r.evaluations["steps"], r.evaluations["distance_stacked"]) for r in chosen]
         )
-    (sc, mc, _), (ss, ms, _) = curves["coil"], curves["sail"]
-    if not len(sc) or not len(ss):
-        return {"text": "not measurable: coil or sail has no finished seed"}
-    grid = np.intersect1d(sc, ss)
+    (sa, ma, _), (sb, mb, _) = curves[a], curves[b]
+    if not len(sa) or not len(sb):
+        return {"text": f"not measurable: {a} or {b} has no finished seed"}
+    grid = np.intersect1d(sa, sb)
     if not len(grid):
-        return {"text": "not measurable: coil and sail share no evaluation step"}
-    below = np.interp(grid, sc, mc) < np.interp(grid, ss, ms)
+        return {"text": f"not measurable: {a} and {b} share no evaluation step"}
+    below = np.interp(grid, sa, ma) < np.interp(grid, sb, mb)
     first = int(grid[np.argmax(below)]) if below.any() else None
     stays = None
     for k in range(len(grid)):
         if below[k:].all():
             stays = int(grid[k])
             break
-    n = f"coil {len(_select(runs, task, 'coil'))}, sail {len(_select(runs, task, 'sail'))} seeds"
+    n = f"{a} {len(_select(runs, task, a))}, {b} {len(_select(runs, task, b))} seeds"
     if first is None:
-        text = f"coil's mean never falls below sail's up to {int(grid[-1])} steps ({n})"
+        text = f"{a}'s mean never falls below {b}'s up to {int(grid[-1])} steps ({n})"
     elif stays is None:
         text = f"first below at {first} steps, above again by the end ({n})"
     else:
