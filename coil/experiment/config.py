@@ -721,10 +721,13 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{path}: not valid JSON ({exc})") from None
+    return _settings_mapping(data, path, "a JSON object")
+
+
+def _settings_mapping(data: Any, path: Path, expected: str) -> dict[str, Any]:
+    """``data`` if a file's top level is a mapping of settings, else one line naming the file."""
     if not isinstance(data, dict):
-        raise ConfigError(
-            f"{path}: expected a JSON object of settings, got a {type(data).__name__}"
-        )
+        raise ConfigError(f"{path}: expected {expected} of settings, got a {type(data).__name__}")
     return data
 
 
@@ -757,11 +760,7 @@ def _yaml_object(text: str, path: Path) -> dict[str, Any]:
         data = yaml.load(text, Loader=Loader)  # noqa: S506  (a SafeLoader: no Python objects)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from None
-    if not isinstance(data, dict):
-        raise ConfigError(
-            f"{path}: expected a YAML mapping of settings, got a {type(data).__name__}"
-        )
-    return data
+    return _settings_mapping(data, path, "a YAML mapping")
 
 
 _YAML11_TAGS = ("tag:yaml.org,2002:bool", "tag:yaml.org,2002:float")
