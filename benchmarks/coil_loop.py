@@ -7,7 +7,7 @@ distance worker, logs, evaluations, checkpoints), with the schedule of the repro
 the best body every 5 episodes over 5 episodes, a checkpoint every 5 episodes; SAC and rewarder
 batch = ``--batch``). Nothing in coil is patched: the figures come from the loop's own section
 clock (``loop.clock``: ``learn``, ``act``, ``env``, ``store``, ``distances``, ``evaluate``,
-``morphology``, ``checkpoint``, ``log``) and from callbacks (``coil.experiment.callbacks``).
+``morphology``, ``checkpoint``, ``log``) and from callbacks (``coil.train.callbacks``).
 
 Mid-run, not at the start: an ``on_run_start`` callback puts the fresh run where a real run is
 at episode ``--at-episode`` (default 60 = step 60 000 of 1000-step episodes, the end of the
@@ -34,7 +34,7 @@ Beside it, Stable-Baselines3's plain SAC on ``HalfCheetah-v5`` (same networks an
 half its ``--peer-steps`` just before the coil runs of a batch and half just after.
 
 Each batch runs once per ``--compile`` setting (default ``off`` then ``on``): ``off`` is the eager
-reference path, ``on`` the fused learning step of ``coil/experiment/learner.py``. What stays eager
+reference path, ``on`` the fused learning step of ``coil/train/compiled_step.py``. What stays eager
 with ``on``: replay sampling (numpy), acting, the env, distances, BO, evaluation, checkpoints.
 
 Targets (issue 12): steps/s ≥ 1.0 × SB3's plain SAC; ≤ 10 % of the wall time outside ``learn``.
@@ -67,12 +67,12 @@ from _common import (
     time_interleaved,
 )
 
+from coil.config import RunConfig
 from coil.demos.format import Demonstrations
 from coil.envs.registration import register_envs
-from coil.experiment.callbacks import Callback
-from coil.experiment.coimitation import CoImitation
-from coil.experiment.config import RunConfig
-from coil.experiment.tasks import SHIPPED_DEMOS
+from coil.tasks import SHIPPED_DEMOS
+from coil.train.callbacks import Callback
+from coil.train.loop import CoImitation
 
 register_envs()  # the coil/... Gymnasium ids
 TASK = "cheetah-2to3"

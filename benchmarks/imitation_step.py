@@ -1,6 +1,6 @@
 """Env steps/s of SAC + SAIL and SAC + GAIL (the co-imitation per-step path), beside SB3's SAC.
 
-For each batch size, a :class:`coil.experiment.coimitation.CoImitation` on ``cheetah-2to3`` (method
+For each batch size, a :class:`coil.train.loop.CoImitation` on ``cheetah-2to3`` (method
 ``sail`` or ``gail``: fixed default body) with the paper's networks (SAC 3 × 200, rewarder batch =
 SAC batch) and a tiny schedule: random actions and rewarder-only steps end as soon as the replay
 holds one batch, SAIL's prior is pre-trained on ``--prior-steps`` random steps, episodes last
@@ -19,7 +19,7 @@ not timed) the benchmark times whole episodes. Beside it, Stable-Baselines3's pl
 over the same number of steps after its warm-up.
 
 Rows: each method with ``compile: off`` (the eager reference path) and, for SAIL, ``compile: on``
-(``coil/experiment/learner.py``: critic + gradient penalty, ``g_inv``, rewards and SAC + prior as
+(``coil/train/compiled_step.py``: critic + gradient penalty, ``g_inv``, rewards and SAC + prior as
 one ``torch.compile``-d function; its compile time falls in the untimed warm-up). GAIL stays
 eager (dropout masks are not written into the fused step).
 
@@ -54,12 +54,12 @@ from _common import (
     time_interleaved,
 )
 
+from coil.config import RunConfig
 from coil.demos.format import Demonstrations
 from coil.envs.registration import register_envs
-from coil.experiment.callbacks import Callback
-from coil.experiment.coimitation import CoImitation
-from coil.experiment.config import RunConfig
-from coil.experiment.tasks import SHIPPED_DEMOS
+from coil.tasks import SHIPPED_DEMOS
+from coil.train.callbacks import Callback
+from coil.train.loop import CoImitation
 
 register_envs()  # the coil/... Gymnasium ids
 TASK = "cheetah-2to3"

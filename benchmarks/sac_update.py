@@ -16,7 +16,7 @@
    thread).
 
 Compiled rows (``coil SAC fp32 compiled``): the same agent, env and replay, the update done by
-``coil.experiment.learner.LearningStep`` (SAC's losses, ``torch.func`` gradients, functional Adam
+``coil.train.compiled_step.LearningStep`` (SAC's losses, ``torch.func`` gradients, functional Adam
 and the target update as one ``torch.compile``-d function; the loop's own code path with
 ``compile: on`` for a method without a sampling-time rewarder). Its compile time is in the
 untimed warm-up. bf16 stays eager (the fused step is float32 only).
@@ -61,10 +61,10 @@ from _common import (
 )
 
 from coil.envs.registration import register_envs
-from coil.experiment.learner import LearningStep
 from coil.rl.loop import env_step, reset_episode, sac_update, train_sac
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC, SACConfig
+from coil.train.compiled_step import LearningStep
 
 register_envs()  # the coil/... Gymnasium ids
 OBS, ACT, XI = 17, 6, 6

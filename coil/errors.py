@@ -57,3 +57,10 @@ def require_module(module: str, command: str, pip: str) -> object:
             f"{command} needs the package {top!r}, which is not installed; install it with: "
             f"pip install {pip}"
         ) from None
+
+
+def one_line(exc: BaseException, limit: int = 160) -> str:
+    """``exc`` as ``Type: message`` on one line (whitespace folded, at most ``limit`` characters
+    of message), for error messages that quote the library error they translate."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return f"{type(exc).__name__}: {text[:limit]}"

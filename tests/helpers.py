@@ -15,7 +15,7 @@ from test_experiment import EPISODE, tiny_config
 from coil.demos.format import Demonstrations
 from coil.demos.recorder import record
 from coil.envs import register_envs
-from coil.experiment.coimitation import CoImitation
+from coil.train.loop import CoImitation
 
 register_envs()  # the coil/... ids used by gym.make below
 

@@ -9,8 +9,8 @@ import numpy as np
 from helpers import EPISODE, tiny_config
 
 from coil.demos.format import Demonstrations
-from coil.experiment.coimitation import CoImitation
 from coil.morpho.bo import BayesianOptimizer
+from coil.train.loop import CoImitation
 
 
 def test_random_action_block_is_logged_but_not_in_the_gp(tmp_path, gait_demos, monkeypatch):

@@ -26,7 +26,7 @@ from coil.cli import main
 from coil.demos.format import Demonstrations
 from coil.demos.recorder import record
 from coil.envs import register_envs
-from coil.experiment.manifest import Manifest
+from coil.runs.manifest import Manifest
 
 register_envs()  # the coil/... ids used by gym.make below
 
@@ -159,7 +159,7 @@ def test_demo_with_a_bad_argument_deletes_nothing(ws, capsys):
 
 
 def test_demo_replaces_only_a_previous_demos_own_files(ws, capsys):
-    from coil.experiment.cli import _clear_previous_demo, demo_config
+    from coil.cli.train import _clear_previous_demo, demo_config
 
     old = ws / "olddemo"
     (old / "checkpoint").mkdir(parents=True)
@@ -188,7 +188,7 @@ def test_an_unwritable_out_is_refused_before_anything_is_written(ws, capsys):
 
 
 def test_a_full_disk_during_a_checkpoint_is_one_line(ws, capsys, monkeypatch):
-    import coil.experiment.manifest as manifest
+    import coil.io
 
     real = tempfile.mkstemp
 
@@ -199,7 +199,7 @@ def test_a_full_disk_during_a_checkpoint_is_one_line(ws, capsys, monkeypatch):
             fd = os.open("/dev/full", os.O_WRONLY)  # every write: ENOSPC
         return fd, path
 
-    monkeypatch.setattr(manifest.tempfile, "mkstemp", full_for_replay)
+    monkeypatch.setattr(coil.io.tempfile, "mkstemp", full_for_replay)
     line = refused(
         capsys, ws, _train(ws, "full"), "no space left writing", "replay.npz", allowed=("full",)
     )
@@ -303,7 +303,7 @@ def test_a_garbled_demonstrations_file_is_one_line(ws, capsys):
 # --------------------------------------------------------------------------------- configuration
 def _config(ws: Path, argv: list[str]):
     from coil.cli import build_parser
-    from coil.experiment.cli import build_config
+    from coil.cli.train import build_config
 
     args = build_parser().parse_args(argv)
     return build_config(args, getattr(args, "method", None) or getattr(args, "rewarder", None))
@@ -422,7 +422,7 @@ def test_debug_shows_the_traceback_of_an_expected_failure(ws, capsys, monkeypatc
 
 
 def test_an_unexpected_exception_keeps_its_traceback_and_says_it_is_a_bug(capsys, monkeypatch):
-    import coil.experiment.cli as cli
+    import coil.cli.train as cli
 
     def broken(args, method):
         raise ZeroDivisionError("division by zero")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_reproduce import DEFAULT_2TO3, fake_run
 
-from coil.experiment import reproduce as rp
+from coil.reproduce import spec as rp
 
 
 def test_the_study_plans_the_ceiling_first_on_its_pinned_body(tmp_path):

@@ -1,4 +1,4 @@
-"""The fused learning step (coil/experiment/learner.py) against the eager reference path.
+"""The fused learning step (coil/train/compiled_step.py) against the eager reference path.
 
 Same state, same replay draw, same generators: the losses, rewards and every updated weight of
 the functional step (run eagerly, and compiled) match the eager ``Rewarder.update`` →
@@ -10,9 +10,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from coil.experiment.learner import LearningStep, compiler_missing
 from coil.imitation import make_rewarder
 from coil.rl.sac import SAC, SACConfig
+from coil.train.compiled_step import LearningStep, compiler_missing
 
 torch.set_num_threads(1)
 

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
+import coil.config as config_module
+from coil.config import RunConfig, apply_overrides
 from coil.errors import ConfigError
-from coil.experiment import config as config_module
-from coil.experiment.config import RunConfig, apply_overrides
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
 
@@ -188,7 +188,7 @@ def test_toml_config_file(tmp_path):
 
 
 def test_demo_config_is_todays_main_job():
-    from coil.experiment.cli import demo_config
+    from coil.cli.train import demo_config
 
     config = demo_config()
     assert (config.schedule.total_steps, config.sac.batch_size, config.sac.hidden_sizes) == (

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from coil.envs.registration import make
-from coil.experiment.demonstrator_check import (
+from coil.reproduce.demonstrator_check import (
     DemonstratorOnImitator,
     demonstrator_body_on_imitator,
     demonstrator_on_imitator,

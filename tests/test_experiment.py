@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coil.experiment.coimitation import CoImitation
-from coil.experiment.config import RunConfig, apply_overrides, parse_set_arguments
-from coil.experiment.tasks import METHODS
+from coil.config import RunConfig, apply_overrides, parse_set_arguments
+from coil.tasks import METHODS
+from coil.train.loop import CoImitation
 
 EPISODE = 40
 RUN_FILES = [
@@ -223,7 +223,7 @@ def _assert_same_outputs(full: Path, cut: Path, n_episodes: int) -> None:
         torch.load(cut / "policy.pt", weights_only=True),
         "policy.pt",
     )
-    # ... and its bytes: serialisation depends on the values only (manifest.canonical)
+    # ... and its bytes: serialisation depends on the values only (coil.io.canonical)
     assert (full / "policy.pt").read_bytes() == (cut / "policy.pt").read_bytes(), "policy.pt"
 
 
@@ -490,8 +490,8 @@ def test_evaluate_command_reports_mean_and_spread(tiny_runs, gait_demos, capsys)
     episode's distance measured on its own, and the default body for a fixed-body method."""
     from coil.cli import main
     from coil.demos.format import Demonstrations
-    from coil.experiment.coimitation import load_run_config
     from coil.rl.sac import SAC
+    from coil.train.loop import load_run_config
 
     run_dir = tiny_runs / "sail" / "s0"
     capsys.readouterr()

@@ -16,12 +16,12 @@ import torch
 from test_experiment import EPISODE, tiny_config
 
 from coil.demos.format import Demonstrations
-from coil.experiment.coimitation import CoImitation
-from coil.experiment.logger import read_table
-from coil.experiment.tasks import get_method
 from coil.imitation import build_rewarder, rewarder_names
 from coil.imitation.base import _REGISTRY, RewarderContext
 from coil.morpho import OPTIMIZERS
+from coil.runs.logger import read_table
+from coil.tasks import get_method
+from coil.train.loop import CoImitation
 
 ROOT = Path(__file__).resolve().parents[1]
 EXTEND = ROOT / "examples" / "extend"
@@ -93,8 +93,11 @@ def test_a_new_method_runs_through_the_unchanged_loop(tmp_path, gait_demos) -> N
 
 
 LOOP_FILES = [
-    ROOT / "coil" / "experiment" / name
-    for name in ("coimitation.py", "learner.py", "problem.py", "callbacks.py", "checkpoint.py")
+    *(
+        ROOT / "coil" / "train" / name
+        for name in ("loop.py", "compiled_step.py", "problem.py", "callbacks.py")
+    ),
+    ROOT / "coil" / "runs" / "checkpoint.py",
 ]
 COMPONENT_NAMES = {"sail", "gail", "pwil", "bo", "random", "cmaes", "qfunction", "fixed"}
 
@@ -114,9 +117,9 @@ def test_the_loop_never_tests_a_component_name(path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    "path", sorted((ROOT / "coil" / "experiment").glob("*.py")), ids=lambda p: p.name
+    "path", sorted((ROOT / "coil").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT / "coil"))
 )
-def test_no_function_in_experiment_is_longer_than_60_lines(path: Path) -> None:
+def test_no_function_in_coil_is_longer_than_60_lines(path: Path) -> None:
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
             length = node.end_lineno - node.lineno + 1

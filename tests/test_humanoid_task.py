@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 import torch
 
+from coil.config import RunConfig
 from coil.demos.format import Demonstrations
-from coil.experiment.coimitation import CoImitation
-from coil.experiment.config import RunConfig
-from coil.experiment.logger import read_table
-from coil.experiment.tasks import SHIPPED_DEMOS, TASKS
+from coil.runs.logger import read_table
+from coil.tasks import SHIPPED_DEMOS, TASKS
+from coil.train.loop import CoImitation
 
 EPISODE = 40  # random actions topple the humanoid in ~20-30 steps: most episodes terminate
 
@@ -130,7 +130,7 @@ def test_policy_prior_pretraining_pulls_the_mean_toward_the_prior(tmp_path, monk
 
 
 def test_plot_shows_whether_the_humanoid_stays_up(humanoid_run, tmp_path):
-    from coil.experiment.plots import episode_length_figure, load_run, moving_mean, plot_runs
+    from coil.results.plots import episode_length_figure, load_run, moving_mean, plot_runs
 
     written = plot_runs([humanoid_run.dir], tmp_path / "hum")
     assert tmp_path / "hum_episode_length.png" in written

@@ -27,13 +27,13 @@ import numpy as np
 import pytest
 import torch
 
-from coil.experiment.coimitation import CoImitation, LoopState
-from coil.experiment.config import RunConfig
-from coil.experiment.tasks import get_method
+from coil.config import RunConfig
 from coil.imitation import Rewarder, make_rewarder
 from coil.metrics.wasserstein import wasserstein
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC, SACConfig
+from coil.tasks import get_method
+from coil.train.loop import CoImitation, LoopState
 
 torch.set_num_threads(1)
 

@@ -18,7 +18,8 @@ import pytest
 from coil.cli import main
 from coil.demos.recorder import record
 from coil.envs import register_envs
-from coil.experiment.manifest import CHECKPOINT_FORMAT, Manifest, sha256_file
+from coil.io import sha256_file
+from coil.runs.manifest import CHECKPOINT_FORMAT, Manifest
 
 register_envs()  # the coil/... ids used by gym.make below
 

@@ -12,9 +12,9 @@ import pytest
 from test_experiment import EPISODE, _assert_same_outputs, tiny_config
 
 from coil.demos.format import Demonstrations
-from coil.experiment.callbacks import Callback
-from coil.experiment.coimitation import CoImitation
-from coil.experiment.problem import Problem
+from coil.train.callbacks import Callback
+from coil.train.loop import CoImitation
+from coil.train.problem import Problem
 
 
 class Stopped(Exception):

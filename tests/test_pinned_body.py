@@ -13,8 +13,8 @@ from helpers import EPISODE, tiny_config
 from coil.cli import main
 from coil.demos.format import Demonstrations
 from coil.errors import ConfigError
-from coil.experiment.coimitation import CoImitation
-from coil.experiment.rundir import RunDir
+from coil.runs.rundir import RunDir
+from coil.train.loop import CoImitation
 
 PINNED = "bshin=1e-06,fshin=1e-06"
 
@@ -58,7 +58,7 @@ def test_pinned_body_refusals(tmp_path, capsys):
 
 
 def test_parse_and_format_round_trip():
-    from coil.experiment.tasks import get_task
+    from coil.tasks import get_task
 
     space = get_task("cheetah-2to3").space
     xi = space.parse(PINNED)

@@ -12,8 +12,7 @@ from matplotlib.collections import PolyCollection
 
 from coil.cli import main
 from coil.errors import IntegrityError
-from coil.experiment.manifest import Manifest
-from coil.experiment.plots import (
+from coil.results.plots import (
     distance_figure,
     find_runs,
     load_runs,
@@ -22,7 +21,8 @@ from coil.experiment.plots import (
     morphology_figure,
     plot_runs,
 )
-from coil.experiment.tasks import METHODS
+from coil.runs.manifest import Manifest
+from coil.tasks import METHODS
 
 pytestmark = pytest.mark.xdist_group("tiny_runs")
 

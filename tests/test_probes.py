@@ -28,14 +28,14 @@ from test_experiment import (
     tiny_config,
 )
 
+from coil.config import RunConfig
 from coil.demos.format import Demonstrations
 from coil.errors import ConfigError
-from coil.experiment import coimitation
-from coil.experiment.coimitation import CoImitation
-from coil.experiment.config import RunConfig
-from coil.experiment.tasks import get_task
 from coil.morpho import CMAES, BayesianOptimizer, HillClimb, RandomSearch
 from coil.morpho.base import PROBE, validate_observations
+from coil.tasks import get_task
+from coil.train import loop as coimitation
+from coil.train.loop import CoImitation
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures" / "probes_off"
 SPACE = get_task("cheetah-2to3").space
@@ -202,7 +202,7 @@ def test_probe_observations_are_in_bos_history_with_their_flag(tmp_path, gait_de
 # ------------------------------------------------------------------ SIGKILL during a probe
 DIE_DURING_PROBE = """
 import os, signal, sys
-import coil.experiment.probes as probes
+import coil.train.probes as probes
 kill_at, calls, original = int(os.environ["KILL_AT_PROBE"]), [0], probes.run_probe
 def run_probe(loop, xi):
     calls[0] += 1

@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 from types import SimpleNamespace
 
-from coil.experiment.callbacks import ProgressBar
+from coil.train.callbacks import ProgressBar
 
 
 class Terminal(io.StringIO):

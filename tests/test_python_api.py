@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 import coil
+from coil.config import RunConfig, read_config_file
 from coil.errors import ConfigError
-from coil.experiment.config import RunConfig, read_config_file
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,7 +55,7 @@ def test_public_names_are_imported_on_first_use():
         "heavy = [m for m in ('torch', 'botorch', 'ot') if m in sys.modules]\n"
         "assert not heavy, heavy\n"
         "assert 'coil/Cheetah3-v0' in gym.registry\n"
-        "from coil.experiment.coimitation import CoImitation\n"
+        "from coil.train.loop import CoImitation\n"
         "assert coil.CoImitation is CoImitation and 'CoImitation' in dir(coil)\n"
         "print(sorted(coil.__all__))\n"
     )
@@ -67,8 +67,8 @@ def test_public_names_are_imported_on_first_use():
     }  # fmt: skip
     from coil.demos import Demonstrations
     from coil.envs import MorphologyObservation, make
-    from coil.experiment.callbacks import Callback
-    from coil.experiment.rundir import RunDir
+    from coil.runs.rundir import RunDir
+    from coil.train.callbacks import Callback
 
     assert (coil.RunConfig, coil.Callback, coil.RunDir) == (RunConfig, Callback, RunDir)
     assert (coil.Demonstrations, coil.make) == (Demonstrations, make)
@@ -97,7 +97,8 @@ def test_versions_name_what_is_imported():
 
 
 def test_demo_preset_lives_outside_the_cli():
-    from coil.experiment import cli, presets
+    from coil.cli import train as cli
+    from coil.config import presets
 
     assert coil.demo_config is presets.demo_config is cli.demo_config
     config = coil.demo_config(steps=500, method="sail", seed=2)
@@ -137,7 +138,7 @@ def test_a_yaml_config_reads_as_its_json_twin(tmp_path, suffix):
 
 def test_the_cli_takes_a_yaml_config_and_says_so(tmp_path, capsys):
     from coil.cli import build_parser, main
-    from coil.experiment.cli import build_config
+    from coil.cli.train import build_config
 
     (tmp_path / "c.yaml").write_text(YAML)
     args = build_parser().parse_args(["train", "--config", str(tmp_path / "c.yaml")])

@@ -15,8 +15,8 @@ from coil.cli import build_parser, main
 from coil.demos.recorder import record
 from coil.envs import env_ids, make, register_envs
 from coil.envs.rollout import UnitActions, rescale_action, rollout, unit_actions
-from coil.experiment.tasks import TASKS, body_task_name, get_task
 from coil.robots import ROBOTS, expert_bodies, get_robot
+from coil.tasks import TASKS, body_task_name, get_task
 
 ROOT = Path(__file__).resolve().parents[1]
 WALKER = ROOT / "examples" / "walker" / "walker.toml"

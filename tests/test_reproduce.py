@@ -9,12 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coil.experiment import reproduce as rp
-from coil.experiment import reproduce_figures as rf
-from coil.experiment.config import RunConfig
-from coil.experiment.manifest import record_run_files, sha256_file
-from coil.experiment.plots import load_run
-from coil.experiment.sweep import run_status
+from coil.config import RunConfig
+from coil.io import sha256_file
+from coil.reproduce import figures as rf
+from coil.reproduce import spec as rp
+from coil.results.plots import load_run
+from coil.runs.manifest import record_run_files
+from coil.train.sweep import run_status
 
 DEFAULT_2TO3 = {
     "bthigh": 0.145,
@@ -111,7 +112,7 @@ def repro(tmp_path, monkeypatch):
     def no_evaluation(*args, **kwargs):
         raise AssertionError("figures-only mode evaluated a policy")
 
-    monkeypatch.setattr("coil.experiment.sweep.run_sweep", no_training)
+    monkeypatch.setattr("coil.train.sweep.run_sweep", no_training)
     monkeypatch.setattr(rp, "evaluate_recommendations", no_evaluation)
     return out
 

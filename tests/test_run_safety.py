@@ -28,7 +28,7 @@ from test_experiment import EPISODE, _csv_without_wall, tiny_config
 
 from coil.cli import main
 from coil.demos.format import Demonstrations
-from coil.experiment.manifest import Manifest
+from coil.runs.manifest import Manifest
 
 TABLES = ("episodes", "morphologies", "evaluations", "losses")
 METHOD = "gail+random"  # adapts the body, no pre-training: the cheapest run with every table
@@ -288,7 +288,7 @@ def test_a_hard_linked_table_is_copied_before_coil_appends(copy, capsys):
 
 
 def test_demo_on_a_symlinked_checkpoint_leaves_the_directory_as_it_was(copy, capsys):
-    from coil.experiment.cli import demo_config
+    from coil.cli.train import demo_config
 
     old = copy / "olddemo"
     old.mkdir()
@@ -392,8 +392,8 @@ def test_an_edited_manifest_is_blamed_not_the_demonstrations(copy, capsys):
 
 # --------------------------------------------------------------------------------- sizes
 def test_huge_demonstrations_are_refused_before_anything_is_written(copy, capsys):
-    from coil.experiment.config import RunConfig
-    from coil.experiment.problem import Problem
+    from coil.config import RunConfig
+    from coil.train.problem import Problem
 
     names = Problem(RunConfig(task="cheetah-2to3")).phi_names  # only what the task compares
     frames = np.zeros((500_000, len(names)))

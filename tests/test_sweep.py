@@ -14,8 +14,8 @@ from helpers import EPISODE, record_gait_demos, tiny_config
 
 from coil.cli import main
 from coil.demos.format import Demonstrations
-from coil.experiment.coimitation import CoImitation
-from coil.experiment.sweep import WORKER_ENV, plan, run_sweep
+from coil.train.loop import CoImitation
+from coil.train.sweep import WORKER_ENV, plan, run_sweep
 
 ray = pytest.importorskip("ray", reason="sweeps need the 'ray' extra")
 TASK = "cheetah-2to3"

@@ -11,7 +11,7 @@ import pytest
 
 from coil.cli import main
 from coil.demos.format import Demonstrations
-from coil.experiment.video import render_video, shared_markers
+from coil.results.video import render_video, shared_markers
 
 imageio = pytest.importorskip("imageio", reason="video needs the 'video' extra (imageio)")
 pytest.importorskip("imageio_ffmpeg", reason="video needs the 'video' extra (imageio-ffmpeg)")
@@ -99,7 +99,7 @@ def test_size_must_suit_the_encoder(run, tmp_path):
 
 def test_markers_are_projected_where_the_camera_looks(run):
     """The tracking camera looks at the torso: that point projects to the image centre."""
-    import coil.experiment.video as video
+    import coil.results.video as video
 
     env = gym.make("coil/Cheetah3-v0")
     env.reset(seed=0)
@@ -115,8 +115,8 @@ def test_markers_are_projected_where_the_camera_looks(run):
 def test_cheetah_demonstrator_is_replayed_from_its_shipped_expert(run, tmp_path):
     """The shipped cheetah2 demonstrations name the expert that recorded them: its body is
     re-simulated beside the imitator, reproducing the recorded markers."""
-    from coil.experiment.tasks import SHIPPED_DEMOS
-    from coil.experiment.video import ExpertReplay
+    from coil.results.video import ExpertReplay
+    from coil.tasks import SHIPPED_DEMOS
 
     shipped = Demonstrations.load(SHIPPED_DEMOS / "cheetah2_expert.npz")
     if ExpertReplay.policy_for(shipped) is None:

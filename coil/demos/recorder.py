@@ -8,9 +8,9 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-from coil import __version__
 from coil.demos.format import Demonstrations
 from coil.envs.rollout import Policy, rollout
+from coil.version import __version__
 
 
 def record(

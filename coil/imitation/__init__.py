@@ -9,6 +9,7 @@ import importlib
 import pkgutil
 
 from coil.imitation.base import (
+    REWARDERS,
     FeatureNormalizer,
     PretrainContext,
     Rewarder,
@@ -33,6 +34,7 @@ for _module in pkgutil.iter_modules(__path__):
 
 __all__ = [
     "GAIL",
+    "REWARDERS",
     "PWIL",
     "SAIL",
     "FeatureNormalizer",

@@ -171,14 +171,14 @@ class FeatureNormalizer(nn.Module):
         return (x - self.mean) / self.std
 
 
-_REGISTRY: dict[str, type[Rewarder]] = {}
+REWARDERS: dict[str, type[Rewarder]] = {}
 
 
 def register_rewarder(name: str) -> Callable[[type[Rewarder]], type[Rewarder]]:
     """Class decorator: make a rewarder constructible by name through :func:`make_rewarder`."""
 
     def deco(cls: type[Rewarder]) -> type[Rewarder]:
-        _REGISTRY[name] = cls
+        REWARDERS[name] = cls
         cls.name = name
         return cls
 
@@ -186,7 +186,7 @@ def register_rewarder(name: str) -> Callable[[type[Rewarder]], type[Rewarder]]:
 
 
 def rewarder_names() -> tuple[str, ...]:
-    return tuple(sorted(_REGISTRY))
+    return tuple(sorted(REWARDERS))
 
 
 def make_rewarder(name: str, feat_dim: int, **kw: Any) -> Rewarder:
@@ -197,9 +197,9 @@ def make_rewarder(name: str, feat_dim: int, **kw: Any) -> Rewarder:
     ``device=`` and anything else (e.g. SAIL's ``act_dim``, ``xi_dim``) go to the constructor.
     """
     key = name.lower()
-    if key not in _REGISTRY:
+    if key not in REWARDERS:
         raise ValueError(f"unknown rewarder {name!r}; valid names: {', '.join(rewarder_names())}")
-    cls = _REGISTRY[key]
+    cls = REWARDERS[key]
     names = {f.name for f in fields(cls.config_cls)}
     overrides = {k: kw.pop(k) for k in list(kw) if k in names}
     config = kw.pop("config", None)
@@ -214,9 +214,9 @@ def build_rewarder(name: str, ctx: RewarderContext, **options: Any) -> Rewarder:
     """The rewarder registered as ``name``, built for the loop's context (:meth:`Rewarder.build`);
     ``options`` are its config fields (``batch_size``, ``dropout``, …)."""
     key = name.lower()
-    if key not in _REGISTRY:
+    if key not in REWARDERS:
         raise ValueError(f"unknown rewarder {name!r}; valid names: {', '.join(rewarder_names())}")
-    return _REGISTRY[key].build(ctx, **options)
+    return REWARDERS[key].build(ctx, **options)
 
 
 class Rewarder(ABC):
@@ -435,7 +435,7 @@ class Rewarder(ABC):
         cls, state: Mapping[str, Any], device: torch.device | str = "cpu"
     ) -> Rewarder:
         """Rebuild a rewarder (any registered kind) from its saved config and weights."""
-        target = _REGISTRY[state["name"]] if cls is Rewarder else cls
+        target = REWARDERS[state["name"]] if cls is Rewarder else cls
         config = target.config_cls(**state["config"])
         obj = target(state["feat_dim"], config=config, device=device, **state["init_kwargs"])
         obj.load_state_dict(state)

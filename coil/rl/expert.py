@@ -20,7 +20,6 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-from coil import __version__
 from coil.demos.format import Demonstrations
 from coil.demos.recorder import record
 from coil.envs import make
@@ -28,6 +27,7 @@ from coil.envs.rollout import rollout, unit_actions
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC, SACConfig
 from coil.robots import expert_bodies
+from coil.version import __version__
 
 
 def expert_sac_config(device: str = "cpu", seed: int = 0) -> SACConfig:

@@ -33,10 +33,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import EngFormatter
 
-from coil.experiment.logger import read_table
-from coil.experiment.rundir import RunDir
-from coil.experiment.tasks import METHODS, TASKS, get_method, get_task
 from coil.robots.morphology import MorphologySpace
+from coil.runs.logger import read_table
+from coil.runs.rundir import RunDir
+from coil.tasks import METHODS, TASKS, get_method, get_task
 
 METRICS = ("distance_stacked", "distance_mean")
 UNIT_TEXT = {"m": "m", "x": "× default"}

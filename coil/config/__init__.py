@@ -221,12 +221,12 @@ def _section(name: str, fields_: list[tuple[str, Any, Any]], doc: str, docs: dic
 @functools.cache
 def rewarder_sections() -> dict[str, type]:
     """Rewarder name → its section: its config's own fields (not the shared or prior ones)."""
-    from coil.imitation.base import _REGISTRY, RewarderConfig
+    from coil.imitation.base import REWARDERS, RewarderConfig
 
     shared = {f.name for f in dataclasses.fields(RewarderConfig)}
     owned = shared | {f.name for f in dataclasses.fields(PriorSettings)}
     out = {}
-    for name, cls in sorted(_REGISTRY.items()):
+    for name, cls in sorted(REWARDERS.items()):
         config_cls = cls.config_cls
         hints = typing.get_type_hints(config_cls)
         default = config_cls()
@@ -277,7 +277,7 @@ class _RunConfigBase:
     replay_capacity: int = 1_500_000
     # The learning step: "off" runs the eager reference path (bit-identical to earlier coil);
     # "on" compiles it with torch.compile; "auto" compiles runs long enough to win back the
-    # compile time where the step covers the method (coil/experiment/learner.py).
+    # compile time where the step covers the method (coil/train/compiled_step.py).
     compile: str = "auto"
     # A pinned body for a method without adaptation: "NAME=VALUE,..." (unnamed parameters at
     # the default); None trains on the robot's default body.
@@ -299,7 +299,7 @@ class _RunConfigBase:
         the loop adds ``seed=``, ``device=`` and SAIL's ``act_dim``, ``xi_dim`` and
         ``vae_scaler`` (``prior.vae_scaler``). A new dict each call.
         """
-        from coil.experiment.tasks import get_method
+        from coil.tasks import get_method
 
         r = self.rewarder
         kw: dict[str, Any] = {
@@ -318,14 +318,14 @@ class _RunConfigBase:
         """Keyword arguments for the selected method's morphology optimiser constructor
         (``make_optimizer(get_method(method).optimizer, space, seed=seed, **kw)``); seed-free,
         the loop adds ``seed=`` (and ``device=`` for ``qfunction``). A new dict each call."""
-        from coil.experiment.tasks import get_method
+        from coil.tasks import get_method
 
         section = getattr(self, get_method(self.method).optimizer, None)
         return {} if section is None else dataclasses.asdict(section)
 
     def probe_bodies(self) -> int:
         """Bodies probed per round: ``probe.bodies``, or the method's own when that is none."""
-        from coil.experiment.tasks import get_method
+        from coil.tasks import get_method
 
         if self.probe.bodies is not None:
             return self.probe.bodies
@@ -387,7 +387,7 @@ class _RunConfigBase:
 
     def save(self, path: str | Path) -> None:
         """Write ``path`` atomically (a temporary file, then a rename)."""
-        from coil.experiment.manifest import write_bytes_atomic
+        from coil.io import write_bytes_atomic
 
         write_bytes_atomic(path, json.dumps(self.to_dict(), indent=2).encode())
 
@@ -604,7 +604,7 @@ def _migrate(d: dict[str, Any], method: str) -> dict[str, Any]:
     ``"rewarder": {"extra": {...}}`` to its rewarder's section (``vae_scaler`` to ``prior``,
     the shared options to ``rewarder``); a key that section lacks lists the valid ones.
     """
-    from coil.experiment.tasks import get_method
+    from coil.tasks import get_method
 
     rewarder = d.get("rewarder")
     if "optimizer" not in d and not (isinstance(rewarder, dict) and "extra" in rewarder):
@@ -647,7 +647,7 @@ def _migrate(d: dict[str, Any], method: str) -> dict[str, Any]:
 def apply_overrides(config: RunConfig, overrides: dict[str, Any]) -> RunConfig:
     """``config.with_overrides(overrides)``, also copied onto ``config`` in place.
 
-    Deprecated: the in-place copy serves callers not yet converted (coil/experiment/sweep.py
+    Deprecated: the in-place copy serves callers not yet converted (coil/train/sweep.py
     ignores the return value); new code uses :meth:`RunConfig.with_overrides`.
     """
     new = config.with_overrides(overrides)
@@ -902,7 +902,7 @@ def check_device(device: str, name: str = "device") -> str:
 
 def validate_config(config: RunConfig, check_device: bool = True) -> None:
     """Every check of :meth:`RunConfig.validate`."""
-    from coil.experiment.tasks import get_method, get_task
+    from coil.tasks import get_method, get_task
 
     try:
         get_task(config.task)  # a registered task, or a robot given by MJCF + body file
@@ -915,11 +915,11 @@ def validate_config(config: RunConfig, check_device: bool = True) -> None:
         value = _get(config, key)
         if value is not _MISSING:
             check_setting(key, value)
-    from coil.imitation.base import _REGISTRY
+    from coil.imitation.base import REWARDERS
 
     rewarder = method.rewarder
-    if rewarder in _REGISTRY:  # the rewarder config's own checks (GAIL's dropout range, ...)
-        config_cls = _REGISTRY[rewarder].config_cls
+    if rewarder in REWARDERS:  # the rewarder config's own checks (GAIL's dropout range, ...)
+        config_cls = REWARDERS[rewarder].config_cls
         names = {f.name for f in dataclasses.fields(config_cls)}
         options = {k: v for k, v in config.rewarder_options().items() if k in names}
         try:

@@ -1,7 +1,7 @@
 """What happens around Algorithm 1 without being part of it: logs, checkpoints, the progress bar,
 timers. Each is a :class:`Callback`; the loop calls every hook of every callback in order.
 
-Hooks receive the loop (:class:`~coil.experiment.coimitation.CoImitation`) and read what they need
+Hooks receive the loop (:class:`~coil.train.loop.CoImitation`) and read what they need
 from it (``loop.state``, ``loop.config``, ``loop.clock``). A hook that raises stops the run; the
 run's ``finally`` still closes every callback (:meth:`Callback.on_close`).
 """
@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 from tqdm.auto import tqdm
 
-from coil.experiment.logger import RunLogger, read_table
+from coil.runs.logger import RunLogger, read_table
 
 if TYPE_CHECKING:
-    from coil.experiment.coimitation import CoImitation
+    from coil.train.loop import CoImitation
 
 
 class Callback:
@@ -39,7 +39,7 @@ class Callback:
 
     def on_probe(self, loop: CoImitation, row: dict[str, Any]) -> None:
         """When a probed candidate body is scored (``row``: its ``probes.csv`` row; a probe
-        round runs between a block's score and the next body, see coil/experiment/probes.py)."""
+        round runs between a block's score and the next body, see coil/train/probes.py)."""
 
     def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
         """When a periodic (or the final) evaluation of the best body is scored (its distances
@@ -244,7 +244,7 @@ def _duration(seconds: float) -> str:
 
 
 class RunFiles(Callback):
-    """The run's CSV tables and TensorBoard scalars (:class:`~coil.experiment.logger.RunLogger`).
+    """The run's CSV tables and TensorBoard scalars (:class:`~coil.runs.logger.RunLogger`).
 
     On a resumed run, rows and scalars the killed run wrote after its checkpoint are dropped
     first, so nothing is lost or duplicated.

@@ -23,12 +23,12 @@ reported body.
 Probe episodes (issue 23; off unless ``probe.bodies`` or the method, ``coil-probe``, turns them
 on): after a block, deterministic episodes of the current policy on candidate bodies the
 optimiser names, with no learning and nothing stored; their distances join the optimiser's
-history as probe observations before it proposes the next body (:mod:`coil.experiment.probes`).
+history as probe observations before it proposes the next body (:mod:`coil.train.probes`).
 
 One loop serves every method: the rewarder and the optimiser come from registries and get what
 they need through context objects (:class:`~coil.imitation.base.RewarderContext`,
 :class:`~coil.morpho.base.OptimizerContext`); logs, checkpoints and the progress bar are
-callbacks (:mod:`coil.experiment.callbacks`). Checkpoints are written at episode ends only
+callbacks (:mod:`coil.train.callbacks`). Checkpoints are written at episode ends only
 (atomically), so a resumed run continues exactly where the checkpoint left it; on CPU with a fixed
 seed it produces the same metrics as an uninterrupted run.
 """
@@ -49,11 +49,38 @@ from typing import Any
 import numpy as np
 import torch
 
-import coil
+from coil.config import RunConfig, replay_size
 from coil.demos.format import Demonstrations
 from coil.envs.rollout import rollout
 from coil.errors import CoilError, IntegrityError, RunDirectoryError
-from coil.experiment.callbacks import (
+from coil.imitation import PretrainContext, RewarderContext, build_rewarder
+from coil.io import (
+    json_bytes,
+    load_npz,
+    load_torch,
+    npz_bytes,
+    strict,
+    torch_bytes,
+    write_bytes_atomic,
+)
+from coil.metrics.background import BackgroundScores, EpisodeDistances
+from coil.morpho import OptimizerContext, make_optimizer
+from coil.morpho.base import PROBE
+from coil.rl.replay import ReplayBuffer
+from coil.rl.sac import SAC
+from coil.runs.checkpoint import open_checkpoint, state_bytes, write_checkpoint
+from coil.runs.lock import RunLock
+from coil.runs.manifest import (
+    RUN_NAMES,
+    check_demonstrations,
+    check_run_entries,
+    record_run_files,
+    record_run_start,
+    remove_stale_temporaries,
+)
+from coil.runs.rundir import RunDir
+from coil.tasks import Method, get_method
+from coil.train.callbacks import (
     Callback,
     Callbacks,
     Checkpoints,
@@ -61,35 +88,10 @@ from coil.experiment.callbacks import (
     RunFiles,
     SectionClock,
 )
-from coil.experiment.checkpoint import open_checkpoint, state_bytes, write_checkpoint
-from coil.experiment.config import RunConfig, replay_size
-from coil.experiment.learner import make_learning_step
-from coil.experiment.manifest import (
-    RUN_NAMES,
-    check_demonstrations,
-    check_run_entries,
-    json_bytes,
-    load_npz,
-    load_torch,
-    npz_bytes,
-    record_run_files,
-    record_run_start,
-    remove_stale_temporaries,
-    strict,
-    torch_bytes,
-    write_bytes_atomic,
-)
-from coil.experiment.probes import probe_round, probes_due
-from coil.experiment.problem import EVAL_SEED, Problem, deterministic
-from coil.experiment.rundir import RunDir
-from coil.experiment.runlock import RunLock
-from coil.experiment.tasks import Method, get_method
-from coil.imitation import PretrainContext, RewarderContext, build_rewarder
-from coil.metrics.background import BackgroundScores, EpisodeDistances
-from coil.morpho import OptimizerContext, make_optimizer
-from coil.morpho.base import PROBE
-from coil.rl.replay import ReplayBuffer
-from coil.rl.sac import SAC
+from coil.train.compiled_step import make_learning_step
+from coil.train.probes import probe_round, probes_due
+from coil.train.problem import EVAL_SEED, Problem, deterministic
+from coil.version import __version__, versions
 
 # Phases of Algorithm 1 (what :meth:`CoImitation.phases` reports).
 RANDOM_ACTIONS, POLICY = "random actions", "policy"
@@ -117,7 +119,7 @@ class LoopState:
     # evaluations whose distances were still being computed at the checkpoint: {episode, steps,
     # xi}; a resumed run replays their episodes (same policy, same body) and scores them again
     pending_evaluations: list[dict] = field(default_factory=list)
-    # probe observations in the optimiser's history (coil/experiment/probes.py): [[xi, y, after],
+    # probe observations in the optimiser's history (coil/train/probes.py): [[xi, y, after],
     # ...], after = blocks in ``history`` before them; empty without probes
     probes: list[list] = field(default_factory=list)
 
@@ -414,7 +416,7 @@ class CoImitation:
             out += probes.get(i + 1, [])
         return out
 
-    # What the probe rounds (coil/experiment/probes.py) ask of the loop.
+    # What the probe rounds (coil/train/probes.py) ask of the loop.
     optimizer_history = _history
     optimizer_context = _optimizer_context
 
@@ -455,7 +457,7 @@ class CoImitation:
         y(ξ) when its block ends, the next body from the optimiser; evaluations and checkpoints
         on schedule; a final evaluation of the best body. Episode distances are computed on a
         worker beside the learner and collected before anything needs them. The run directory's
-        lock (:mod:`coil.experiment.runlock`) is held from the first write to the last."""
+        lock (:mod:`coil.runs.lock`) is held from the first write to the last."""
         try:
             return self._run(resume)
         finally:
@@ -653,8 +655,8 @@ class CoImitation:
             "ground": self.config.metric.ground,
             "position_features": self.config.metric.positions,
             "wall_s": round(st.wall_s, 1),
-            "tool_version": coil.__version__,
-            "versions": coil.versions(),  # coil, torch, mujoco, gymnasium, numpy, ot, botorch
+            "tool_version": __version__,
+            "versions": versions(),  # coil, torch, mujoco, gymnasium, numpy, POT, BoTorch
         }
         files = {
             "policy.pt": self._agent_bytes(),
@@ -673,7 +675,7 @@ class CoImitation:
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
-        """Write ``checkpoint/`` atomically (see :mod:`coil.experiment.checkpoint`)."""
+        """Write ``checkpoint/`` atomically (see :mod:`coil.runs.checkpoint`)."""
         with self.clock.section("checkpoint"):
             rng = {"loop": self.rng.bit_generator.state, "torch": torch.get_rng_state().tolist()}
             state = {"loop": self.state.__dict__, "optimizer": self.optimizer.state_dict(),

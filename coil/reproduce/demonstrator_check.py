@@ -20,12 +20,12 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from coil.config import RunConfig
 from coil.envs.registration import make
-from coil.experiment.config import RunConfig
-from coil.experiment.problem import EVAL_SEED, Problem
-from coil.experiment.reproduce import scores_in_grounds
+from coil.reproduce.spec import scores_in_grounds
 from coil.rl.sac import SAC
 from coil.robots.cheetah import MIN_LENGTH
+from coil.train.problem import EVAL_SEED, Problem
 
 
 def _joint_names(model: mujoco.MjModel) -> list[str]:
@@ -81,7 +81,7 @@ def demonstrator_on_imitator(
     """``episodes`` deterministic episodes of the demonstrator's expert on the imitator of
     ``task``, with the demonstrator's body and with the imitator's default body (the extra
     joints passive in both); distances to the demonstrations in W₁ and W₂²."""
-    from coil.experiment.video import ExpertReplay
+    from coil.results.video import ExpertReplay
 
     problem = Problem(RunConfig(task=task, method="sail").validate())
     prov = problem.demos.provenance

@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from coil.experiment.tasks import METHODS, TASKS
+from coil.tasks import METHODS, TASKS
 
 
 def add_plot_parsers(subparsers) -> None:
@@ -155,7 +155,7 @@ def _add_sweep(subparsers) -> None:
 
 
 def _add_unverified(p: argparse.ArgumentParser) -> None:
-    from coil.experiment.cli import _add_unverified as add
+    from coil.cli.train import _add_unverified as add
 
     add(p)
 
@@ -167,13 +167,13 @@ SWEEP_PIP = "'ray[default]' (coil's [ray] extra)"
 
 
 def _positive(text: str) -> int:
-    from coil.experiment.cli import positive_int
+    from coil.cli.train import positive_int
 
     return positive_int(text)
 
 
 def _seed(text: str) -> int:
-    from coil.experiment.cli import seed_int
+    from coil.cli.train import seed_int
 
     return seed_int(text)
 
@@ -186,7 +186,7 @@ def _size(text: str) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from coil.experiment.plots import plot_runs
+    from coil.results.plots import plot_runs
 
     # The runs' config.json and summary.json are verified as they are read.
     for path in plot_runs(args.runs, args.out, args.metric, note=_note("coil plot")):
@@ -201,9 +201,10 @@ def _note(command: str):
 
 def _video(args: argparse.Namespace) -> int:
     from coil.errors import require_module
-    from coil.experiment.manifest import run_demonstrations, strict
-    from coil.experiment.rundir import RunDir
-    from coil.experiment.video import RendererUnavailable, render_video
+    from coil.io import strict
+    from coil.results.video import RendererUnavailable, render_video
+    from coil.runs.manifest import run_demonstrations
+    from coil.runs.rundir import RunDir
 
     for module in VIDEO_PACKAGES:  # MP4 and GIF both go through ffmpeg: before any work
         require_module(module, "coil video", VIDEO_PIP)
@@ -253,8 +254,8 @@ def parse_demos(pairs: list[str], tasks: list[str]) -> dict[str, str]:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from coil.experiment.config import RunConfig, parse_set_arguments
-    from coil.experiment.sweep import plan, run_sweep
+    from coil.config import RunConfig, parse_set_arguments
+    from coil.train.sweep import plan, run_sweep
 
     base = RunConfig.load(args.config) if args.config else None
     specs = plan(

@@ -16,7 +16,7 @@ On a cluster (``address``), every node needs coil installed and ``OUT`` on a fil
 all see; the driver only schedules and reads the run directories.
 
 At the end the sweep writes ``OUT/results.md`` and ``OUT/results.csv`` (task × method: final
-distance mean ± std over seeds, best morphology) and the figures of :mod:`coil.experiment.plots`
+distance mean ± std over seeds, best morphology) and the figures of :mod:`coil.results.plots`
 per task under ``OUT/figures/``.
 """
 
@@ -38,9 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from coil.experiment.config import RunConfig
-from coil.experiment.rundir import RunDir
-from coil.experiment.tasks import get_method, get_task
+from coil.config import RunConfig
+from coil.runs.rundir import RunDir
+from coil.tasks import get_method, get_task
 
 WORKER_ENV = {
     "OMP_NUM_THREADS": "1",
@@ -116,9 +116,9 @@ def execute(spec: RunSpec) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     from coil.demos.format import Demonstrations
-    from coil.experiment.coimitation import CoImitation
-    from coil.experiment.manifest import clear_run_files
-    from coil.experiment.runlock import refuse_if_live
+    from coil.runs.lock import refuse_if_live
+    from coil.runs.manifest import clear_run_files
+    from coil.train.loop import CoImitation
 
     status = spec.status
     if status == "done":
@@ -333,7 +333,7 @@ def _scored(summary: dict[str, Any] | None) -> bool:
 
 
 def _describe(task: str, morphology: dict[str, float]) -> str:
-    from coil.experiment.plots import task_space
+    from coil.results.plots import task_space
 
     space = task_space(task)
     return space.describe(np.array([morphology[n] for n in space.names]))
@@ -383,7 +383,7 @@ def write_figures(
     specs: Sequence[RunSpec], folder: Path, log: Callable[[str], None] = print
 ) -> list[Path]:
     """Per task, the distance and morphology figures of its runs that have evaluations."""
-    from coil.experiment.plots import plot_runs
+    from coil.results.plots import plot_runs
 
     written: list[Path] = []
     for task in dict.fromkeys(s.task for s in specs):

@@ -19,7 +19,7 @@ grow with the video's length. (Matplotlib's ``FFMpegWriter`` would do the same b
 whole figure once per output file and frame — ``grab_frame`` is a ``savefig`` — while here each
 frame is blitted once and its pixels go to both streams.)
 
-The run is read through :class:`~coil.experiment.rundir.RunDir`: its config, its policy
+The run is read through :class:`~coil.runs.rundir.RunDir`: its config, its policy
 (``policy.pt``, or the checkpoint's agent while it runs) and its best body
 (:meth:`RunDir.best_morphology`); no training loop is built.
 """
@@ -42,17 +42,17 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from coil.config import RunConfig
 from coil.demos.format import Demonstrations
 from coil.demos.plot import _groups, _limbs, _vector, chains
 from coil.envs import make
 from coil.envs.base import DEFAULT_CAMERA
 from coil.envs.rollout import UnitActions, rollout
-from coil.experiment.config import RunConfig
-from coil.experiment.rundir import RunDir
-from coil.experiment.tasks import Task, get_task
 from coil.markers import AXES
 from coil.rl.sac import SAC
 from coil.robots.morphology import MorphologySpace
+from coil.runs.rundir import RunDir
+from coil.tasks import Task, get_task
 
 EXPERTS = Path(__file__).resolve().parents[1] / "data" / "experts"  # shipped SAC experts
 GIF_MAX_FPS = 25.0  # GIF delays are in 1/100 s and browsers slow down delays under 2/100 s

@@ -41,13 +41,13 @@ def add_expert_parser(subparsers) -> None:
 
 
 def _positive(text: str) -> int:
-    from coil.experiment.cli import positive_int
+    from coil.cli.train import positive_int
 
     return positive_int(text)
 
 
 def _seed(text: str) -> int:
-    from coil.experiment.cli import seed_int
+    from coil.cli.train import seed_int
 
     return seed_int(text)
 
@@ -55,7 +55,7 @@ def _seed(text: str) -> int:
 def _train(args: argparse.Namespace) -> int:
     import torch
 
-    from coil.experiment.config import check_device
+    from coil.config import check_device
     from coil.rl.expert import train_expert
 
     check_device(args.device, "--device")
@@ -83,9 +83,9 @@ def _train(args: argparse.Namespace) -> int:
 def _record(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from coil.config import check_device
     from coil.errors import CoilError
-    from coil.experiment.config import check_device
-    from coil.experiment.manifest import load_torch
+    from coil.io import load_torch
     from coil.rl.expert import record_expert
 
     check_device(args.device, "--device")

@@ -2,12 +2,12 @@
 
 One schedule for every run (``coil/data/reproduce/cheetah.json``), scaled from the paper's where
 the budget does not allow it; every deviation is printed and written to ``OUT/schedule.json``.
-The runs go through :mod:`coil.experiment.sweep` (Ray, resumable, finished runs skipped). After
+The runs go through :mod:`coil.train.sweep` (Ray, resumable, finished runs skipped). After
 the sweep, each finished run gets ``recommendation.json``: 10 deterministic evaluation episodes
 of its final policy on the bodies a recommendation rule picks (BO's box and tried minimisers for
 runs that adapt the body, the default body otherwise), in W₁ and W₂². That file is computed once
 and committed, so regenerating the figures and the claims table
-(:mod:`coil.experiment.reproduce_figures`) needs no policy and takes seconds.
+(:mod:`coil.reproduce.figures`) needs no policy and takes seconds.
 
 Run directories are committed without their checkpoints, replays, TensorBoard events and
 policies over 1 MB (:func:`collect_runs`); ``summary.json`` stays, so the sweep still sees them
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from coil.errors import ConfigError, IntegrityError, RunDirectoryError
-from coil.experiment.sweep import RunSpec, plan, run_status
+from coil.train.sweep import RunSpec, plan, run_status
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reproduce"
 DEFAULT_OUT = Path("docs/results/reproduction/cheetah")  # not "runs/": the repository ignores that
@@ -135,7 +135,7 @@ def get_reproduction(name: str) -> Reproduction:
 
 def plan_runs(rep: Reproduction, out: str | Path) -> list[RunSpec]:
     """Every run of ``rep`` under ``out`` (``OUT/TASK/METHOD/sSEED``), one schedule for all."""
-    from coil.experiment.config import RunConfig
+    from coil.config import RunConfig
 
     base = RunConfig.load(rep.config)
     specs: list[RunSpec] = []
@@ -257,7 +257,7 @@ def collect_runs(
 def read_history(run_dir: Path, names: Sequence[str]) -> list[tuple[np.ndarray, float]]:
     """The run's (ξ, y) history as its optimiser saw it, from ``morphologies.csv`` (columns
     ``index, y, xi_*``; rows with ``measured`` 0 left out, as the loop leaves them out)."""
-    from coil.experiment.plots import _read_csv
+    from coil.results.plots import _read_csv
 
     table = _read_csv(run_dir / "morphologies.csv")
     if not table:
@@ -280,11 +280,11 @@ def read_history(run_dir: Path, names: Sequence[str]) -> list[tuple[np.ndarray, 
 def _recommendation_case(run_dir: Path) -> tuple[str, Any, list[tuple[np.ndarray, float]]]:
     """Which bodies a run is evaluated on: ``"fixed"`` (no adaptation), ``"best"`` (an
     optimiser other than BO, or no history) or ``"bo"``; with the run's config and history."""
-    from coil.experiment.coimitation import load_run_config
-    from coil.experiment.plots import task_space
-    from coil.experiment.tasks import get_method
     from coil.morpho import OPTIMIZERS
     from coil.morpho.bo import BayesianOptimizer
+    from coil.results.plots import task_space
+    from coil.tasks import get_method
+    from coil.train.loop import load_run_config
 
     config = load_run_config(run_dir)
     method = get_method(config.method)
@@ -316,9 +316,9 @@ def recommended_bodies(run_dir: Path) -> dict[str, dict[str, Any]]:
     summary.json body, exact; the other is refitted on morphologies.csv. Every run also gets
     ``default``, the body the no-adaptation baselines train on: for an adaptive run it tells
     the cost of its body search (its policy on the baselines' body) from that of its body."""
-    from coil.experiment.plots import task_space
-    from coil.experiment.tasks import get_method
     from coil.morpho.bo import BayesianOptimizer
+    from coil.results.plots import task_space
+    from coil.tasks import get_method
 
     case, config, history = _recommendation_case(run_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -417,7 +417,7 @@ class _PolicyOnProblem:
 
     def evaluate(self, xi: np.ndarray, episodes: int, seed: int) -> dict[str, dict[str, Any]]:
         """Deterministic episodes on ``xi`` in each ground cost (:func:`scores_in_grounds`)."""
-        from coil.experiment.problem import deterministic
+        from coil.train.problem import deterministic
 
         return scores_in_grounds(self.problem, deterministic(self.agent), xi, episodes, seed)
 
@@ -426,15 +426,11 @@ def _load_run(run_dir: Path, policy: Path) -> _PolicyOnProblem:
     """The run's policy ``policy`` on its problem (no learners built)."""
     import torch
 
-    from coil.experiment.manifest import (
-        Manifest,
-        check_demonstrations,
-        run_demonstrations,
-        sha256_file,
-    )
-    from coil.experiment.problem import Problem
-    from coil.experiment.rundir import RunDir
+    from coil.io import sha256_file
     from coil.rl.sac import SAC
+    from coil.runs.manifest import Manifest, check_demonstrations, run_demonstrations
+    from coil.runs.rundir import RunDir
+    from coil.train.problem import Problem
 
     config = RunDir(run_dir).config().validate()
     entry = Manifest.read(run_dir).files.get("policy.pt")
@@ -457,7 +453,7 @@ def evaluate_recommendations(
     body (``bodies``, default :func:`recommended_bodies`), distance in W₁ and W₂²; written to
     ``recommendation.json``. Bodies ``cached`` (an earlier result for the same policy and
     episodes) already has distances for are kept, not evaluated again."""
-    from coil.experiment.manifest import sha256_file, write_bytes_atomic
+    from coil.io import sha256_file, write_bytes_atomic
     from coil.metrics.wasserstein import demonstrations_baseline
 
     run_dir = Path(run_dir)
@@ -528,7 +524,7 @@ def _body_entry(
 
 def read_recommendation(run_dir: Path) -> dict[str, Any] | None:
     """``recommendation.json`` if it belongs to the run's current summary, else None."""
-    from coil.experiment.manifest import sha256_file
+    from coil.io import sha256_file
 
     path = run_dir / RECOMMENDATION
     if not path.exists() or not (run_dir / "summary.json").exists():
@@ -578,7 +574,7 @@ def ensure_demonstrator_check(
 ) -> dict[str, Any] | None:
     """The demonstrator's policy on the imitator of ``task`` (:mod:`demonstrator_check`),
     computed once into ``OUT``; None where its policy cannot drive the imitator."""
-    from coil.experiment.demonstrator_check import demonstrator_on_imitator
+    from coil.reproduce.demonstrator_check import demonstrator_on_imitator
 
     cached = read_demonstrator_check(out, task)
     if cached is not None:
@@ -608,8 +604,8 @@ def reproduce(
     """Run what is unfinished (unless ``figures_only`` or ``collect``: then the runs are
     another folder's), evaluate the recommended bodies of finished runs that lack it (unless
     ``figures_only``), then write the figures and the claims table."""
-    from coil.experiment.reproduce_figures import write_report
-    from coil.experiment.sweep import run_sweep
+    from coil.reproduce.figures import write_report
+    from coil.train.sweep import run_sweep
 
     rep = get_reproduction(name)
     out, docs = Path(out or rep.out), Path(docs or rep.docs)
@@ -642,8 +638,8 @@ def reproduce(
 def _study_report(
     rep: Reproduction, specs: Sequence[RunSpec], out: Path, docs: Path, log: Callable
 ) -> dict[str, Any]:
-    from coil.experiment.coadaptation_report import write_study_report
-    from coil.experiment.tasks import get_task
+    from coil.reproduce.coadaptation_report import write_study_report
+    from coil.tasks import get_task
 
     task = rep.tasks[0]
     space = get_task(task).space
@@ -696,7 +692,7 @@ def add_reproduce_parser(subparsers) -> None:
 
 
 def _positive(text: str) -> int:
-    from coil.experiment.cli import positive_int
+    from coil.cli.train import positive_int
 
     return positive_int(text)
 

@@ -25,15 +25,15 @@ from typing import Any
 
 import numpy as np
 
-from coil.experiment.plots import (
+from coil.results.plots import (
     RunRecord,
     distance_figure,
     load_run,
     mean_std_over_seeds,
     task_space,
 )
-from coil.experiment.sweep import RunSpec
-from coil.experiment.tasks import get_method
+from coil.tasks import get_method
+from coil.train.sweep import RunSpec
 
 MIN_SEEDS = 3
 NEAR_ZERO = 0.2  # of the segment's default length
@@ -127,7 +127,7 @@ def _select(runs: Sequence[RunRecord], task: str, *methods: str) -> list[RunReco
 
 
 def _recommendation(run: RunRecord) -> dict[str, Any] | None:
-    from coil.experiment.reproduce import read_recommendation
+    from coil.reproduce.spec import read_recommendation
 
     return read_recommendation(run.path)
 
@@ -204,7 +204,7 @@ def distance_figures(runs: Sequence[RunRecord], folder: Path) -> list[Path]:
 def morphology_best_figure(runs: Sequence[RunRecord], task: str):
     """Fig. 8: each parameter over steps per seed, BO's best so far (the GP-mean minimiser at
     each evaluation, ``evaluations.csv``) solid, the proposals (``morphologies.csv``) as dots."""
-    from coil.experiment.plots import UNIT_TEXT, _new_figure
+    from coil.results.plots import UNIT_TEXT, _new_figure
 
     space = task_space(task)
     cols = min(3, space.dim)
@@ -259,7 +259,7 @@ def diagnostics_figure(runs: Sequence[RunRecord], task: str, check: dict[str, An
     training distance of each body tried), the SAIL critic's Wasserstein estimate between agent
     and demonstrations (the imitation reward is standardised per batch, so its mean says
     nothing), and the distance of each training episode (5-episode running mean)."""
-    from coil.experiment.plots import _new_figure, _read_csv, method_colour
+    from coil.results.plots import _new_figure, _read_csv, method_colour
 
     fig = _new_figure((13.0, 3.8))
     ax_bo, ax_critic, ax_train = fig.subplots(1, 3)
@@ -299,7 +299,7 @@ def diagnostics_figure(runs: Sequence[RunRecord], task: str, check: dict[str, An
 
 
 def diagnostics_figures(runs: Sequence[RunRecord], folder: Path, out: Path | None) -> list[Path]:
-    from coil.experiment.reproduce import read_demonstrator_check
+    from coil.reproduce.spec import read_demonstrator_check
 
     written = []
     for task in ("cheetah-2to3", "cheetah-3to2"):
@@ -643,9 +643,9 @@ def _claims_lines(runs: Sequence[RunRecord], cross: dict[str, Any]) -> list[str]
 
 
 def _demonstrator_lines(specs: Sequence[RunSpec]) -> list[str]:
-    """The demonstrator's own policy on the imitator (``coil.experiment.demonstrator_check``),
+    """The demonstrator's own policy on the imitator (``coil.reproduce.demonstrator_check``),
     where ``coil reproduce`` computed it into the run folder."""
-    from coil.experiment.reproduce import read_demonstrator_check
+    from coil.reproduce.spec import read_demonstrator_check
 
     lines = []
     for task in sorted({s.task for s in specs}):
@@ -672,8 +672,8 @@ def discriminator_stats(run: RunRecord) -> dict[str, float] | None:
     """A GAIL run's discriminator over its logged updates (``losses.csv``): the lowest and mean
     accuracy, the mean reward of the replay batches, and the reward a perfectly separated
     imitator gets at the smoothed labels' optimum, log(agent_label / expert_label)."""
-    from coil.experiment.plots import _read_csv
-    from coil.experiment.rundir import RunDir
+    from coil.results.plots import _read_csv
+    from coil.runs.rundir import RunDir
 
     if run.method != "gail":
         return None

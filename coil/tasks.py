@@ -17,7 +17,7 @@ from coil.demos.format import Demonstrations
 from coil.errors import ConfigError
 from coil.markers import FeatureSelection
 
-SHIPPED_DEMOS = Path(__file__).resolve().parents[1] / "data" / "demos"
+SHIPPED_DEMOS = Path(__file__).resolve().parent / "data" / "demos"
 
 
 @dataclass(frozen=True)

@@ -19,16 +19,11 @@ from typing import Any
 import numpy as np
 
 from coil.errors import IntegrityError, RunDirectoryError
-from coil.experiment.config import RunConfig
-from coil.experiment.logger import read_table
-from coil.experiment.manifest import (
-    CHECKPOINT_FORMAT,
-    Manifest,
-    load_torch,
-    read_json_object,
-    verify_run,
-)
-from coil.experiment.runlock import live_writer, unfinished_note
+from coil.config import RunConfig
+from coil.runs.logger import read_table
+from coil.runs.manifest import CHECKPOINT_FORMAT, Manifest, verify_run
+from coil.io import load_torch, read_json_object
+from coil.runs.lock import live_writer, unfinished_note
 from coil.rl.sac import SAC
 from coil.robots.morphology import MorphologySpace
 

@@ -21,12 +21,8 @@ from typing import Any
 import numpy as np
 
 from coil.errors import RunDirectoryError
-from coil.experiment.manifest import (
-    CHECKPOINT_FORMAT,
-    Manifest,
-    read_json_object,
-    write_bytes_atomic,
-)
+from coil.runs.manifest import CHECKPOINT_FORMAT, Manifest
+from coil.io import read_json_object, write_bytes_atomic
 
 FILES = ("agent.pt", "rewarder.pt", "replay.npz", "state.json")
 

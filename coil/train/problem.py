@@ -23,13 +23,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from coil.config import RunConfig
 from coil.demos.format import DemonstrationFormatError, Demonstrations
 from coil.envs.rollout import UnitActions, rollout
 from coil.errors import ConfigError
-from coil.experiment.config import RunConfig
-from coil.experiment.tasks import Task, get_task
 from coil.markers import column_indices, is_position
 from coil.metrics.wasserstein import demonstrations_baseline, episode_distances, wasserstein
+from coil.tasks import Task, get_task
 
 #: Reset seeds of evaluation episodes (episode ``i`` uses ``EVAL_SEED + i``).
 EVAL_SEED = 2_000_003

@@ -6,7 +6,7 @@ typed on the command line (``--task``, ``--method``, ``--seed``, ``--steps``, ``
 anything is written. ``--resume DIR`` continues DIR with its own settings: it applies
 ``--steps`` and ``--device`` (saying so) and refuses every other setting option.
 
-One writer per run directory (:mod:`coil.experiment.runlock`): ``train``, ``imitate`` and ``demo``
+One writer per run directory (:mod:`coil.runs.lock`): ``train``, ``imitate`` and ``demo``
 refuse a directory another process writes; ``evaluate`` reads a live run and says it is
 unfinished. A run without a manifest is refused unless ``--unverified`` is given.
 """
@@ -22,8 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coil.errors import ConfigError, RunDirectoryError
-from coil.experiment.config import (
+from coil.config import (
     MAX_SEED,
     RunConfig,
     check_device,
@@ -31,9 +30,10 @@ from coil.experiment.config import (
     read_config_file,
     settings_help,
 )
-from coil.experiment.manifest import RUN_MARKERS  # what a run directory holds once started
-from coil.experiment.presets import demo_config  # coil demo's run (importable without the CLI)
-from coil.experiment.tasks import METHODS, TASKS, get_method
+from coil.config.presets import demo_config  # coil demo's run (importable without the CLI)
+from coil.errors import ConfigError, RunDirectoryError
+from coil.runs.manifest import RUN_MARKERS  # what a run directory holds once started
+from coil.tasks import METHODS, TASKS, get_method
 
 
 def positive_int(text: str) -> int:
@@ -225,7 +225,7 @@ def _typed_options(args: argparse.Namespace, method_option: str) -> list[str]:
 
 
 def _resume_config(args: argparse.Namespace, method_option: str) -> RunConfig:
-    from coil.experiment.coimitation import load_run_config
+    from coil.train.loop import load_run_config
 
     refused = _typed_options(args, method_option)
     if args.out is not None and Path(args.out).resolve() != Path(args.resume).resolve():
@@ -265,7 +265,7 @@ def build_config(args: argparse.Namespace, method: str | None) -> RunConfig:
     if args.robot is not None and args.body is None:
         raise ConfigError("--robot MJCF needs --body BODY.toml (a registered robot is a --task)")
     if args.body is not None:
-        from coil.experiment.tasks import body_task_name
+        from coil.tasks import body_task_name
 
         if args.task is not None:
             raise ConfigError("give either --task or --body (a robot given by files), not both")
@@ -314,7 +314,7 @@ def _writable_parent(out: Path, option: str) -> None:
 def check_new_run_dir(out: Path, option: str = "--out") -> None:
     """Refuse a directory that another process writes, that already holds a run, or that
     cannot be written (the run's lock decides again when it starts)."""
-    from coil.experiment.runlock import refuse_if_live
+    from coil.runs.lock import refuse_if_live
 
     if out.exists() and not out.is_dir():
         raise RunDirectoryError(f"{option} {out} is a file, not a directory")
@@ -330,14 +330,14 @@ def check_new_run_dir(out: Path, option: str = "--out") -> None:
 
 def _run(config: RunConfig, args: argparse.Namespace) -> int:
     from coil.demos.format import Demonstrations
-    from coil.experiment.coimitation import CoImitation
-    from coil.experiment.manifest import run_demonstrations
+    from coil.runs.manifest import run_demonstrations
+    from coil.train.loop import CoImitation
 
     out = Path(
         args.resume or args.out or f"runs/{_task_label(config)}/{config.method}/s{config.seed}"
     )
     if args.resume:
-        from coil.experiment.runlock import refuse_if_live
+        from coil.runs.lock import refuse_if_live
 
         refuse_if_live(out, "resume it")
         demos = run_demonstrations(out, args.demos)
@@ -353,7 +353,7 @@ def _run(config: RunConfig, args: argparse.Namespace) -> int:
 
 def _task_label(config: RunConfig) -> str:
     """The task's name for a directory: a robot given by files goes by its robot's name."""
-    from coil.experiment.tasks import BODY_TASK_SEPARATOR
+    from coil.tasks import BODY_TASK_SEPARATOR
 
     if BODY_TASK_SEPARATOR not in config.task:
         return config.task
@@ -403,7 +403,7 @@ def _clear_previous_demo(out: Path) -> None:
     and only the files a run writes; anything else in it (a user's notes) is kept. A directory
     holding something else is refused.
     """
-    from coil.experiment.manifest import check_run_entries, clear_run_files
+    from coil.runs.manifest import check_run_entries, clear_run_files
 
     if not out.exists():
         return
@@ -442,8 +442,8 @@ def _is_demo(config_file: Path) -> bool:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from coil.experiment.coimitation import CoImitation
-    from coil.experiment.runlock import RunLock, refuse_if_live
+    from coil.runs.lock import RunLock, refuse_if_live
+    from coil.train.loop import CoImitation
 
     get_method(args.method)  # unknown: one line with the valid ones
     config = demo_config(args.steps, args.method, args.seed).validate()
@@ -478,9 +478,10 @@ def _evaluate(args: argparse.Namespace) -> int:
     policy.pt or the checkpoint's agent, final_morphology.json or the last evaluation's body), so a
     finished run needs no checkpoint/; only the imitation problem (envs, features,
     demonstrations) is built."""
-    from coil.experiment.manifest import check_demonstrations, run_demonstrations, strict
-    from coil.experiment.problem import Problem, deterministic
-    from coil.experiment.rundir import RunDir
+    from coil.io import strict
+    from coil.runs.manifest import check_demonstrations, run_demonstrations
+    from coil.runs.rundir import RunDir
+    from coil.train.problem import Problem, deterministic
 
     run = RunDir(args.run_dir)
     config = run.config()

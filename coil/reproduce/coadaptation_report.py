@@ -22,8 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from coil.experiment.plots import RunRecord, distance_figure, load_run
-from coil.experiment.reproduce_figures import (
+from coil.reproduce.figures import (
     Stat,
     _f,
     _recommendation,
@@ -32,7 +31,8 @@ from coil.experiment.reproduce_figures import (
     crossover,
     morphology_best_figure,
 )
-from coil.experiment.sweep import RunSpec
+from coil.results.plots import RunRecord, distance_figure, load_run
+from coil.train.sweep import RunSpec
 
 TASK = "cheetah-2to3"
 STUDY = ("coil", "sail", "coil-rs")
@@ -80,7 +80,7 @@ def recommendation_stat(runs: Sequence[RunRecord], label: str, body: str) -> Sta
 # ----------------------------------------------------------------------------------- analysis
 def crossover_steps(runs: Sequence[RunRecord], a: str = "coil", b: str = "sail") -> str:
     """Where ``a``'s mean over seeds first falls below ``b``'s and stays below
-    (:func:`~coil.experiment.reproduce_figures.crossover`, in the study's words)."""
+    (:func:`~coil.reproduce.figures.crossover`, in the study's words)."""
     cross = crossover(runs, TASK, a, b)
     if "last_step" not in cross:
         return cross["text"]

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from coil.experiment.manifest import NO_SPACE, write_bytes_atomic
+from coil.io import NO_SPACE, write_bytes_atomic
 
 TABLES = ("episodes", "morphologies", "evaluations", "losses")
 

@@ -1,6 +1,6 @@
 """``coil demos ...``: build, inspect and score demonstration files.
 
-``add_demos_parser(subparsers)`` adds the group to the main ``coil`` parser (``coil/cli.py``);
+``add_demos_parser(subparsers)`` adds the group to the main ``coil`` parser (:mod:`coil.cli`);
 every subcommand sets ``args.func(args) -> int``. Data errors (a malformed mocap file, a missing
 directory) are raised as ``ValueError``/``FileNotFoundError`` and reported by ``coil.cli.main``.
 

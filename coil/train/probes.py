@@ -5,7 +5,7 @@ dozen bodies. The policy is conditioned on ξ, so once it has trained on a few b
 asked how it does on others: after a block whose next body the optimiser chooses, the optimiser
 names ``probe.bodies`` candidates (:meth:`~coil.morpho.base.MorphologyOptimizer.probe_candidates`;
 BO: the top-q of its batch LCB), the policy runs ``probe.episodes`` deterministic episodes on
-each (:meth:`~coil.experiment.problem.Problem.evaluation_episodes`, on the evaluation env), and
+each (:meth:`~coil.train.problem.Problem.evaluation_episodes`, on the evaluation env), and
 each candidate's mean episode distance (the same exact distance as a training episode's, on the
 distance worker) joins the optimiser's history as a probe observation ``(ξ, y, "probe")``. Then
 the optimiser proposes the next training body from that enlarged history. One mechanism for
@@ -31,11 +31,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from coil.experiment.problem import deterministic
 from coil.metrics.background import EpisodeDistances
+from coil.train.problem import deterministic
 
 if TYPE_CHECKING:
-    from coil.experiment.coimitation import CoImitation
+    from coil.train.loop import CoImitation
 
 #: Reset seeds of probe episodes (episode ``i`` of every candidate uses ``PROBE_SEED + i``).
 PROBE_SEED = 3_000_017

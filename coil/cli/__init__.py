@@ -42,13 +42,13 @@ def _add_rollout_parser(subparsers) -> None:
 
 
 def _positive(text: str) -> int:
-    from coil.experiment.cli import positive_int
+    from coil.cli.train import positive_int
 
     return positive_int(text)
 
 
 def _seed(text: str) -> int:
-    from coil.experiment.cli import seed_int
+    from coil.cli.train import seed_int
 
     return seed_int(text)
 
@@ -81,16 +81,16 @@ def _optional(module: str, function: str) -> Callable | None:
 
 
 SUBCOMMANDS = [
-    ("coil.experiment.cli", "add_experiment_parsers"),  # train, evaluate, imitate
-    ("coil.rl.expert_cli", "add_expert_parser"),  # expert train | record
-    ("coil.cli_demos", "add_demos_parser"),  # demos mocap | preset | show | baseline
-    ("coil.experiment.plots_cli", "add_plot_parsers"),  # plot, video, sweep
-    ("coil.experiment.reproduce", "add_reproduce_parser"),  # reproduce
+    ("coil.cli.train", "add_experiment_parsers"),  # train, evaluate, imitate
+    ("coil.cli.expert", "add_expert_parser"),  # expert train | record
+    ("coil.cli.demos", "add_demos_parser"),  # demos mocap | preset | show | baseline
+    ("coil.cli.results", "add_plot_parsers"),  # plot, video, sweep
+    ("coil.reproduce.spec", "add_reproduce_parser"),  # reproduce
 ]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from coil import __version__
+    from coil.version import __version__
 
     parser = _Parser(
         prog="coil",
@@ -176,7 +176,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     name = f"coil {args.command}"
-    from coil.experiment.manifest import accepting_unverified
+    from coil.runs.manifest import accepting_unverified
 
     try:
         with accepting_unverified(getattr(args, "unverified", False)):  # --unverified

@@ -1,0 +1,1 @@
+"""Results of finished runs, for people: learning-curve and body plots, marker videos."""
