@@ -1,7 +1,7 @@
 """Probe episodes (issue 23): candidate bodies scored with the current policy between blocks.
 
-What must hold: without probes a run is exactly today's (tables and networks recorded before
-probes existed); probes never reach the replay, the rewarder or SAC (networks bit-identical when
+What must hold (besides tests/test_same_behaviour.py: without probes a run is the one recorded
+before probes existed, and runs no probe code): probes never reach the replay, the rewarder or SAC (networks bit-identical when
 the training bodies are forced equal); probe observations are in BO's history with their flag;
 a run SIGKILLed during a probe resumes to the uninterrupted run's tables.
 """
@@ -9,7 +9,6 @@ a run SIGKILLed during a probe resumes to the uninterrupted run's tables.
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import os
 import subprocess
@@ -34,62 +33,9 @@ from coil.errors import ConfigError
 from coil.morpho import CMAES, BayesianOptimizer, HillClimb, RandomSearch
 from coil.morpho.base import PROBE, validate_observations
 from coil.tasks import get_task
-from coil.train import loop as coimitation
 from coil.train.loop import CoImitation
 
-FIXTURES = Path(__file__).resolve().parent / "fixtures" / "probes_off"
 SPACE = get_task("cheetah-2to3").space
-
-
-# ------------------------------------------------------------------ runs without probes
-def run_outputs(run: Path) -> dict:
-    """What the probe-free fixture holds of a finished run: its tables (wall-clock columns
-    aside), the sha256 of every policy tensor and the reported body."""
-    out: dict = {}
-    for name in ("episodes", "morphologies", "evaluations", "losses"):
-        out[name] = _csv_without_wall(run / f"{name}.csv")
-
-    def walk(obj, where: str) -> dict[str, str]:
-        if isinstance(obj, torch.Tensor):
-            return {where: hashlib.sha256(obj.numpy().tobytes()).hexdigest()}
-        found: dict[str, str] = {}
-        if isinstance(obj, dict):
-            for k in obj:
-                found.update(walk(obj[k], f"{where}.{k}"))
-        elif isinstance(obj, list | tuple):
-            for i, v in enumerate(obj):
-                found.update(walk(v, f"{where}[{i}]"))
-        else:
-            found[where] = repr(obj)
-        return found
-
-    out["policy"] = walk(torch.load(run / "policy.pt", weights_only=True), "policy")
-    out["final_morphology"] = json.loads((run / "final_morphology.json").read_text())
-    return out
-
-
-@pytest.mark.parametrize("method", ["coil", "coil-cmaes"])
-def test_a_run_without_probes_is_the_run_recorded_before_probes(
-    method, tmp_path, gait_demos, monkeypatch
-):
-    """``tests/fixtures/probes_off/METHOD.json`` was written by the loop of commit 5acb458, the
-    last before probes, from this tiny run (8 episodes, seed 3): with probes off (every method
-    but coil-probe) the tables, the reported body and every policy tensor are the same, and no
-    probe code runs. (The fixture is this machine's float arithmetic, torch 2.13 CPU.)"""
-
-    def never(*args, **kwargs):
-        raise AssertionError("a probe round ran in a run without probes")
-
-    monkeypatch.setattr(coimitation, "probe_round", never)
-    config = tiny_config(method, 8 * EPISODE)
-    assert config.probe_bodies() == 0
-    run = tmp_path / method
-    CoImitation(config, run, Demonstrations.load(gait_demos), progress=False).run()
-    expected = json.loads((FIXTURES / f"{method}.json").read_text())
-    got = run_outputs(run)
-    for key in expected:
-        assert got[key] == expected[key], key
-    assert not (run / "probes.csv").exists()
 
 
 # ------------------------------------------------------------------ probes leave training alone
