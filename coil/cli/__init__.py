@@ -12,6 +12,8 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 
+from coil.cli.args import positive_int, seed_int
+
 
 def _add_rollout_parser(subparsers) -> None:
     p = subparsers.add_parser(
@@ -36,21 +38,11 @@ def _add_rollout_parser(subparsers) -> None:
         metavar="BODY.toml",
         help="the body file of a robot given by files (see examples/walker/walker.toml)",
     )
-    p.add_argument("--steps", type=_positive, default=200, help="environment steps per robot (≥ 1)")
-    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument(
+        "--steps", type=positive_int, default=200, help="environment steps per robot (≥ 1)"
+    )
+    p.add_argument("--seed", type=seed_int, default=0)
     p.set_defaults(func=_run_rollout)
-
-
-def _positive(text: str) -> int:
-    from coil.cli.train import positive_int
-
-    return positive_int(text)
-
-
-def _seed(text: str) -> int:
-    from coil.cli.train import seed_int
-
-    return seed_int(text)
 
 
 def _run_rollout(args: argparse.Namespace) -> int:

@@ -6,6 +6,7 @@ import argparse
 
 import numpy as np
 
+from coil.cli.args import positive_int, seed_int
 from coil.robots import expert_bodies
 
 
@@ -16,40 +17,28 @@ def add_expert_parser(subparsers) -> None:
     t = sub.add_parser("train", help="train SAC on a body's running reward (checkpoints, resume)")
     t.add_argument("--body", required=True, choices=expert_bodies())
     t.add_argument(
-        "--steps", type=_positive, default=300_000, help="environment steps (default 300k)"
+        "--steps", type=positive_int, default=300_000, help="environment steps (default 300k)"
     )
-    t.add_argument("--seed", type=_seed, default=0)
+    t.add_argument("--seed", type=seed_int, default=0)
     t.add_argument("--out", required=True, help="run directory")
     t.add_argument("--device", default="cpu", help="cpu or cuda")
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument(
-        "--checkpoint-every", type=_positive, default=10, help="episodes between checkpoints"
+        "--checkpoint-every", type=positive_int, default=10, help="episodes between checkpoints"
     )
     t.add_argument(
-        "--threads", type=_positive, default=None, help="torch threads (default: torch's)"
+        "--threads", type=positive_int, default=None, help="torch threads (default: torch's)"
     )
     t.set_defaults(func=_train)
 
     r = sub.add_parser("record", help="roll an expert out deterministically into demonstrations")
     r.add_argument("--body", required=True, choices=expert_bodies())
     r.add_argument("--policy", required=True, help="expert checkpoint (.pt)")
-    r.add_argument("--episodes", type=_positive, default=10)
-    r.add_argument("--seed", type=_seed, default=0)
+    r.add_argument("--episodes", type=positive_int, default=10)
+    r.add_argument("--seed", type=seed_int, default=0)
     r.add_argument("-o", "--output", required=True, help="output .npz")
     r.add_argument("--device", default="cpu")
     r.set_defaults(func=_record)
-
-
-def _positive(text: str) -> int:
-    from coil.cli.train import positive_int
-
-    return positive_int(text)
-
-
-def _seed(text: str) -> int:
-    from coil.cli.train import seed_int
-
-    return seed_int(text)
 
 
 def _train(args: argparse.Namespace) -> int:

@@ -12,6 +12,7 @@ import json
 import sys
 from pathlib import Path
 
+from coil.cli.args import add_unverified, positive_int, seed_int
 from coil.tasks import METHODS, TASKS
 
 
@@ -46,7 +47,7 @@ def _add_plot(subparsers) -> None:
         choices=["distance_stacked", "distance_mean"],
         help="all evaluation frames stacked (default), or the mean over episodes",
     )
-    _add_unverified(p)
+    add_unverified(p)
     p.set_defaults(func=_plot)
 
 
@@ -63,10 +64,10 @@ def _add_video(subparsers) -> None:
     v.add_argument(
         "-o", "--out", default=None, help="output path without extension (default RUN_DIR/video)"
     )
-    v.add_argument("--episodes", type=_positive, default=1)
+    v.add_argument("--episodes", type=positive_int, default=1)
     v.add_argument(
         "--frames",
-        type=_positive,
+        type=positive_int,
         default=None,
         metavar="N",
         help="stop after N frames (default: whole episodes)",
@@ -89,7 +90,7 @@ def _add_video(subparsers) -> None:
         help="body: re-simulate the shipped expert that recorded the demonstrations (cheetah "
         "tasks); markers: a stick figure from the file's markers (mocap); auto: body if possible",
     )
-    _add_unverified(v)
+    add_unverified(v)
     v.set_defaults(func=_video)
 
 
@@ -108,10 +109,10 @@ def _add_sweep(subparsers) -> None:
     s.add_argument(
         "--methods", nargs="+", required=True, metavar="METHOD", help=f"of: {', '.join(METHODS)}"
     )
-    s.add_argument("--seeds", nargs="+", type=_seed, default=[0, 1, 2])
+    s.add_argument("--seeds", nargs="+", type=seed_int, default=[0, 1, 2])
     s.add_argument(
         "--steps",
-        type=_positive,
+        type=positive_int,
         default=None,
         help="environment steps per run (default: the paper's 1.5 M)",
     )
@@ -124,7 +125,7 @@ def _add_sweep(subparsers) -> None:
     )
     s.add_argument(
         "--num-cpus",
-        type=_positive,
+        type=positive_int,
         default=None,
         help="local Ray: runs at once (default: all cores)",
     )
@@ -154,32 +155,14 @@ def _add_sweep(subparsers) -> None:
     s.set_defaults(func=_sweep)
 
 
-def _add_unverified(p: argparse.ArgumentParser) -> None:
-    from coil.cli.train import _add_unverified as add
-
-    add(p)
-
-
 #: What ``coil video`` and ``coil sweep`` import beyond coil's own dependencies, and how to get it.
 VIDEO_PACKAGES = ("imageio_ffmpeg",)
 VIDEO_PIP = "imageio-ffmpeg (coil's [video] extra)"
 SWEEP_PIP = "'ray[default]' (coil's [ray] extra)"
 
 
-def _positive(text: str) -> int:
-    from coil.cli.train import positive_int
-
-    return positive_int(text)
-
-
-def _seed(text: str) -> int:
-    from coil.cli.train import seed_int
-
-    return seed_int(text)
-
-
 def _size(text: str) -> int:
-    value = _positive(text)
+    value = positive_int(text)
     if value % 16:
         raise argparse.ArgumentTypeError(f"{value} is not a multiple of 16")
     return value

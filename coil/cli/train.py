@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coil.cli.args import add_unverified, positive_int, seed_int
 from coil.config import (
-    MAX_SEED,
     RunConfig,
     check_device,
     parse_set_arguments,
@@ -34,28 +34,6 @@ from coil.config.presets import demo_config  # coil demo's run (importable witho
 from coil.errors import ConfigError, RunDirectoryError
 from coil.runs.manifest import RUN_MARKERS  # what a run directory holds once started
 from coil.tasks import METHODS, TASKS, get_method
-
-
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is not allowed; expected an integer ≥ 1")
-    return value
-
-
-def seed_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(
-            f"{value} is not allowed; expected an integer in [0, {MAX_SEED}]"
-        )
-    return value
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -128,15 +106,6 @@ def _body_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_unverified(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--unverified",
-        action="store_true",
-        help="read a run without a manifest (from before coil wrote them, or damaged), with a "
-        "warning: its files cannot be verified",
-    )
-
-
 _SETTINGS = "(settings: filled in when help is printed)"
 
 
@@ -188,7 +157,7 @@ def add_experiment_parsers(subparsers) -> None:
         default=None,
         help="a copy of the demonstrations the run trained on, if the recorded file moved",
     )
-    _add_unverified(e)
+    add_unverified(e)
     e.set_defaults(func=_evaluate)
 
     d = subparsers.add_parser(
