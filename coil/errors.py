@@ -61,6 +61,7 @@ def require_module(module: str, command: str, pip: str) -> object:
 
 def one_line(exc: BaseException, limit: int = 160) -> str:
     """``exc`` as ``Type: message`` on one line (whitespace folded, at most ``limit`` characters
-    of message), for error messages that quote the library error they translate."""
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    return f"{type(exc).__name__}: {text[:limit]}"
+    of message; ``Type`` alone when it has none), for error messages that quote the library error
+    they translate."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:limit]}" if text else type(exc).__name__

@@ -23,11 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from coil.errors import CoilError
+from coil.errors import CoilError, one_line
+from coil.io import sha256_bytes, write_bytes_atomic
 from coil.markers import column_indices, is_position
 
 FORMAT = "coil-demonstrations"
 FORMAT_VERSION = 1
+_QUOTED = 200  # characters of a library error a message quotes
 
 
 class DemonstrationFormatError(CoilError):
@@ -140,10 +142,9 @@ class Demonstrations:
             "provenance": _jsonable(self.provenance),
         }
         arrays = {f"episode_{i:03d}": ep for i, ep in enumerate(self.episodes)}
-        path = os.fspath(path)
-        tmp = path + ".tmp.npz"
-        np.savez_compressed(tmp, metadata=np.array(json.dumps(meta)), **arrays)
-        os.replace(tmp, path)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, metadata=np.array(json.dumps(meta)), **arrays)
+        write_bytes_atomic(path, buf.getvalue())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Demonstrations:
@@ -166,7 +167,7 @@ class Demonstrations:
                 raise ValueError("a single array, not an .npz archive")
         except Exception as exc:  # zip or format corruption
             raise DemonstrationFormatError(
-                f"{path}: not a readable .npz file ({_one_line(exc)})"
+                f"{path}: not a readable .npz file ({one_line(exc, _QUOTED)})"
             ) from None
         with archive:
             meta, episodes = _read_archive(path, archive)
@@ -182,14 +183,9 @@ class Demonstrations:
             raise DemonstrationFormatError(f"{path}: {exc}") from None
         demos.source = {
             "path": os.path.abspath(path),
-            "sha256": hashlib.sha256(raw).hexdigest(),
+            "sha256": sha256_bytes(raw),
         }
         return demos
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())[:200]
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def _member(path: str, archive: Any, key: str) -> np.ndarray:
@@ -198,7 +194,7 @@ def _member(path: str, archive: Any, key: str) -> np.ndarray:
         value = archive[key]
     except Exception as exc:  # bad CRC, truncated stream, not an .npy, object array ...
         raise DemonstrationFormatError(
-            f"{path}: field {key!r} is unreadable ({_one_line(exc)})"
+            f"{path}: field {key!r} is unreadable ({one_line(exc, _QUOTED)})"
         ) from None
     if not isinstance(value, np.ndarray):  # NumPy hands back a non-.npy member's raw bytes
         raise DemonstrationFormatError(f"{path}: field {key!r} is not an array (.npy)")
@@ -208,6 +204,24 @@ def _member(path: str, archive: Any, key: str) -> np.ndarray:
 def _read_archive(path: str, archive: Any) -> tuple[dict[str, Any], list[np.ndarray]]:
     """The checked metadata and episode arrays of an open ``.npz``."""
     files = list(archive.files)
+    meta = _read_metadata(path, archive, files)
+    _check_metadata(path, meta)
+    lengths = meta["episode_lengths"]
+    listed = {f"episode_{i:03d}" for i in range(len(lengths))}
+    extra = sorted(f for f in files if f != "metadata" and f not in listed)
+    if extra:
+        raise DemonstrationFormatError(
+            f"{path}: field {extra[0]!r} is not listed in metadata.episode_lengths "
+            f"({len(lengths)} episodes listed)"
+        )
+    width = len(meta["feature_names"])
+    return meta, [
+        _read_episode(path, archive, files, i, lengths, width) for i in range(len(lengths))
+    ]
+
+
+def _read_metadata(path: str, archive: Any, files: list[str]) -> Any:
+    """The ``metadata`` member decoded: one JSON string, format and version this coil reads."""
     if "metadata" not in files:
         raise DemonstrationFormatError(f"{path}: missing field 'metadata'")
     raw_meta = _member(path, archive, "metadata")
@@ -220,7 +234,7 @@ def _read_archive(path: str, archive: Any) -> tuple[dict[str, Any], list[np.ndar
         meta = json.loads(str(raw_meta[()]))
     except (ValueError, TypeError, RecursionError) as exc:
         raise DemonstrationFormatError(
-            f"{path}: field 'metadata' is not JSON ({_one_line(exc)})"
+            f"{path}: field 'metadata' is not JSON ({one_line(exc, _QUOTED)})"
         ) from None
     if not isinstance(meta, dict):
         raise DemonstrationFormatError(
@@ -236,6 +250,11 @@ def _read_archive(path: str, archive: Any) -> tuple[dict[str, Any], list[np.ndar
             f"{path}: metadata.format_version is {version!r}; this coil reads version "
             f"{FORMAT_VERSION}"
         )
+    return meta
+
+
+def _check_metadata(path: str, meta: dict[str, Any]) -> None:
+    """Every metadata field present and of its type (the arrays are checked against them)."""
     for key in ("feature_names", "dt", "episode_lengths"):
         if key not in meta:
             raise DemonstrationFormatError(f"{path}: metadata has no field {key!r}")
@@ -261,33 +280,29 @@ def _read_archive(path: str, archive: Any) -> tuple[dict[str, Any], list[np.ndar
         raise DemonstrationFormatError(f"{path}: metadata.terminated must be a list of booleans")
     if not isinstance(meta.get("provenance", {}), dict):
         raise DemonstrationFormatError(f"{path}: metadata.provenance must be a JSON object")
-    listed = {f"episode_{i:03d}" for i in range(len(lengths))}
-    extra = sorted(f for f in files if f != "metadata" and f not in listed)
-    if extra:
+
+
+def _read_episode(
+    path: str, archive: Any, files: list[str], i: int, lengths: list[int], width: int
+) -> np.ndarray:
+    """Episode ``i``'s array: numeric, two-dimensional, as many frames as listed."""
+    key, length = f"episode_{i:03d}", lengths[i]
+    if key not in files:
         raise DemonstrationFormatError(
-            f"{path}: field {extra[0]!r} is not listed in metadata.episode_lengths "
-            f"({len(lengths)} episodes listed)"
+            f"{path}: field {key!r} is missing ({len(lengths)} episodes listed)"
         )
-    episodes = []
-    for i, length in enumerate(lengths):
-        key = f"episode_{i:03d}"
-        if key not in files:
-            raise DemonstrationFormatError(
-                f"{path}: field {key!r} is missing ({len(lengths)} episodes listed)"
-            )
-        ep = _member(path, archive, key)
-        if ep.dtype.kind not in "fiu" or ep.ndim != 2:
-            raise DemonstrationFormatError(
-                f"{path}: field {key!r} is a {ep.dtype} array of shape {ep.shape}, expected "
-                f"float64 of shape ({length}, {len(names)})"
-            )
-        if ep.shape[0] != length:
-            raise DemonstrationFormatError(
-                f"{path}: field {key!r} has {ep.shape[0]} frames, metadata says {length}"
-                " (truncated file?)"
-            )
-        episodes.append(ep)
-    return meta, episodes
+    ep = _member(path, archive, key)
+    if ep.dtype.kind not in "fiu" or ep.ndim != 2:
+        raise DemonstrationFormatError(
+            f"{path}: field {key!r} is a {ep.dtype} array of shape {ep.shape}, expected "
+            f"float64 of shape ({length}, {width})"
+        )
+    if ep.shape[0] != length:
+        raise DemonstrationFormatError(
+            f"{path}: field {key!r} has {ep.shape[0]} frames, metadata says {length}"
+            " (truncated file?)"
+        )
+    return ep
 
 
 def _jsonable(value: Any) -> Any:
