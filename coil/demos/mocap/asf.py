@@ -17,6 +17,7 @@ import os
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -188,6 +189,9 @@ class _AsfReader:
 
     _TEXT_SECTIONS = (":documentation", ":skin")
     _REQUIRED = (":units", ":root", ":bonedata", ":hierarchy")
+    _BONE_FIELDS = (
+        "id", "name", "direction", "length", "axis", "dof", "limits", "bodymass", "cofmass"
+    )  # fmt: skip
 
     def __init__(self, path: str, lines: list[Line]) -> None:
         self.path = path
@@ -201,12 +205,8 @@ class _AsfReader:
         return self.lines[-1].number if self.lines else 1
 
     def read(self) -> Skeleton:
-        sections: dict[str, int] = {}
-        units: dict[str, object] = {}
-        root: dict[str, object] = {}
-        bones: dict[str, Bone] = {}
-        children: dict[str, tuple[str, ...]] = {}
-        name: str | None = None
+        sections: dict[str, int] = {}  # keyword -> its line
+        parsed: dict[str, Any] = {":name": None, ":units": {}, ":root": {}, ":bonedata": {}}
         while self.i < len(self.lines):
             line = self.lines[self.i]
             keyword = line.tokens[0].lower()
@@ -222,38 +222,10 @@ class _AsfReader:
                 )
             sections[keyword] = line.number
             self.i += 1
-            if keyword in (":version", ":name"):
-                if len(line.tokens) < 2:
-                    raise self.error(line.number, f"expected a value after {keyword}")
-                if keyword == ":name":
-                    name = " ".join(line.tokens[1:])
-            elif keyword in self._TEXT_SECTIONS:
-                self._skip_body()
-            elif keyword == ":units":
-                units = self._units(line)
-            elif keyword == ":root":
-                root = self._root(line)
-            elif keyword == ":bonedata":
-                bones = self._bonedata(line, units)
-            elif keyword == ":hierarchy":
-                children = self._hierarchy(line, bones)
-            else:
-                raise self.error(
-                    line.number,
-                    f"unknown section {line.tokens[0]!r}, expected one "
-                    "of :version :name :units :documentation :root "
-                    ":bonedata :hierarchy :skin",
-                )
-        missing = [s for s in self._REQUIRED if s not in sections]
-        if missing:
-            raise self.error(self._end_line(), f"missing section(s) {' '.join(missing)}")
-        order_of = {s: sections[s] for s in self._REQUIRED}
-        if not order_of[":units"] < order_of[":bonedata"] < order_of[":hierarchy"]:
-            raise self.error(
-                order_of[":hierarchy"], "expected :units, then :bonedata, then :hierarchy"
-            )
-        if order_of[":units"] > order_of[":root"]:
-            raise self.error(order_of[":root"], "expected :units before :root")
+            parsed[keyword] = self._section(keyword, line, parsed)
+        self._check_sections(sections)
+        units, root, bones = parsed[":units"], parsed[":root"], parsed[":bonedata"]
+        children = parsed[":hierarchy"]
         self._check_tree(bones, children, sections[":hierarchy"])
         scale = np.pi / 180.0 if units["angle"] == "deg" else 1.0
         return Skeleton(
@@ -267,8 +239,46 @@ class _AsfReader:
             root_orientation=root["orientation"] * scale,
             bones=bones,
             children=children,
-            name=name,
+            name=parsed[":name"],
         )
+
+    def _section(self, keyword: str, header: Line, parsed: dict[str, Any]) -> Any:
+        """What the section begun by ``header`` holds (:bonedata and :hierarchy read those
+        before them in ``parsed``)."""
+        if keyword in (":version", ":name"):
+            if len(header.tokens) < 2:
+                raise self.error(header.number, f"expected a value after {keyword}")
+            return " ".join(header.tokens[1:])
+        if keyword in self._TEXT_SECTIONS:
+            self._skip_body()
+            return None
+        if keyword == ":units":
+            return self._units(header)
+        if keyword == ":root":
+            return self._root(header)
+        if keyword == ":bonedata":
+            return self._bonedata(header, parsed[":units"])
+        if keyword == ":hierarchy":
+            return self._hierarchy(header, parsed[":bonedata"])
+        raise self.error(
+            header.number,
+            f"unknown section {header.tokens[0]!r}, expected one "
+            "of :version :name :units :documentation :root "
+            ":bonedata :hierarchy :skin",
+        )
+
+    def _check_sections(self, sections: dict[str, int]) -> None:
+        """Every required section present, in the order the later ones rely on."""
+        missing = [s for s in self._REQUIRED if s not in sections]
+        if missing:
+            raise self.error(self._end_line(), f"missing section(s) {' '.join(missing)}")
+        order_of = {s: sections[s] for s in self._REQUIRED}
+        if not order_of[":units"] < order_of[":bonedata"] < order_of[":hierarchy"]:
+            raise self.error(
+                order_of[":hierarchy"], "expected :units, then :bonedata, then :hierarchy"
+            )
+        if order_of[":units"] > order_of[":root"]:
+            raise self.error(order_of[":root"], "expected :units before :root")
 
     def _section_body(self) -> Iterator[Line]:
         """Lines up to the next section keyword."""
@@ -379,36 +389,7 @@ class _AsfReader:
         return bones
 
     def _bone(self, begin: Line, lines: list[Line], scale: float) -> Bone:
-        fields: dict[str, Line] = {}
-        limit_lines: list[Line] = []
-        previous = ""
-        for line in lines:
-            key = line.tokens[0].lower()
-            if key.startswith("("):  # continuation of 'limits'
-                if previous != "limits":
-                    raise self.error(
-                        line.number, "expected a bone field, got a limit outside 'limits'"
-                    )
-                limit_lines.append(line)
-                continue
-            previous = key
-            if key in fields:
-                raise self.error(line.number, f"bone field {key!r} given twice")
-            if key not in (
-                "id",
-                "name",
-                "direction",
-                "length",
-                "axis",
-                "dof",
-                "limits",
-                "bodymass",
-                "cofmass",
-            ):
-                raise self.error(line.number, f"unknown bone field {line.tokens[0]!r}")
-            fields[key] = line
-            if key == "limits":
-                limit_lines.append(line)
+        fields, limit_lines = self._bone_fields(lines)
         for key in ("name", "direction", "length", "axis"):
             if key not in fields:
                 raise self.error(begin.number, f"bone begun here has no '{key}'")
@@ -437,25 +418,49 @@ class _AsfReader:
             raise self.error(axis_line.number, f"expected 'axis <3 angles> <order>' for {name}")
         axis = self._vector(axis_line, axis_line.tokens[1:4], f"{name} axis") * scale
         order = _euler_order(self.path, axis_line.number, axis_line.tokens[4])
-        dofs: tuple[str, ...] = ()
-        if "dof" in fields:
-            dof_line = fields["dof"]
-            dofs = tuple(t.lower() for t in dof_line.tokens[1:])
-            unsupported = [d for d in dofs if d in ("tx", "ty", "tz", "l")]
-            if unsupported:
-                raise self.error(
-                    dof_line.number,
-                    f"{name} dof {' '.join(unsupported)}: only "
-                    "rotation dofs (rx ry rz) are supported",
-                )
-            if not dofs or any(d not in ROTATION_DOFS for d in dofs) or len(set(dofs)) != len(dofs):
-                raise self.error(
-                    dof_line.number,
-                    f"expected distinct dofs from rx ry rz for "
-                    f"{name}, got {' '.join(dof_line.tokens[1:])!r}",
-                )
+        dofs = self._dofs(name, fields["dof"]) if "dof" in fields else ()
         limits = self._limits(name, dofs, limit_lines, scale)
         return Bone(name, direction / norm, length, axis, order, dofs, limits)
+
+    def _bone_fields(self, lines: list[Line]) -> tuple[dict[str, Line], list[Line]]:
+        """A bone's field lines by key, and its ``limits`` lines (continuations included)."""
+        fields: dict[str, Line] = {}
+        limit_lines: list[Line] = []
+        previous = ""
+        for line in lines:
+            key = line.tokens[0].lower()
+            if key.startswith("("):  # continuation of 'limits'
+                if previous != "limits":
+                    raise self.error(
+                        line.number, "expected a bone field, got a limit outside 'limits'"
+                    )
+                limit_lines.append(line)
+                continue
+            previous = key
+            if key in fields:
+                raise self.error(line.number, f"bone field {key!r} given twice")
+            if key not in self._BONE_FIELDS:
+                raise self.error(line.number, f"unknown bone field {line.tokens[0]!r}")
+            fields[key] = line
+            if key == "limits":
+                limit_lines.append(line)
+        return fields, limit_lines
+
+    def _dofs(self, name: str, dof_line: Line) -> tuple[str, ...]:
+        dofs = tuple(t.lower() for t in dof_line.tokens[1:])
+        unsupported = [d for d in dofs if d in ("tx", "ty", "tz", "l")]
+        if unsupported:
+            raise self.error(
+                dof_line.number,
+                f"{name} dof {' '.join(unsupported)}: only rotation dofs (rx ry rz) are supported",
+            )
+        if not dofs or any(d not in ROTATION_DOFS for d in dofs) or len(set(dofs)) != len(dofs):
+            raise self.error(
+                dof_line.number,
+                f"expected distinct dofs from rx ry rz for "
+                f"{name}, got {' '.join(dof_line.tokens[1:])!r}",
+            )
+        return dofs
 
     def _limits(
         self, name: str, dofs: tuple[str, ...], lines: list[Line], scale: float
