@@ -18,6 +18,7 @@ import os
 from collections.abc import Sequence
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -113,60 +114,96 @@ def draw(
     colours = {limb: f"C{k % 10}" for k, limb in enumerate(limb_chains)}
     groups = _groups(list(limb_chains))
     head = _vector(demos, episode, "torso/head/pos_rel")
-
-    all_x = np.concatenate([c[..., 0] for c in limb_chains.values()], axis=1)
     if spacing is None:
-        width = float(np.median(all_x.max(axis=1) - all_x.min(axis=1)))
-        centre = all_x.mean(axis=1)
-        advance = float(np.median(np.abs(np.diff(centre[shown])))) if len(shown) > 1 else 0.0
-        spacing = max(0.0, 1.1 * width - advance)
+        spacing = _default_spacing(limb_chains, shown)
 
     fig = Figure(figsize=(12, 7), layout="constrained")
     FigureCanvasAgg(fig)
     strip, heights = fig.subplots(2, 1, height_ratios=(3, 2))
     for i, t in enumerate(shown):
         shift = np.array([i * spacing, 0.0, 0.0])
-        centroids = []
-        for members in groups.values():
-            bases = np.stack([limb_chains[m][t, 0] for m in members]) + shift
-            centroids.append(bases.mean(axis=0))
-        if len(centroids) > 1:
-            torso = np.stack(centroids)
-        else:
-            torso = np.stack([limb_chains[m][t, 0] for m in limb_chains]) + shift
-        strip.plot(torso[:, 0], torso[:, 2], color="0.3", lw=2.5, solid_capstyle="round")
-        for limb, chain in limb_chains.items():
-            pts = chain[t] + shift
-            strip.plot(
-                pts[:, 0],
-                pts[:, 2],
-                "-o",
-                color=colours[limb],
-                lw=1.8,
-                ms=2.5,
-                label=limb if i == 0 else None,
-            )
-        label_z = _strip_top(limb_chains, t)
-        if head is not None:
-            top = centroids[-1] + head[t]
-            strip.plot([centroids[-1][0], top[0]], [centroids[-1][2], top[2]], color="0.3", lw=1.5)
-            strip.plot(top[0], top[2], "o", color="0.3", ms=9, mfc="white")
-            label_z = max(label_z, top[2] + 0.1)
-        strip.annotate(
-            f"{t * demos.dt:.2f}s",
-            (torso[:, 0].mean(), label_z),
-            ha="center",
-            va="bottom",
-            fontsize=7,
-            color="0.4",
-        )
+        label = f"{t * demos.dt:.2f}s"
+        _draw_frame(strip, limb_chains, groups, colours, head, t, shift, label, legend=i == 0)
     strip.set_aspect("equal", adjustable="datalim")
     strip.set_xlabel(f"x (m, forward; figures also offset by {spacing:.2f} m each)")
     strip.set_ylabel("z (m)" if flavour == "pos_abs" else "z rel. base (m)")
     strip.legend(loc="upper right", fontsize=8, ncols=len(limb_chains))
     strip.set_title(title or _title(demos, episode, flavour, every))
+    _draw_heights(heights, np.arange(frames) * demos.dt, demos, limb_chains, colours)
+    heights.set_xlabel("time (s)")
+    heights.set_ylabel(f"marker z ({flavour}, m)")
+    heights.legend(fontsize=7, ncols=4, loc="upper right")
+    heights.grid(alpha=0.3)
+    return fig
 
-    time = np.arange(frames) * demos.dt
+
+def _default_spacing(limb_chains: dict[str, np.ndarray], shown: np.ndarray) -> float:
+    """Extra x offset that keeps neighbouring figures of the strip apart: about one figure's
+    width, less what the torso itself advances between them."""
+    all_x = np.concatenate([c[..., 0] for c in limb_chains.values()], axis=1)
+    width = float(np.median(all_x.max(axis=1) - all_x.min(axis=1)))
+    centre = all_x.mean(axis=1)
+    advance = float(np.median(np.abs(np.diff(centre[shown])))) if len(shown) > 1 else 0.0
+    return max(0.0, 1.1 * width - advance)
+
+
+def _draw_frame(
+    strip: Axes,
+    limb_chains: dict[str, np.ndarray],
+    groups: dict[str, list[str]],
+    colours: dict[str, str],
+    head: np.ndarray | None,
+    t: int,
+    shift: np.ndarray,
+    label: str,
+    legend: bool,
+) -> None:
+    """One stick figure (frame ``t``, moved by ``shift``) with ``label`` above it; with
+    ``legend`` its limbs are named in the legend."""
+    centroids = []
+    for members in groups.values():
+        bases = np.stack([limb_chains[m][t, 0] for m in members]) + shift
+        centroids.append(bases.mean(axis=0))
+    if len(centroids) > 1:
+        torso = np.stack(centroids)
+    else:
+        torso = np.stack([limb_chains[m][t, 0] for m in limb_chains]) + shift
+    strip.plot(torso[:, 0], torso[:, 2], color="0.3", lw=2.5, solid_capstyle="round")
+    for limb, chain in limb_chains.items():
+        pts = chain[t] + shift
+        strip.plot(
+            pts[:, 0],
+            pts[:, 2],
+            "-o",
+            color=colours[limb],
+            lw=1.8,
+            ms=2.5,
+            label=limb if legend else None,
+        )
+    label_z = _strip_top(limb_chains, t)
+    if head is not None:
+        top = centroids[-1] + head[t]
+        strip.plot([centroids[-1][0], top[0]], [centroids[-1][2], top[2]], color="0.3", lw=1.5)
+        strip.plot(top[0], top[2], "o", color="0.3", ms=9, mfc="white")
+        label_z = max(label_z, top[2] + 0.1)
+    strip.annotate(
+        label,
+        (torso[:, 0].mean(), label_z),
+        ha="center",
+        va="bottom",
+        fontsize=7,
+        color="0.4",
+    )
+
+
+def _draw_heights(
+    heights: Axes,
+    time: np.ndarray,
+    demos: Demonstrations,
+    limb_chains: dict[str, np.ndarray],
+    colours: dict[str, str],
+) -> None:
+    """Every marker's height over ``time``, one colour per limb, one dash per marker."""
     limbs = _limbs(demos.feature_names)
     for limb, chain in limb_chains.items():
         for k, marker in enumerate(limbs[limb], start=1):
@@ -178,11 +215,6 @@ def draw(
                 ls=("-", "--", ":", "-.")[(k - 1) % 4],
                 label=f"{limb}/{marker}",
             )
-    heights.set_xlabel("time (s)")
-    heights.set_ylabel(f"marker z ({flavour}, m)")
-    heights.legend(fontsize=7, ncols=4, loc="upper right")
-    heights.grid(alpha=0.3)
-    return fig
 
 
 def _strip_top(limb_chains: dict[str, np.ndarray], t: int) -> float:
