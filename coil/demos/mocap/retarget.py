@@ -67,19 +67,18 @@ class BonePoint:
         return f"{'end' if self.end else 'start'} of {self.bone}"
 
 
+# limb -> marker -> (CMU bone, "l"/"r" prefix left out; its end, not its start): per side.
+_LIMB_POINTS = {
+    "leg": {"hip": ("femur", False), "knee": ("femur", True), "foot": ("tibia", True)},
+    "arm": {"shoulder": ("humerus", False), "elbow": ("humerus", True), "hand": ("hand", True)},
+}
 CMU_MARKERS: dict[str, BonePoint] = {
-    "right_leg/hip": BonePoint("rfemur", end=False),
-    "right_leg/knee": BonePoint("rfemur"),
-    "right_leg/foot": BonePoint("rtibia"),
-    "left_leg/hip": BonePoint("lfemur", end=False),
-    "left_leg/knee": BonePoint("lfemur"),
-    "left_leg/foot": BonePoint("ltibia"),
-    "right_arm/shoulder": BonePoint("rhumerus", end=False),
-    "right_arm/elbow": BonePoint("rhumerus"),
-    "right_arm/hand": BonePoint("rhand"),
-    "left_arm/shoulder": BonePoint("lhumerus", end=False),
-    "left_arm/elbow": BonePoint("lhumerus"),
-    "left_arm/hand": BonePoint("lhand"),
+    **{
+        f"{side}_{limb}/{marker}": BonePoint(side[0] + bone, end)
+        for limb, points in _LIMB_POINTS.items()
+        for side in ("right", "left")
+        for marker, (bone, end) in points.items()
+    },
     "torso/root": BonePoint("thorax"),
     "torso/head": BonePoint("head"),
 }
