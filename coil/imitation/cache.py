@@ -1,7 +1,7 @@
 """On-disk cache for pre-trained models (SAIL's VAE and inverse dynamics).
 
 The authors' code cached these by environment name alone, so runs with different demonstration
-sets silently shared one model (DESIGN §4). Here the key is the SHA-256 of a canonical JSON of
+sets silently shared one model. Here the key is the SHA-256 of a canonical JSON of
 *everything that changes the result*: the demonstration content hash, the body, the feature
 names, the training settings (including a hash of any other training data) and the seed.
 :func:`cache_key` refuses key parts that lack any of these.
@@ -9,8 +9,9 @@ names, the training settings (including a hash of any other training data) and t
 Files are ``<directory>/<key>.pt`` (a ``torch.save`` of a state dict: tensors and plain values,
 loaded back with ``weights_only=True``, so a cache file cannot run code), ``<key>.sha256`` (its
 checksum, verified on every load: a damaged entry is rebuilt with a one-line notice) and
-``<key>.json`` beside it, the readable key parts. Writes are atomic (temporary file + rename),
-so concurrent runs at worst train the same model twice.
+``<key>.json`` beside it, the readable key parts. Every write goes through
+:func:`coil.io.write_bytes_atomic` (temporary file + rename: an interrupted write leaves the
+previous file), so concurrent runs at worst train the same model twice.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ import io
 import json
 import os
 import sys
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,8 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
+
+from coil.io import json_bytes, sha256_bytes, torch_bytes, write_bytes_atomic, write_text_atomic
 
 CACHE_VERSION = 1
 REQUIRED_KEY_PARTS: tuple[str, ...] = ("demo_hash", "body", "feature_names", "settings", "seed")
@@ -56,7 +58,7 @@ def cache_key(key_parts: Mapping[str, Any]) -> str:
         )
     canon = _canonical({**key_parts, "cache_version": CACHE_VERSION}, "key_parts")
     text = json.dumps(canon, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(text.encode()).hexdigest()
+    return sha256_bytes(text.encode())
 
 
 def array_hash(*arrays: Any) -> str:
@@ -91,17 +93,6 @@ def pretrain_key_parts(
     }
 
 
-def _atomic_write(path: Path, write: Callable[[str], None]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _notice(message: str) -> None:
     """A one-line notice on stderr (a cache entry is being rebuilt)."""
     print(f"coil: notice: {' '.join(message.split())}", file=sys.stderr, flush=True)
@@ -115,7 +106,7 @@ def _read_entry(path: Path, digest_path: Path) -> dict[str, Any] | None:
         return None
     raw = path.read_bytes()
     recorded = digest_path.read_text().split()[0] if digest_path.read_text().strip() else ""
-    actual = hashlib.sha256(raw).hexdigest()
+    actual = sha256_bytes(raw)
     if actual != recorded:
         _notice(
             f"rebuilding cache entry {path}: its sha256 {actual[:16]}… differs from the "
@@ -156,18 +147,9 @@ def load_or_train(
     state = dict(train_fn())
     directory.mkdir(parents=True, exist_ok=True)
     canon = _canonical(dict(key_parts), "key_parts")
-    buf = io.BytesIO()
-    torch.save(state, buf)
-    data = buf.getvalue()
-    _atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
-    _atomic_write(
-        digest_path,
-        lambda tmp: Path(tmp).write_text(f"{hashlib.sha256(data).hexdigest()}  {path.name}\n"),
-    )
-    _atomic_write(
-        directory / f"{key}.json",
-        lambda tmp: Path(tmp).write_text(json.dumps(canon, indent=1, sort_keys=True)),
-    )
+    digest = write_bytes_atomic(path, torch_bytes(state))
+    write_text_atomic(digest_path, f"{digest}  {path.name}\n")
+    write_bytes_atomic(directory / f"{key}.json", json_bytes(canon, sort_keys=True))
     return state, False
 
 

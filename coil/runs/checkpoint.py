@@ -10,7 +10,6 @@ A checkpoint without its manifest is refused (``--unverified`` uses it with a wa
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import shutil
@@ -21,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from coil.errors import RunDirectoryError
+from coil.io import json_bytes, read_json_object, write_bytes_atomic
 from coil.runs.manifest import CHECKPOINT_FORMAT, Manifest
-from coil.io import read_json_object, write_bytes_atomic
 
 FILES = ("agent.pt", "rewarder.pt", "replay.npz", "state.json")
 
@@ -85,5 +84,5 @@ def open_checkpoint(run_dir: Path) -> tuple[Path, dict[str, Any]]:
 
 
 def state_bytes(state: Mapping[str, Any]) -> bytes:
-    """``state.json``'s bytes."""
-    return json.dumps(encode(dict(state)), allow_nan=False).encode()
+    """``state.json``'s bytes (strict JSON on one line)."""
+    return json_bytes(encode(dict(state)), indent=None)

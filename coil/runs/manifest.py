@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import sys
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
@@ -34,8 +35,9 @@ from contextvars import ContextVar
 from pathlib import Path
 from typing import Any
 
+from coil.demos.format import Demonstrations
 from coil.errors import IntegrityError, RunDirectoryError
-from coil.io import read_json_object, sha256_bytes, sha256_file, write_bytes_atomic
+from coil.io import json_bytes, read_json_object, sha256_bytes, sha256_file, write_bytes_atomic
 
 MANIFEST = "manifest.json"
 RUN_FORMAT = "coil-run-manifest"
@@ -102,8 +104,6 @@ def clear_run_files(directory: str | os.PathLike) -> None:
 
     Whether it may is decided first (:func:`check_run_entries`: a link refuses it all, nothing
     removed); ``config.json`` goes last, so a clear cut short is recognised and done again."""
-    import shutil
-
     directory = Path(directory)
     check_run_entries(directory, "remove the run's files")
     for name in RUN_DIRS:
@@ -208,7 +208,7 @@ class Manifest:
 
     def write(self) -> None:
         self.data["self_sha256"] = _self_sha256(self.data)
-        write_bytes_atomic(self.path, json.dumps(self.data, indent=1, sort_keys=True).encode())
+        write_bytes_atomic(self.path, json_bytes(self.data, sort_keys=True))
 
     def verify(self, name: str, required: bool = False) -> bool:
         """Check ``name`` against its recorded sha256; True when it was recorded and matches.
@@ -256,7 +256,9 @@ def demonstrations_record(demos: Any) -> dict[str, Any]:
     return record
 
 
-def run_demonstrations(run_dir: str | os.PathLike, explicit: str | os.PathLike | None = None):
+def run_demonstrations(
+    run_dir: str | os.PathLike, explicit: str | os.PathLike | None = None
+) -> Demonstrations | None:
     """The demonstrations a run trained on, as recorded in its manifest.
 
     ``explicit`` (a ``--demos`` option) must be the same file content as the recorded one.
@@ -264,8 +266,6 @@ def run_demonstrations(run_dir: str | os.PathLike, explicit: str | os.PathLike |
     (the task's mocap preset): the caller then compares :func:`check_demonstrations`.
     A run without a record (an older coil) gets ``explicit`` or ``None`` (the task's own).
     """
-    from coil.demos.format import Demonstrations
-
     manifest = Manifest.read(run_dir)
     record = manifest.data.get("demonstrations")
     if record is None or not record.get("path"):
