@@ -26,13 +26,13 @@ then reproduces a 2-segment leg's knee and tip.
 from __future__ import annotations
 
 import functools
-import os
 import warnings
 
 import mujoco
 import numpy as np
 
 from coil.robots.base import Limb, MarkerLayout, Robot, capsule_far_end, set_total_mass
+from coil.robots.mjcf import gymnasium_asset
 from coil.robots.morphology import MorphologySpace
 
 TOTAL_MASS = 14.0
@@ -88,9 +88,7 @@ _GEOM_ATTRS = (
 
 
 def half_cheetah_xml_path() -> str:
-    from gymnasium.envs.mujoco import half_cheetah_v5
-
-    return os.path.join(os.path.dirname(half_cheetah_v5.__file__), "assets", "half_cheetah.xml")
+    return str(gymnasium_asset("half_cheetah.xml"))
 
 
 @functools.cache

@@ -51,12 +51,12 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 
 import mujoco
 import numpy as np
 
 from coil.robots.base import Limb, MarkerLayout, Robot
+from coil.robots.mjcf import gymnasium_asset
 from coil.robots.morphology import MorphologySpace
 
 SIDES = ("left", "right")
@@ -84,9 +84,7 @@ _ARM_MARKERS = {
 
 
 def humanoid_xml_path() -> str:
-    from gymnasium.envs.mujoco import humanoid_v5
-
-    return os.path.join(os.path.dirname(humanoid_v5.__file__), "assets", "humanoid.xml")
+    return str(gymnasium_asset("humanoid.xml"))
 
 
 @functools.cache

@@ -79,6 +79,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium
 import mujoco
 import numpy as np
 
@@ -179,14 +180,18 @@ class BodySpec:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+def gymnasium_asset(name: str) -> Path:
+    """The file ``name`` among Gymnasium's MuJoCo assets (found without importing its MuJoCo
+    environments, which load OpenGL)."""
+    return Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / name
+
+
 def resolve_mjcf(ref: str | os.PathLike, base: Path | None = None) -> Path:
     """The MJCF file ``ref`` names: ``gymnasium:FILE`` (Gymnasium's MuJoCo assets) or a path,
     relative to ``base`` (the body file's directory) when given, else to the working directory."""
     text = os.fspath(ref)
     if text.startswith(GYMNASIUM_PREFIX):
-        import gymnasium.envs.mujoco as gym_mujoco
-
-        return Path(gym_mujoco.__file__).parent / "assets" / text[len(GYMNASIUM_PREFIX) :]
+        return gymnasium_asset(text[len(GYMNASIUM_PREFIX) :])
     path = Path(text).expanduser()
     return path if path.is_absolute() or base is None else base / path
 
@@ -314,24 +319,8 @@ def load_body(path: str | os.PathLike, mjcf: str | os.PathLike | None = None) ->
 def _load_body(path: str, _mtime: int, mjcf: str | None) -> BodySpec:
     file = Path(path)
     r = _Reader(file)
-    try:
-        data = tomllib.loads(file.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise BodyFileError(f"{file}: not valid TOML ({exc})") from None
-    unknown = sorted(set(data) - _TOP_KEYS)
-    if unknown:
-        raise r.fail(unknown[0], f"one of the keys {sorted(_TOP_KEYS)}")
-    if mjcf is None and "mjcf" not in data:
-        raise r.fail("mjcf", "the MJCF model file (or give it on the command line, --robot)")
-    model_ref = mjcf if mjcf is not None else r.string(data, "mjcf", "")
-    model_file = resolve_mjcf(model_ref, None if mjcf is not None else file.parent).resolve()
-    if not model_file.is_file():
-        raise r.fail("mjcf", "an MJCF file that exists", str(model_file))
-    try:
-        spec = mujoco.MjSpec.from_file(str(model_file))
-        spec.compile()
-    except Exception as exc:  # MuJoCo's parser and compiler errors
-        raise BodyFileError(f"{model_file}: MuJoCo cannot load this MJCF ({exc})") from None
+    data = _read_toml(r)
+    model_file, spec = _load_mjcf(r, data, mjcf)
     names = _element_names(spec)
 
     root = r.string(data, "root", "")
@@ -343,37 +332,10 @@ def _load_body(path: str, _mtime: int, mjcf: str | None) -> BodySpec:
     params_table = r.table(data, "parameters", "", None)
     if not params_table:
         raise r.fail("parameters", "at least one [parameters.NAME] table")
-    parameters = []
     edited: dict[str, str] = {}
-    for pname, p in params_table.items():
-        parameters.append(_parse_parameter(r, spec, names, pname, p, edited))
-
-    limbs_table = r.table(data, "limbs", "", None)
-    if not limbs_table:
-        raise r.fail("limbs", "at least one [limbs.NAME] table of markers")
-    limbs = []
-    for lname, markers in limbs_table.items():
-        if not isinstance(markers, dict) or len(markers) < 2:
-            raise r.fail(f"limbs.{lname}", "a table of at least two markers, the base first")
-        limbs.append(
-            (
-                lname,
-                tuple(
-                    (m, _parse_ref(r, names, ref, f"limbs.{lname}.{m}"))
-                    for m, ref in markers.items()
-                ),
-            )
-        )
-
-    mass = r.table(data, "mass", "", {"rule", "total"})
-    rule = mass.get("rule", "density")
-    if rule not in ("density", "total"):
-        raise r.fail("mass.rule", "'density' or 'total'", rule)
-    total: float | str | None = None
-    if rule == "total":
-        total = mass.get("total")
-        if total != "default":
-            total = r.number(mass, "total", "mass.", positive=True)
+    parameters = [_parse_parameter(r, spec, names, n, p, edited) for n, p in params_table.items()]
+    limbs = _parse_limbs(r, names, r.table(data, "limbs", "", None))
+    rule, total = _parse_mass(r, r.table(data, "mass", "", {"rule", "total"}))
     placement = r.table(data, "placement", "", {"keep_clearance"})
     keep = placement.get("keep_clearance", False)
     if not isinstance(keep, bool):
@@ -395,7 +357,7 @@ def _load_body(path: str, _mtime: int, mjcf: str | None) -> BodySpec:
         root=root,
         head=head,
         parameters=tuple(parameters),
-        limbs=tuple(limbs),
+        limbs=limbs,
         mass_rule=rule,
         mass_total=total,
         keep_clearance=keep,
@@ -403,6 +365,65 @@ def _load_body(path: str, _mtime: int, mjcf: str | None) -> BodySpec:
         markers=markers,
         absorbing=absorbing,
     )
+
+
+def _read_toml(r: _Reader) -> dict[str, Any]:
+    """The body file's TOML, with no key outside :data:`_TOP_KEYS`."""
+    try:
+        data = tomllib.loads(r.path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise BodyFileError(f"{r.path}: not valid TOML ({exc})") from None
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise r.fail(unknown[0], f"one of the keys {sorted(_TOP_KEYS)}")
+    return data
+
+
+def _load_mjcf(r: _Reader, data: dict[str, Any], mjcf: str | None) -> tuple[Path, mujoco.MjSpec]:
+    """The MJCF file (``mjcf`` if given, else the body file's ``mjcf`` key) and its spec,
+    checked to compile."""
+    if mjcf is None and "mjcf" not in data:
+        raise r.fail("mjcf", "the MJCF model file (or give it on the command line, --robot)")
+    model_ref = mjcf if mjcf is not None else r.string(data, "mjcf", "")
+    model_file = resolve_mjcf(model_ref, None if mjcf is not None else r.path.parent).resolve()
+    if not model_file.is_file():
+        raise r.fail("mjcf", "an MJCF file that exists", str(model_file))
+    try:
+        spec = mujoco.MjSpec.from_file(str(model_file))
+        spec.compile()
+    except Exception as exc:  # MuJoCo's parser and compiler errors
+        raise BodyFileError(f"{model_file}: MuJoCo cannot load this MJCF ({exc})") from None
+    return model_file, spec
+
+
+def _parse_limbs(
+    r: _Reader, names: dict[str, set[str]], table: dict
+) -> tuple[tuple[str, tuple[tuple[str, str], ...]], ...]:
+    """Each ``[limbs.NAME]`` table as ``(NAME, ((marker, reference), ...))``, base first."""
+    if not table:
+        raise r.fail("limbs", "at least one [limbs.NAME] table of markers")
+    limbs = []
+    for lname, markers in table.items():
+        if not isinstance(markers, dict) or len(markers) < 2:
+            raise r.fail(f"limbs.{lname}", "a table of at least two markers, the base first")
+        refs = tuple(
+            (m, _parse_ref(r, names, ref, f"limbs.{lname}.{m}")) for m, ref in markers.items()
+        )
+        limbs.append((lname, refs))
+    return tuple(limbs)
+
+
+def _parse_mass(r: _Reader, mass: dict) -> tuple[str, float | str | None]:
+    """The ``[mass]`` rule and, for ``total``, the total mass (a number or ``"default"``)."""
+    rule = mass.get("rule", "density")
+    if rule not in ("density", "total"):
+        raise r.fail("mass.rule", "'density' or 'total'", rule)
+    total: float | str | None = None
+    if rule == "total":
+        total = mass.get("total")
+        if total != "default":
+            total = r.number(mass, "total", "mass.", positive=True)
+    return rule, total
 
 
 def _parse_parameter(
