@@ -48,10 +48,7 @@ def pso(
     Positions are clipped to ``[lower, upper]``; velocities are clamped to ``max_velocity`` times
     the box width per dimension. Non-finite values count as the worst possible.
     """
-    lo = torch.as_tensor(lower, dtype=dtype).reshape(-1)
-    hi = torch.as_tensor(upper, dtype=dtype).reshape(-1)
-    if lo.shape != hi.shape or not bool(torch.all(hi >= lo)):
-        raise ValueError("lower and upper must have the same shape with upper >= lower")
+    lo, hi = _box(lower, upper, dtype)
     if n_particles < 1 or n_iters < 1:
         raise ValueError("n_particles and n_iters must be >= 1")
     d = lo.numel()
@@ -60,18 +57,9 @@ def pso(
     vmax = max_velocity * width
     sign = -1.0 if maximize else 1.0  # minimise sign * fn
 
-    def evaluate(pos: torch.Tensor) -> torch.Tensor:
-        with torch.no_grad():
-            out = fn(pos)
-        out = torch.as_tensor(out).to(dtype).reshape(-1)
-        if out.shape[0] != pos.shape[0]:
-            raise ValueError(f"fn returned {tuple(out.shape)} values for {pos.shape[0]} particles")
-        out = sign * out
-        return torch.where(torch.isfinite(out), out, torch.full_like(out, float("inf")))
-
     pos = lo + torch.rand(n_particles, d, generator=gen, dtype=dtype) * width
     vel = (torch.rand(n_particles, d, generator=gen, dtype=dtype) * 2 - 1) * vmax
-    val = evaluate(pos)
+    val = _costs(fn, pos, sign, dtype)
     pbest, pbest_val = pos.clone(), val.clone()
     g = int(torch.argmin(pbest_val))
     gbest, gbest_val = pbest[g].clone(), pbest_val[g].clone()
@@ -81,7 +69,7 @@ def pso(
         vel = inertia * vel + cognitive * r1 * (pbest - pos) + social * r2 * (gbest - pos)
         vel = torch.maximum(torch.minimum(vel, vmax), -vmax)
         pos = torch.maximum(torch.minimum(pos + vel, hi), lo)
-        val = evaluate(pos)
+        val = _costs(fn, pos, sign, dtype)
         better = val < pbest_val
         pbest[better], pbest_val[better] = pos[better], val[better]
         g = int(torch.argmin(pbest_val))
@@ -90,3 +78,27 @@ def pso(
     return PSOResult(
         x=gbest.numpy().copy(), value=float(sign * gbest_val), n_evals=n_particles * n_iters
     )
+
+
+def _box(
+    lower: np.ndarray | torch.Tensor, upper: np.ndarray | torch.Tensor, dtype: torch.dtype
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The box's bounds as flat tensors, checked to be a box."""
+    lo = torch.as_tensor(lower, dtype=dtype).reshape(-1)
+    hi = torch.as_tensor(upper, dtype=dtype).reshape(-1)
+    if lo.shape != hi.shape or not bool(torch.all(hi >= lo)):
+        raise ValueError("lower and upper must have the same shape with upper >= lower")
+    return lo, hi
+
+
+def _costs(
+    fn: Callable[[torch.Tensor], torch.Tensor], pos: torch.Tensor, sign: float, dtype: torch.dtype
+) -> torch.Tensor:
+    """``sign * fn(pos)`` per particle, non-finite values as ``+inf`` (the worst)."""
+    with torch.no_grad():
+        out = fn(pos)
+    out = torch.as_tensor(out).to(dtype).reshape(-1)
+    if out.shape[0] != pos.shape[0]:
+        raise ValueError(f"fn returned {tuple(out.shape)} values for {pos.shape[0]} particles")
+    out = sign * out
+    return torch.where(torch.isfinite(out), out, torch.full_like(out, float("inf")))
