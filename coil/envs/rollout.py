@@ -18,7 +18,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from coil.envs.registration import make
+
 Policy = Callable[[np.ndarray], np.ndarray]
+
+#: Reset seed of the first evaluation episode (episode ``i`` uses ``EVAL_SEED + i``): a run's
+#: evaluations, ``coil evaluate``, videos and the reproduction's scores all start here. Defined
+#: with the rollout that seeds episodes, so the CLI names it without importing the training code.
+EVAL_SEED = 2_000_003
 
 
 def rescale_action(action: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -114,8 +121,6 @@ def random_rollout_report(
     ``robot``: a registered name, or an MJCF file with ``body`` (``None``: the body file's own
     MJCF); see :func:`coil.envs.make`.
     """
-    from coil.envs.registration import make
-
     env = make(robot if robot is not None else body, body=body if robot is not None else None)
     base = env.unwrapped
     xi = base.robot.space.sample(np.random.default_rng(seed))

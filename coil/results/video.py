@@ -47,7 +47,7 @@ from coil.demos.format import Demonstrations
 from coil.demos.plot import _groups, _limbs, _vector, chains
 from coil.envs import make
 from coil.envs.base import DEFAULT_CAMERA
-from coil.envs.rollout import UnitActions, rollout
+from coil.envs.rollout import EVAL_SEED, UnitActions, rollout
 from coil.markers import AXES
 from coil.rl.sac import SAC
 from coil.robots.morphology import MorphologySpace
@@ -534,7 +534,7 @@ def render_video(
     demos: Demonstrations | str | os.PathLike | None = None,
     size: int = 320,
     formats: Sequence[str] = ("mp4", "gif"),
-    seed: int = 2_000_003,
+    seed: int = EVAL_SEED,
     demo_episode: int | None = None,
     shadows: bool = False,
     demonstrator: str = "auto",

@@ -51,7 +51,7 @@ import torch
 
 from coil.config import RunConfig, replay_size
 from coil.demos.format import Demonstrations
-from coil.envs.rollout import rollout
+from coil.envs.rollout import EVAL_SEED, rollout
 from coil.errors import CoilError, IntegrityError, RunDirectoryError
 from coil.imitation import PretrainContext, RewarderContext, build_rewarder
 from coil.io import (
@@ -90,7 +90,7 @@ from coil.train.callbacks import (
 )
 from coil.train.compiled_step import make_learning_step
 from coil.train.probes import probe_round, probes_due
-from coil.train.problem import EVAL_SEED, Problem, deterministic
+from coil.train.problem import Problem, deterministic
 from coil.version import __version__, versions
 
 # Phases of Algorithm 1 (what :meth:`CoImitation.phases` reports).

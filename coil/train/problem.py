@@ -25,14 +25,11 @@ import numpy as np
 
 from coil.config import RunConfig
 from coil.demos.format import DemonstrationFormatError, Demonstrations
-from coil.envs.rollout import UnitActions, rollout
+from coil.envs.rollout import EVAL_SEED, UnitActions, rollout
 from coil.errors import ConfigError
 from coil.markers import column_indices, is_position
 from coil.metrics.wasserstein import demonstrations_baseline, episode_distances, wasserstein
 from coil.tasks import Task, get_task
-
-#: Reset seeds of evaluation episodes (episode ``i`` uses ``EVAL_SEED + i``).
-EVAL_SEED = 2_000_003
 
 #: The largest exact distance a run solves, in cost-matrix cells (rows × columns), unless the
 #: environment variable ``COIL_MAX_COST_CELLS`` says otherwise. 4·10⁸ cells: about 6.4 GB for
