@@ -203,6 +203,12 @@ class SAIL(Rewarder):
             self._demo_mean_stale = False
         return self._demo_mean
 
+    def critic_stepped(self, expert_in: Tensor) -> None:
+        """Note that the critic took a step on ``expert_in`` (here, or in the compiled learning
+        step, which updates its weights in place): ``m_E`` is recomputed when next read."""
+        self._last_expert_in = expert_in.detach()
+        self._demo_mean_stale = True
+
     def _update(self, expert_in: Tensor, agent_in: Tensor) -> Mapping[str, float]:
         c = self.config
         se, sa = self.critic_values(expert_in), self.critic_values(agent_in)
@@ -211,8 +217,7 @@ class SAIL(Rewarder):
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
-        self._last_expert_in = expert_in.detach()
-        self._demo_mean_stale = True
+        self.critic_stepped(expert_in)
         return self._metrics(
             critic_loss=loss,
             critic_gp=gp,

@@ -15,8 +15,9 @@ from torch import Tensor, nn
 
 LOG_STD_MIN = -5.0
 LOG_STD_MAX = 2.0
-_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
-_LOG_2 = math.log(2.0)
+#: Constants of the squashed Gaussian's log-density (the compiled learning step uses them too).
+HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+LOG_2 = math.log(2.0)
 
 
 def mlp_forward(net: nn.Sequential, x: Tensor, hidden_dtype: torch.dtype | None) -> Tensor:
@@ -94,8 +95,8 @@ class SquashedGaussianActor(nn.Module):
         log_prob = None
         if with_log_prob:
             assert eps is not None
-            correction = 2.0 * (_LOG_2 - u - nn.functional.softplus(-2.0 * u))
-            log_prob = (-0.5 * eps.square() - log_std - _HALF_LOG_2PI - correction).sum(-1)
+            correction = 2.0 * (LOG_2 - u - nn.functional.softplus(-2.0 * u))
+            log_prob = (-0.5 * eps.square() - log_std - HALF_LOG_2PI - correction).sum(-1)
         return action, log_prob, mean_action
 
 

@@ -1,9 +1,13 @@
-"""One learning step per environment step, written so that ``torch.compile`` takes it whole.
+"""The compiled learning step: a second implementation of SAC's and SAIL's updates, written so
+that ``torch.compile`` takes one environment step's learning whole.
 
-Why: the co-imitation loop trains three things per environment step (SAIL's WGAN-GP critic, the
-inverse dynamics ``g_inv`` and SAC with the policy-prior term). Eagerly that is several hundred
-small kernels, three optimiser steps and an autograd-engine walk per network, and at these sizes
-(3 × 200 MLPs, batch 256-1024) per-op overhead, not arithmetic, sets the pace on a CPU.
+Why a second implementation: the co-imitation loop trains three things per environment step
+(SAIL's WGAN-GP critic, the inverse dynamics ``g_inv`` and SAC with the policy-prior term).
+Eagerly that is several hundred small kernels, three optimiser steps and an autograd-engine walk
+per network, and at these sizes (3 × 200 MLPs, batch 256-1024) per-op overhead, not arithmetic,
+sets the pace on a CPU. Measured (``benchmarks/sac_update.py``, ``benchmarks/coil_loop.py``): the
+step alone 1.24-1.45x the eager one at batch 256 on CPU, the whole loop 1.05x; where it was not
+measured faster, ``compile: auto`` leaves it off (:func:`make_learning_step`).
 
 How: :class:`LearningStep` is a pure tensor function of
 
@@ -45,9 +49,10 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from coil.errors import one_line
 from coil.imitation.base import Rewarder
 from coil.imitation.sail import SAIL
-from coil.rl.networks import _HALF_LOG_2PI, _LOG_2, LOG_STD_MAX, LOG_STD_MIN
+from coil.rl.networks import HALF_LOG_2PI, LOG_2, LOG_STD_MAX, LOG_STD_MIN
 from coil.rl.sac import SAC, UpdateInfo
 
 COMPILE_CHOICES = ("auto", "on", "off")
@@ -120,8 +125,8 @@ def _actor(params: Sequence[Tensor], x: Tensor, eps: Tensor) -> tuple[Tensor, Te
     mu, log_std = _mlp(params, x).chunk(2, dim=-1)
     log_std = LOG_STD_MIN + 0.5 * (LOG_STD_MAX - LOG_STD_MIN) * (torch.tanh(log_std) + 1.0)
     u = mu + log_std.exp() * eps
-    correction = 2.0 * (_LOG_2 - u - nn.functional.softplus(-2.0 * u))
-    log_prob = (-0.5 * eps.square() - log_std - _HALF_LOG_2PI - correction).sum(-1)
+    correction = 2.0 * (LOG_2 - u - nn.functional.softplus(-2.0 * u))
+    log_prob = (-0.5 * eps.square() - log_std - HALF_LOG_2PI - correction).sum(-1)
     return torch.tanh(u), log_prob, torch.tanh(mu)
 
 
@@ -361,15 +366,14 @@ class LearningStep:
                 raise
             self._restore_rng(saved)
             self.failed = True
-            print(f"coil: compile: auto: torch.compile failed ({_one_line(exc)}); "
+            print(f"coil: compile: auto: torch.compile failed ({one_line(exc, 200)}); "
                   "the learning step runs eagerly", file=sys.stderr)  # fmt: skip
             return None
         self.compiled_calls += 1
         self.agent.num_updates += 1
         r_info = None
         if self.sail is not None:
-            self.sail._last_expert_in = expert_in  # as SAIL._update leaves it
-            self.sail._demo_mean_stale = True
+            self.sail.critic_stepped(expert_in)  # as SAIL's eager update leaves it
             r_info = UpdateInfo(r_stats)
         return r_info, UpdateInfo(sac_stats), reward
 
@@ -643,8 +647,3 @@ def make_learning_step(
         mode=default_mode(agent.device),
         fallback=choice == "auto",
     )
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {text[:200]}"
