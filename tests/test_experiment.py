@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coil.config import RunConfig, apply_overrides, parse_set_arguments
+from coil.config import RunConfig, parse_set_arguments
 from coil.tasks import METHODS
 from coil.train.loop import CoImitation
 
@@ -361,9 +361,8 @@ def test_the_loop_rewards_sac_with_the_scaled_rewarder_output(demo_file, tmp_pat
     after ``rewarder.updates_per_step`` discriminator updates on that step."""
     from coil.demos.format import Demonstrations
 
-    config = apply_overrides(
-        tiny_config("gail", steps=4 * EPISODE),
-        {"rewarder.reward_scale": 2.5, "rewarder.updates_per_step": 3},
+    config = tiny_config("gail", steps=4 * EPISODE).with_overrides(
+        {"rewarder.reward_scale": 2.5, "rewarder.updates_per_step": 3}
     )
     run = CoImitation(config, tmp_path / "reward", Demonstrations.load(demo_file), progress=False)
     gail, agent = run.rewarder, run.agent
@@ -441,15 +440,14 @@ def test_configuration_errors_name_the_valid_choices():
     with pytest.raises(
         ValueError, match="unknown configuration key 'sac.batchsize'.*sac.batch_size"
     ):
-        apply_overrides(RunConfig(), {"sac.batchsize": "3"})
+        RunConfig().with_overrides({"sac.batchsize": "3"})
     with pytest.raises(ValueError, match="schedule.total_steps: expected int"):
-        apply_overrides(RunConfig(), {"schedule.total_steps": "many"})
+        RunConfig().with_overrides({"schedule.total_steps": "many"})
     with pytest.raises(ValueError, match="expected true or false"):
-        apply_overrides(RunConfig(), {"rewarder.use_transitions": "maybe"})
+        RunConfig().with_overrides({"rewarder.use_transitions": "maybe"})
     with pytest.raises(ValueError, match="key=value"):
         parse_set_arguments(["sac.batch_size"])
-    config = apply_overrides(
-        RunConfig(),
+    config = RunConfig().with_overrides(
         {
             "sac.hidden_sizes": "64,64",
             "schedule.total_steps": "1e5",
