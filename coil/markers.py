@@ -50,7 +50,8 @@ def feature_names(layout: MarkerLayout) -> tuple[str, ...]:
 
 
 def is_position(name: str) -> bool:
-    """True for position features (the ones the morphology distance uses)."""
+    """Whether ``name`` is a position feature, ``limb/marker/pos_*/axis``: the columns y(ξ) and
+    every evaluation measure (:mod:`coil.metrics`). A name of any other shape is not one."""
     parts = name.split("/")
     return len(parts) == 4 and parts[2].startswith("pos")
 

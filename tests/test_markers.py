@@ -1,13 +1,25 @@
 """Marker geometry and the shared feature space."""
 
+from pathlib import Path
+
 import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
 
+from coil.demos.format import Demonstrations
 from coil.envs import register_envs
-from coil.markers import FeatureSelection, MarkerReader, column_indices, feature_names
-from coil.robots import get_robot
+from coil.markers import (
+    FeatureSelection,
+    MarkerReader,
+    column_indices,
+    feature_names,
+    is_position,
+)
+from coil.metrics import feature_columns
+from coil.robots import ROBOTS, get_robot
+
+ROOT = Path(__file__).resolve().parents[1]
 
 register_envs()  # the coil/... ids used by gym.make below
 
@@ -117,3 +129,25 @@ def test_default_lengths_are_halfcheetah_v5s():
             geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
             assert model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CAPSULE
             assert model.geom_size[geom][1] == pytest.approx(default, abs=1e-12), name
+
+
+def test_is_position_is_the_one_predicate_and_names_every_position_column():
+    """Every name the package produces (each robot's table, the walker's, the shipped
+    demonstrations) is ``limb/marker/quantity/axis``; exactly those whose quantity is a position
+    count, and the distance's default columns are those."""
+    tables = [feature_names(get_robot(name).layout) for name in ROBOTS]
+    tables.append(feature_names(get_robot(str(ROOT / "examples/walker/walker.toml")).layout))
+    tables += [
+        Demonstrations.load(path).feature_names
+        for path in sorted((ROOT / "coil/data/demos").glob("*.npz"))
+    ]
+    for names in tables:
+        assert all(len(n.split("/")) == 4 for n in names)
+        expected = [
+            i for i, n in enumerate(names) if n.split("/")[2] in ("pos_abs", "pos_rel", "pos_norm")
+        ]
+        assert [i for i, n in enumerate(names) if is_position(n)] == expected
+        np.testing.assert_array_equal(feature_columns(len(names), names), expected)
+    assert is_position("torso/head/pos_rel/z")
+    for name in ("torso/root/vel_abs/x", "back/knee/pos_norm", "pos", "a/b/pos_abs/x/y"):
+        assert not is_position(name), name

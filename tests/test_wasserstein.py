@@ -13,7 +13,6 @@ from coil.metrics import (
     demonstrations_baseline,
     episode_distances,
     feature_columns,
-    is_position_feature,
     morphology_distance,
     wasserstein,
 )
@@ -89,11 +88,6 @@ def test_large_gaussian_samples_approach_closed_form():
 
 
 def test_position_selection_default():
-    assert is_position_feature("back/knee/pos_norm/x")
-    assert is_position_feature("torso/head/pos_abs/z")
-    assert not is_position_feature("back/knee/vel_rel/z")
-    assert not is_position_feature("torso/vel_abs/x")
-    assert not is_position_feature("pos")
     np.testing.assert_array_equal(feature_columns(5, NAMES), [0, 1])
     np.testing.assert_array_equal(feature_columns(5, NAMES, "all"), np.arange(5))
     np.testing.assert_array_equal(feature_columns(5, NAMES, ["torso/vel_abs/x"]), [4])

@@ -7,7 +7,6 @@ from coil.metrics.wasserstein import (
     demonstrations_baseline,
     episode_distances,
     feature_columns,
-    is_position_feature,
     morphology_distance,
     wasserstein,
 )
@@ -19,7 +18,6 @@ __all__ = [
     "demonstrations_baseline",
     "episode_distances",
     "feature_columns",
-    "is_position_feature",
     "morphology_distance",
     "wasserstein",
 ]

@@ -11,10 +11,9 @@ Two ground costs are offered:
 - ``"sqeuclidean"``: W₂², what the authors' code reported (POT's default metric).
 
 Feature selection: arrays are ``(N, F)``; with ``feature_names`` the default keeps only *position*
-features (third ``/``-component starting with ``pos``, e.g. ``back/knee/pos_norm/x``), because
-the paper computes the distance on positions, so no scale between positions and velocities is
-needed.
-Without names every column is used.
+features (:func:`coil.markers.is_position`: ``limb/marker/pos_*/axis``, e.g.
+``back/knee/pos_norm/x``), because the paper computes the distance on positions, so no scale
+between positions and velocities is needed. Without names every column is used.
 """
 
 from __future__ import annotations
@@ -24,11 +23,13 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from itertools import combinations
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import ot
 from scipy.spatial.distance import cdist
+
+from coil.markers import is_position
 
 Ground = Literal["euclidean", "sqeuclidean"]
 Select = Sequence[str] | Callable[[str], bool] | Literal["positions", "all"] | None
@@ -41,12 +42,6 @@ _OPTIMAL = 1
 
 class NotConvergedError(RuntimeError):
     """The network simplex stopped before certifying optimality; its value would be inexact."""
-
-
-def is_position_feature(name: str) -> bool:
-    """``True`` for names like ``limb/marker/pos_*/axis`` (third component starts with ``pos``)."""
-    parts = name.split("/")
-    return len(parts) >= 3 and parts[2].startswith("pos")
 
 
 def feature_columns(
@@ -67,10 +62,10 @@ def feature_columns(
     if select == "all":
         return np.arange(n_features)
     if select is None or select == "positions":
-        cols = [i for i, n in enumerate(names) if is_position_feature(n)]
+        cols = [i for i, n in enumerate(names) if is_position(n)]
         if not cols:
             raise ValueError(
-                "no position features (names whose third '/'-component starts with 'pos') among "
+                "no position features (names limb/marker/pos_*/axis) among "
                 f"{names[:6]}{'...' if len(names) > 6 else ''}; pass select= explicitly"
             )
         return np.asarray(cols, dtype=np.intp)
@@ -260,21 +255,8 @@ def morphology_distance(
     episodes: Sequence[np.ndarray],
     demo_episodes: Sequence[np.ndarray],
     ground: Ground = "euclidean",
-    *,
-    feature_names: Sequence[str] | None = None,
-    select: Select = None,
-    workers: int | None = 1,
+    **options: Any,
 ) -> float:
-    """The paper's BO target y(ξ): mean over ξ's episodes of distance(episode, all demo frames)."""
-    return float(
-        np.mean(
-            episode_distances(
-                episodes,
-                demo_episodes,
-                ground,
-                feature_names=feature_names,
-                select=select,
-                workers=workers,
-            )
-        )
-    )
+    """The paper's BO target y(ξ): mean over ξ's episodes of distance(episode, all demo frames);
+    ``options`` are :func:`episode_distances`' (``feature_names``, ``select``, ``workers``)."""
+    return float(np.mean(episode_distances(episodes, demo_episodes, ground, **options)))
