@@ -26,7 +26,7 @@ from coil.demos.format import Demonstrations
 from coil.markers import AXES
 
 
-def _limbs(names: Sequence[str]) -> dict[str, list[str]]:
+def limb_markers(names: Sequence[str]) -> dict[str, list[str]]:
     """Limb → its non-base markers, in table order (torso extras left out)."""
     limbs: dict[str, list[str]] = {}
     for name in names:
@@ -38,7 +38,7 @@ def _limbs(names: Sequence[str]) -> dict[str, list[str]]:
     return limbs
 
 
-def _vector(demos: Demonstrations, episode: int, key: str) -> np.ndarray | None:
+def marker_vector(demos: Demonstrations, episode: int, key: str) -> np.ndarray | None:
     """Columns ``key/x``, ``key/y``, ``key/z`` of one episode, or ``None`` if any is absent."""
     index = {name: k for k, name in enumerate(demos.feature_names)}
     cols = [index.get(f"{key}/{a}") for a in AXES]
@@ -49,7 +49,7 @@ def _vector(demos: Demonstrations, episode: int, key: str) -> np.ndarray | None:
 
 def _torso_offset(demos: Demonstrations, episode: int) -> np.ndarray:
     """The torso's displacement from frame 0 (trapezoid over ``torso/root/vel_abs``)."""
-    vel = _vector(demos, episode, "torso/root/vel_abs")
+    vel = marker_vector(demos, episode, "torso/root/vel_abs")
     frames = len(demos.episodes[episode])
     if vel is None:
         return np.zeros((frames, 3))
@@ -59,22 +59,22 @@ def _torso_offset(demos: Demonstrations, episode: int) -> np.ndarray:
 
 def chains(demos: Demonstrations, episode: int = 0) -> tuple[dict[str, np.ndarray], str]:
     """Per limb, the ``(T, 1 + markers, 3)`` chain from its base, and the flavour used."""
-    limbs = _limbs(demos.feature_names)
+    limbs = limb_markers(demos.feature_names)
     if not limbs:
         raise ValueError("no limb marker features (limb/marker/quantity/axis) to draw")
     first = [f"{limb}/{markers[0]}" for limb, markers in limbs.items()]
     flavour = (
         "pos_abs"
-        if all(_vector(demos, episode, f"{k}/pos_abs") is not None for k in first)
+        if all(marker_vector(demos, episode, f"{k}/pos_abs") is not None for k in first)
         else "pos_rel"
     )
     offset = _torso_offset(demos, episode)
     out = {}
     for limb, markers in limbs.items():
-        points = [_vector(demos, episode, f"{limb}/{m}/{flavour}") for m in markers]
+        points = [marker_vector(demos, episode, f"{limb}/{m}/{flavour}") for m in markers]
         if any(p is None for p in points):
             raise ValueError(f"limb {limb!r} lacks {flavour} features for some of {markers}")
-        rel = _vector(demos, episode, f"{limb}/{markers[0]}/pos_rel")
+        rel = marker_vector(demos, episode, f"{limb}/{markers[0]}/pos_rel")
         if flavour == "pos_rel":
             points = [p + offset for p in points]
             base = offset
@@ -84,7 +84,9 @@ def chains(demos: Demonstrations, episode: int = 0) -> tuple[dict[str, np.ndarra
     return out, flavour
 
 
-def _groups(limbs: Sequence[str]) -> dict[str, list[str]]:
+def limb_groups(limbs: Sequence[str]) -> dict[str, list[str]]:
+    """Limbs grouped by the last word of their name (``left_leg`` → ``leg``), in order: the
+    torso is drawn through each group's base centroid."""
     groups: dict[str, list[str]] = {}
     for limb in limbs:
         groups.setdefault(limb.rsplit("_", 1)[-1], []).append(limb)
@@ -112,8 +114,8 @@ def draw(
     every = every or max(1, frames // 12)
     shown = np.arange(0, frames, every)
     colours = {limb: f"C{k % 10}" for k, limb in enumerate(limb_chains)}
-    groups = _groups(list(limb_chains))
-    head = _vector(demos, episode, "torso/head/pos_rel")
+    groups = limb_groups(list(limb_chains))
+    head = marker_vector(demos, episode, "torso/head/pos_rel")
     if spacing is None:
         spacing = _default_spacing(limb_chains, shown)
 
@@ -204,7 +206,7 @@ def _draw_heights(
     colours: dict[str, str],
 ) -> None:
     """Every marker's height over ``time``, one colour per limb, one dash per marker."""
-    limbs = _limbs(demos.feature_names)
+    limbs = limb_markers(demos.feature_names)
     for limb, chain in limb_chains.items():
         for k, marker in enumerate(limbs[limb], start=1):
             heights.plot(

@@ -44,7 +44,7 @@ from matplotlib.figure import Figure
 
 from coil.config import RunConfig
 from coil.demos.format import Demonstrations
-from coil.demos.plot import _groups, _limbs, _vector, chains
+from coil.demos.plot import chains, limb_groups, limb_markers, marker_vector
 from coil.envs import make
 from coil.envs.base import DEFAULT_CAMERA
 from coil.envs.rollout import EVAL_SEED, UnitActions, rollout
@@ -91,8 +91,8 @@ def shared_markers(
 ) -> list[str]:
     """``limb/marker`` keys present in both feature tables (only ``markers`` if given): the
     correspondences the task's distance compares."""
-    mine = {f"{limb}/{m}" for limb, ms in _limbs(imitator_names).items() for m in ms}
-    keys = [f"{limb}/{m}" for limb, ms in _limbs(demo_names).items() for m in ms]
+    mine = {f"{limb}/{m}" for limb, ms in limb_markers(imitator_names).items() for m in ms}
+    keys = [f"{limb}/{m}" for limb, ms in limb_markers(demo_names).items() for m in ms]
     return [k for k in keys if k in mine and (markers is None or k.split("/")[1] in markers)]
 
 
@@ -119,7 +119,7 @@ class StickPanel:
         self, ax, demos: Demonstrations, colours: dict[str, tuple], width_m: float
     ) -> None:
         self.ax, self.demos, self.colours, self.width = ax, demos, colours, width_m
-        self.limbs = _limbs(demos.feature_names)
+        self.limbs = limb_markers(demos.feature_names)
         self._cache: dict[int, tuple[dict[str, np.ndarray], str, np.ndarray | None, float]] = {}
         line = ax.plot
         self.ground = line([], [], color="0.55", lw=1.0)[0]
@@ -175,7 +175,7 @@ class StickPanel:
     def _episode(self, episode: int) -> tuple[dict[str, np.ndarray], str, np.ndarray | None, float]:
         if episode not in self._cache:
             limb_chains, flavour = chains(self.demos, episode)
-            head = _vector(self.demos, episode, "torso/head/pos_rel")
+            head = marker_vector(self.demos, episode, "torso/head/pos_rel")
             bases_z = np.mean([c[:, 0, 2] for c in limb_chains.values()], axis=0)
             self._cache[episode] = (limb_chains, flavour, head, float(np.median(bases_z)))
         return self._cache[episode]
@@ -187,7 +187,7 @@ class StickPanel:
         origin = np.array([bases[:, 0].mean(), 0.0, z_mid])
         centroids = [
             np.mean([limb_chains[m][t, 0] for m in members], axis=0) - origin
-            for members in _groups(list(limb_chains)).values()
+            for members in limb_groups(list(limb_chains)).values()
         ]
         torso = np.stack(centroids) if len(centroids) > 1 else bases - origin
         self.torso.set_data(torso[:, 0], torso[:, 2])
