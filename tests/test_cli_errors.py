@@ -159,7 +159,7 @@ def test_demo_with_a_bad_argument_deletes_nothing(ws, capsys):
 
 
 def test_demo_replaces_only_a_previous_demos_own_files(ws, capsys):
-    from coil.cli.train import _clear_previous_demo, demo_config
+    from coil.cli.demo import _clear_previous_demo, demo_config
 
     old = ws / "olddemo"
     (old / "checkpoint").mkdir(parents=True)
@@ -303,7 +303,7 @@ def test_a_garbled_demonstrations_file_is_one_line(ws, capsys):
 # --------------------------------------------------------------------------------- configuration
 def _config(ws: Path, argv: list[str]):
     from coil.cli import build_parser
-    from coil.cli.train import build_config
+    from coil.cli.settings import build_config
 
     args = build_parser().parse_args(argv)
     return build_config(args, getattr(args, "method", None) or getattr(args, "rewarder", None))

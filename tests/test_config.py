@@ -188,7 +188,7 @@ def test_toml_config_file(tmp_path):
 
 
 def test_demo_config_is_todays_main_job():
-    from coil.cli.train import demo_config
+    from coil.config.presets import demo_config
 
     config = demo_config()
     assert (config.schedule.total_steps, config.sac.batch_size, config.sac.hidden_sizes) == (

@@ -5,7 +5,7 @@ import json
 import re
 from pathlib import Path
 
-from coil.cli.train import DEMO_EVIDENCE
+from coil.cli.demo import DEMO_EVIDENCE
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "results"
 

@@ -97,7 +97,7 @@ def test_versions_name_what_is_imported():
 
 
 def test_demo_preset_lives_outside_the_cli():
-    from coil.cli import train as cli
+    from coil.cli import demo as cli
     from coil.config import presets
 
     assert coil.demo_config is presets.demo_config is cli.demo_config
@@ -138,7 +138,7 @@ def test_a_yaml_config_reads_as_its_json_twin(tmp_path, suffix):
 
 def test_the_cli_takes_a_yaml_config_and_says_so(tmp_path, capsys):
     from coil.cli import build_parser, main
-    from coil.cli.train import build_config
+    from coil.cli.settings import build_config
 
     (tmp_path / "c.yaml").write_text(YAML)
     args = build_parser().parse_args(["train", "--config", str(tmp_path / "c.yaml")])

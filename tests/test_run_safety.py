@@ -288,7 +288,7 @@ def test_a_hard_linked_table_is_copied_before_coil_appends(copy, capsys):
 
 
 def test_demo_on_a_symlinked_checkpoint_leaves_the_directory_as_it_was(copy, capsys):
-    from coil.cli.train import demo_config
+    from coil.config.presets import demo_config
 
     old = copy / "olddemo"
     old.mkdir()

@@ -19,32 +19,33 @@ import argparse
 from pathlib import Path
 
 from coil.demos.format import Demonstrations
+from coil.demos.mocap.presets import ENV_VAR, PRESETS, build_preset, find_preset_files, from_files
+from coil.demos.mocap.resample import DEFAULT_CUTOFF_HZ
+from coil.metrics.wasserstein import GROUNDS, demonstrations_baseline
+
+# The plotting module (matplotlib) is imported only by ``demos show``: ``coil --help`` builds
+# every parser and needs none of it.
 
 
-def _episode_summary(demos: Demonstrations) -> str:
+def _wrote(output: str, demos: Demonstrations, what: str) -> None:
+    """What a built file holds, one line per trial."""
+    print(
+        f"wrote {output}: {len(demos)} episodes, {demos.num_frames} frames at dt={demos.dt}s{what}"
+    )
     trials = demos.provenance.get("trials", [])
-    lines = [
-        f"  {name}: {len(ep)} frames" for name, ep in zip(trials, demos.episodes, strict=False)
-    ]
-    return "\n".join(lines)
+    print(
+        "\n".join(f"  {n}: {len(e)} frames" for n, e in zip(trials, demos.episodes, strict=False))
+    )
 
 
 def _mocap(args: argparse.Namespace) -> int:
-    from coil.demos.mocap.presets import from_files
-
     demos = from_files(args.asf, args.amc, scale=args.scale, cutoff_hz=args.lowpass_hz or None)
     demos.save(args.output)
-    print(
-        f"wrote {args.output}: {len(demos)} episodes, {demos.num_frames} frames at "
-        f"dt={demos.dt}s, {len(demos.feature_names)} features"
-    )
-    print(_episode_summary(demos))
+    _wrote(args.output, demos, f", {len(demos.feature_names)} features")
     return 0
 
 
 def _preset(args: argparse.Namespace) -> int:
-    from coil.demos.mocap.presets import build_preset, find_preset_files
-
     files = find_preset_files(args.name, args.dir)
     print(f"preset {args.name} in {files.directory}:")
     print(f"  found: {', '.join(files.trials) or '-'}")
@@ -55,11 +56,7 @@ def _preset(args: argparse.Namespace) -> int:
         args.name, files.directory, scale=args.scale, cutoff_hz=args.lowpass_hz or None
     )
     demos.save(args.output)
-    print(
-        f"wrote {args.output}: {len(demos)} episodes, {demos.num_frames} frames at "
-        f"dt={demos.dt}s after resampling:"
-    )
-    print(_episode_summary(demos))
+    _wrote(args.output, demos, " after resampling:")
     return 0
 
 
@@ -81,8 +78,6 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _baseline(args: argparse.Namespace) -> int:
-    from coil.metrics.wasserstein import demonstrations_baseline
-
     demos = Demonstrations.load(args.file)
     quantity = f"pos_{args.positions}"
     names = [n for n in demos.feature_names if n.split("/")[2:3] == [quantity]]
@@ -101,12 +96,8 @@ def _baseline(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_demos_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Add the ``demos`` command group to ``subparsers``; returns its parser."""
-    from coil.demos.mocap.presets import ENV_VAR, PRESETS
-    from coil.demos.mocap.resample import DEFAULT_CUTOFF_HZ
-    from coil.metrics.wasserstein import GROUNDS
-
+def add_demos_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``demos`` command group to ``subparsers``."""
     demos = subparsers.add_parser(
         "demos",
         help="build, inspect and score demonstrations",
@@ -114,7 +105,13 @@ def add_demos_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     commands = demos.add_subparsers(dest="demos_command", required=True, metavar="COMMAND")
+    _add_build_parsers(commands)
+    _add_show_parser(commands)
+    _add_baseline_parser(commands)
 
+
+def _add_build_parsers(commands: argparse._SubParsersAction) -> None:
+    """``demos mocap`` and ``demos preset``: CMU motion capture into a demonstrations file."""
     mocap = commands.add_parser("mocap", help="CMU ASF/AMC files of one subject → .npz")
     mocap.add_argument("--asf", required=True, help="the subject's skeleton NN.asf")
     mocap.add_argument(
@@ -143,6 +140,8 @@ def add_demos_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
             f"{DEFAULT_CUTOFF_HZ:g}; 0 disables)",
         )
 
+
+def _add_show_parser(commands: argparse._SubParsersAction) -> None:
     show = commands.add_parser("show", help="draw a demonstration file's markers (PNG)")
     show.add_argument("file", help="demonstrations .npz")
     show.add_argument("-o", "--output", default=None, help="PNG path (default: FILE.png)")
@@ -155,6 +154,8 @@ def add_demos_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
     )
     show.set_defaults(func=_show)
 
+
+def _add_baseline_parser(commands: argparse._SubParsersAction) -> None:
     baseline = commands.add_parser(
         "baseline", help="mean exact Wasserstein distance between episode pairs"
     )
@@ -173,4 +174,3 @@ def add_demos_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
         help="position flavour compared (default norm)",
     )
     baseline.set_defaults(func=_baseline)
-    return demos

@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
-from coil.cli.args import positive_int, seed_int
+from coil.cli.args import add_device, keywords, positive_int, seed_int
+from coil.config import check_device
+from coil.errors import CoilError
+from coil.io import load_torch
 from coil.robots import expert_bodies
+
+# Torch and the expert trainer are imported only by the actions that use them: ``coil --help``
+# builds every parser and needs neither.
 
 
 def add_expert_parser(subparsers) -> None:
@@ -21,7 +28,7 @@ def add_expert_parser(subparsers) -> None:
     )
     t.add_argument("--seed", type=seed_int, default=0)
     t.add_argument("--out", required=True, help="run directory")
-    t.add_argument("--device", default="cpu", help="cpu or cuda")
+    add_device(t, "cpu or cuda", default="cpu")
     t.add_argument("--resume", action="store_true", help="continue the run in --out")
     t.add_argument(
         "--checkpoint-every", type=positive_int, default=10, help="episodes between checkpoints"
@@ -37,29 +44,20 @@ def add_expert_parser(subparsers) -> None:
     r.add_argument("--episodes", type=positive_int, default=10)
     r.add_argument("--seed", type=seed_int, default=0)
     r.add_argument("-o", "--output", required=True, help="output .npz")
-    r.add_argument("--device", default="cpu")
+    add_device(r, default="cpu")
     r.set_defaults(func=_record)
 
 
 def _train(args: argparse.Namespace) -> int:
     import torch
 
-    from coil.config import check_device
     from coil.rl.expert import train_expert
 
     check_device(args.device, "--device")
-
     if args.threads:
         torch.set_num_threads(args.threads)
-    run = train_expert(
-        args.body,
-        args.out,
-        total_steps=args.steps,
-        seed=args.seed,
-        device=args.device,
-        resume=args.resume,
-        checkpoint_every=args.checkpoint_every,
-    )
+    options = keywords(args, "seed", "device", "resume", "checkpoint_every", total_steps="steps")
+    run = train_expert(args.body, args.out, **options)
     last = run.returns[-10:]
     print(
         f"trained {run.body} for {run.steps} steps ({run.episodes} episodes); mean return of "
@@ -70,11 +68,6 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from coil.config import check_device
-    from coil.errors import CoilError
-    from coil.io import load_torch
     from coil.rl.expert import record_expert
 
     check_device(args.device, "--device")
