@@ -259,66 +259,24 @@ class SAC:
         if absent). ``actor_extra_loss(batch, mean_action)`` is added to the actor loss, e.g.
         SAIL's policy prior on the tanh-mean action.
         """
-        cfg = self.config
         self._check_batch(batch)
-        obs, next_obs, action = batch["obs"], batch["next_obs"], batch["action"]
-        n = obs.shape[0]
-        xi = batch["xi"] if self.morph_dim else obs.new_zeros(n, 0)
-        flag = next_flag = None
-        if cfg.absorbing:
-            zeros = obs.new_zeros(n)
-            flag = batch.get("absorbing", zeros)
-            next_flag = batch.get("next_absorbing", zeros)
-        x = self._input(obs, xi, flag)
-        next_x = self._input(next_obs, xi, next_flag)
-        reward = batch["reward"].reshape(n)
-        not_done = 1.0 - batch["done"].reshape(n).to(obs.dtype)
+        x, next_x, flag, next_flag = self._batch_inputs(batch)
         alpha = self.log_alpha.detach().exp()
+        target_q = self._soft_target(batch, next_x, next_flag, alpha)
 
-        with torch.no_grad():
-            next_action, next_log_prob, _ = self.actor(next_x, generator=self.generator)
-            if next_flag is not None:  # no choice in s_abs: the null action, no entropy bonus
-                next_action = next_action * (1.0 - next_flag).unsqueeze(-1)
-                next_log_prob = next_log_prob * (1.0 - next_flag)
-            next_q = self.critic_target(torch.cat([next_x, next_action], dim=-1)).squeeze(-1)
-            soft_next_v = next_q.min(dim=0).values - alpha * next_log_prob
-            target_q = reward + cfg.gamma * not_done * soft_next_v
-
-        q = self.critic(torch.cat([x, action], dim=-1)).squeeze(-1)  # [n_critics, n]
+        q = self.critic(torch.cat([x, batch["action"]], dim=-1)).squeeze(-1)  # [n_critics, n]
         critic_loss = (q - target_q).square().mean(dim=1).sum()
-
-        pi_action, log_prob, mean_action = self.actor(x, generator=self.generator)
-        assert log_prob is not None
-        keep = None if flag is None else 1.0 - flag  # the actor learns nothing in s_abs
-        q_pi = self.critic(
-            torch.cat([x, pi_action if keep is None else pi_action * keep.unsqueeze(-1)], dim=-1),
-            params=self.critic.flat_params(detach=True),
+        actor_loss, log_prob, keep, extra = self._actor_loss(
+            batch, x, flag, alpha, actor_extra_loss
         )
-        q_pi = q_pi.squeeze(-1).min(dim=0).values
-        actor_loss = _masked_mean(alpha * log_prob - q_pi, keep)
-        extra = None
-        if actor_extra_loss is not None:
-            extra = actor_extra_loss(batch, mean_action)
-            actor_loss = actor_loss + extra
-
         loss = critic_loss + actor_loss
         alpha_loss = None
-        if cfg.learn_alpha:
+        if self.config.learn_alpha:
             alpha_loss = -_masked_mean(
                 self.log_alpha * (log_prob.detach() + self.target_entropy), keep
             )
             loss = loss + alpha_loss
-
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        self.alpha_optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        self.critic_optimizer.step()
-        self.actor_optimizer.step()
-        if cfg.learn_alpha:
-            self.alpha_optimizer.step()
-        self._soft_update_targets()
-        self.num_updates += 1
+        self._step(loss)
 
         stats = {
             "critic_loss": critic_loss.detach(),
@@ -332,6 +290,73 @@ class SAC:
         if extra is not None:
             stats["actor_extra_loss"] = extra.detach()
         return UpdateInfo(stats)
+
+    def _batch_inputs(self, batch: Batch) -> tuple[Tensor, Tensor, Tensor | None, Tensor | None]:
+        """Inputs ``[obs, ξ(, absorbing)]`` of s and s', and the absorbing flags of both."""
+        obs, next_obs = batch["obs"], batch["next_obs"]
+        n = obs.shape[0]
+        xi = batch["xi"] if self.morph_dim else obs.new_zeros(n, 0)
+        flag = next_flag = None
+        if self.config.absorbing:
+            zeros = obs.new_zeros(n)
+            flag = batch.get("absorbing", zeros)
+            next_flag = batch.get("next_absorbing", zeros)
+        return self._input(obs, xi, flag), self._input(next_obs, xi, next_flag), flag, next_flag
+
+    def _soft_target(
+        self, batch: Batch, next_x: Tensor, next_flag: Tensor | None, alpha: Tensor
+    ) -> Tensor:
+        """``r + γ (1 − done) (min Q_target(s', a') − α log π(a'|s'))``, without gradients."""
+        n = next_x.shape[0]
+        reward = batch["reward"].reshape(n)
+        not_done = 1.0 - batch["done"].reshape(n).to(batch["obs"].dtype)
+        with torch.no_grad():
+            next_action, next_log_prob, _ = self.actor(next_x, generator=self.generator)
+            if next_flag is not None:  # no choice in s_abs: the null action, no entropy bonus
+                next_action = next_action * (1.0 - next_flag).unsqueeze(-1)
+                next_log_prob = next_log_prob * (1.0 - next_flag)
+            next_q = self.critic_target(torch.cat([next_x, next_action], dim=-1)).squeeze(-1)
+            soft_next_v = next_q.min(dim=0).values - alpha * next_log_prob
+            return reward + self.config.gamma * not_done * soft_next_v
+
+    def _actor_loss(
+        self,
+        batch: Batch,
+        x: Tensor,
+        flag: Tensor | None,
+        alpha: Tensor,
+        actor_extra_loss: ActorExtraLoss | None,
+    ) -> tuple[Tensor, Tensor, Tensor | None, Tensor | None]:
+        """``α log π(a|s) − min Q(s, a)`` through detached critic weights (plus the extra loss);
+        returns it, ``log π``, the mask of non-absorbing rows and the extra term."""
+        pi_action, log_prob, mean_action = self.actor(x, generator=self.generator)
+        assert log_prob is not None
+        keep = None if flag is None else 1.0 - flag  # the actor learns nothing in s_abs
+        q_pi = self.critic(
+            torch.cat([x, pi_action if keep is None else pi_action * keep.unsqueeze(-1)], dim=-1),
+            params=self.critic.flat_params(detach=True),
+        )
+        q_pi = q_pi.squeeze(-1).min(dim=0).values
+        actor_loss = _masked_mean(alpha * log_prob - q_pi, keep)
+        extra = None
+        if actor_extra_loss is not None:
+            extra = actor_extra_loss(batch, mean_action)
+            actor_loss = actor_loss + extra
+        return actor_loss, log_prob, keep, extra
+
+    def _step(self, loss: Tensor) -> None:
+        """One backward pass, then the critics', the actor's and the temperature's Adam steps
+        and the target update."""
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        self.alpha_optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.critic_optimizer.step()
+        self.actor_optimizer.step()
+        if self.config.learn_alpha:
+            self.alpha_optimizer.step()
+        self._soft_update_targets()
+        self.num_updates += 1
 
     def fit_mean(
         self,
