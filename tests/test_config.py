@@ -1,16 +1,24 @@
 """RunConfig: typed sections, old config.json files, overrides, --help, the loop's contract."""
 
 import dataclasses
+import inspect
 import json
+import subprocess
+import types
+import typing
 from pathlib import Path
 
 import pytest
 
-import coil.config as config_module
-from coil.config import RunConfig, apply_overrides
+from coil.config import OPTIMIZER_SECTIONS, REWARDER_SECTIONS, RunConfig, settings_help
+from coil.config.keys import flatten, get, settings
+from coil.config.migrate import migrate
 from coil.errors import ConfigError
+from coil.imitation import REWARDERS, RewarderConfig
+from coil.morpho import OPTIMIZERS
 
-RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
+ROOT = Path(__file__).resolve().parents[1]
+COMPONENTS = set(REWARDER_SECTIONS) | set(OPTIMIZER_SECTIONS)
 
 
 # ------------------------------------------------------------------------------ the contract
@@ -40,24 +48,76 @@ def test_optimizer_options_are_the_selected_optimisers_section_and_a_fresh_dict(
     assert RunConfig(method="sail").optimizer_options() == {}  # "fixed" has no options
 
 
-def test_sections_match_the_components_defaults():
-    """Each optimiser section is its constructor's options, each rewarder's its config's."""
-    import inspect
+def _plain(hint) -> bool:
+    """A type a JSON file and ``--set`` can spell: bool/int/float/str, optional, or tuples."""
+    if hint in (bool, int, float, str):
+        return True
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        rest = [a for a in args if a is not type(None)]
+        return len(rest) == 1 and _plain(rest[0])
+    return origin is tuple and all(a is Ellipsis or a in (bool, int, float, str) for a in args)
 
-    from coil.imitation.base import _REGISTRY
-    from coil.morpho import OPTIMIZERS
 
-    for name, section in config_module.optimizer_sections().items():
-        params = inspect.signature(OPTIMIZERS[name]).parameters
-        for f in dataclasses.fields(section):
-            assert params[f.name].default == f.default, (name, f.name)
-    for name, section in config_module.rewarder_sections().items():
-        own = _REGISTRY[name].config_cls()
-        for f in dataclasses.fields(section):
-            assert getattr(own, f.name) == f.default, (name, f.name)
-    assert {"bo", "cmaes", "hillclimb", "qfunction", "gail", "sail", "pwil"} <= {
-        f.name for f in dataclasses.fields(RunConfig)
+def _rewarder_options(name: str) -> dict:
+    """A registered rewarder's own options: its config's plain fields, less the shared and the
+    prior's ones, as ``{name: (type, default)}``."""
+    config_cls = REWARDERS[name].config_cls
+    hints, default = typing.get_type_hints(config_cls), config_cls()
+    owned = {f.name for f in dataclasses.fields(RewarderConfig)} | {"vae_scaler"}
+    return {
+        f.name: (hints[f.name], getattr(default, f.name))
+        for f in dataclasses.fields(config_cls)
+        if f.name not in owned and _plain(hints[f.name])
     }
+
+
+def _optimizer_options(name: str) -> dict:
+    """A registered optimiser's keyword options the run does not supply, as above."""
+    cls = OPTIMIZERS[name]
+    hints = typing.get_type_hints(cls.__init__)
+    return {
+        p.name: (hints[p.name], p.default)
+        for p in inspect.signature(cls).parameters.values()
+        if p.name not in ("space", "seed", "device")
+        and p.default is not p.empty
+        and _plain(hints.get(p.name))
+    }
+
+
+def _section_options(section: type) -> dict:
+    hints = typing.get_type_hints(section)
+    return {f.name: (hints[f.name], f.default) for f in dataclasses.fields(section)}
+
+
+def test_sections_cover_the_registries_option_for_option():
+    """Every registered component with options has a declared section holding exactly them,
+    with the component's types and defaults (a new option needs its line in components.py)."""
+    for sections, registry, options in (
+        (REWARDER_SECTIONS, REWARDERS, _rewarder_options),
+        (OPTIMIZER_SECTIONS, OPTIMIZERS, _optimizer_options),
+    ):
+        with_options = {name for name in registry if options(name)}
+        assert set(sections) == with_options
+        for name, section in sections.items():
+            assert _section_options(section) == options(name), name
+    every = {**REWARDER_SECTIONS, **OPTIMIZER_SECTIONS}
+    fields = {f.name: f for f in dataclasses.fields(RunConfig)}
+    for name, section in every.items():  # a declared field of RunConfig, typed by its section
+        assert typing.get_type_hints(RunConfig)[name] is section
+        assert fields[name].default_factory is section
+
+
+def test_run_config_is_declared_in_source():
+    """Editors and type checkers see the fields: RunConfig and every section are classes
+    written in coil/config, not made at import."""
+    from coil.config import schema
+
+    source = inspect.getsource(schema)
+    for name in [f.name for f in dataclasses.fields(RunConfig)]:
+        assert f"\n    {name}: " in source, name
+    for section in (*REWARDER_SECTIONS.values(), *OPTIMIZER_SECTIONS.values()):
+        assert inspect.getsourcefile(section).endswith("coil/config/components.py")
 
 
 # ------------------------------------------------------------------------------ old files
@@ -78,18 +138,40 @@ def test_old_format_config_json_loads_onto_the_typed_sections(tmp_path):
     assert "optimizer" not in saved and "extra" not in saved["rewarder"]
 
 
-@pytest.mark.parametrize(
-    "path", sorted(RESULTS.rglob("config.json")), ids=lambda p: str(p.parent.relative_to(RESULTS))
-)
-def test_committed_results_configs_load(path):
+def _committed_configs() -> list[Path]:
+    try:
+        out = subprocess.run(
+            ["git", "ls-files", "*config.json"], cwd=ROOT, capture_output=True, text=True
+        )
+    except FileNotFoundError:
+        return []
+    return [ROOT / line for line in out.stdout.split()] if out.returncode == 0 else []
+
+
+@pytest.mark.parametrize("path", _committed_configs(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_committed_config_json_loads_to_the_settings_it_holds(path):
+    """Every setting the file holds (old format moved to today's keys) is the loaded config's;
+    the rest are defaults. Files with every component's section load as well."""
     raw = json.loads(path.read_text())
     config = RunConfig.load(path)
-    assert config.method == raw["method"] and config.seed == raw["seed"]
+    method = raw.get("method", RunConfig().method)  # a --config file may leave it out
+    assert config.method == method and config.seed == raw.get("seed", 0)
+    flat = flatten(migrate(raw, method, settings(RunConfig)))
+    for key, value in flat.items():
+        got = get(config, key)
+        assert (list(got) if isinstance(got, tuple) else got) == value, key
     for key, value in raw.get("optimizer", {}).items():
         assert config.optimizer_options()[key] == value
     for key, value in raw.get("rewarder", {}).get("extra", {}).items():
         got = config.rewarder_options()[key]
         assert (list(got) if isinstance(got, tuple) else got) == value
+    assert RunConfig.from_dict(config.to_dict()).to_dict() == config.to_dict()
+
+
+def test_the_committed_configs_are_found():
+    if not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    assert len(_committed_configs()) >= 20
 
 
 def test_old_format_unknown_optimizer_option_lists_the_valid_ones():
@@ -149,13 +231,6 @@ def test_a_component_configs_own_check_is_a_config_error():
         RunConfig(method="gail").with_overrides({"gail.dropout": "1.5"}).validate(False)
 
 
-def test_apply_overrides_returns_the_new_config_and_keeps_the_old_in_place_behaviour():
-    config = RunConfig()
-    new = apply_overrides(config, {"bo.window": 30})
-    assert new.bo.window == 30 and new is not config
-    assert config.bo.window == (200 if config_module.FROZEN else 30)
-
-
 def test_run_config_is_frozen():
     config = RunConfig()
     with pytest.raises(dataclasses.FrozenInstanceError):
@@ -175,10 +250,61 @@ def test_component_sections_are_frozen():
 # ------------------------------------------------------------------------------ files
 def test_saved_config_round_trips(tmp_path):
     config = RunConfig(method="coil-cmaes").with_overrides(
-        {"cmaes.popsize": 8, "sac.hidden_sizes": "32,32", "pwil.alpha": "2", "device": "cpu"}
+        {"cmaes.popsize": 8, "sac.hidden_sizes": "32,32", "sail.lr": "1e-3", "device": "cpu"}
     )
     config.save(tmp_path / "config.json")
     assert RunConfig.load(tmp_path / "config.json") == config
+
+
+@pytest.mark.parametrize(
+    "method, sections",
+    [("coil", {"sail", "bo"}), ("sail", {"sail"}), ("gail", {"gail"}), ("coil-rs", {"sail"}),
+     ("coil-pwil", {"pwil", "bo"}), ("qfunc", {"sail", "qfunction"}), ("pwil+hillclimb",
+     {"pwil", "hillclimb"})],
+)  # fmt: skip
+def test_config_json_holds_the_methods_sections_only(method, sections):
+    saved = RunConfig(method=method).with_overrides({"gail.dropout": "0.1"}).to_dict()
+    assert COMPONENTS & set(saved) == sections
+    assert {"schedule", "sac", "rewarder", "prior", "metric", "probe"} <= set(saved)
+
+
+def test_a_config_json_with_every_section_loads_and_saves_the_methods_own(tmp_path):
+    """As every config.json before this layout had (docs/results): all sections, the unused
+    ones kept in memory but not written again."""
+    config = RunConfig(method="sail").with_overrides({"bo.window": 30, "sail.lr": 0.001})
+    full = dataclasses.asdict(config) | {"sac": config.sac.to_dict()}
+    (tmp_path / "config.json").write_text(json.dumps(full))
+    loaded = RunConfig.load(tmp_path / "config.json")
+    assert loaded == config and loaded.bo.window == 30
+    assert COMPONENTS & set(loaded.to_dict()) == {"sail"}
+
+
+def test_a_fresh_sail_runs_config_json_has_its_rewarders_section_only(tmp_path, gait_demos):
+    """A sail run writes its own rewarder's section and no other component's (``fixed`` has
+    no options); resumed with an old-style config.json holding every section, it goes on."""
+    from helpers import EPISODE, tiny_config
+
+    from coil.cli import main
+    from coil.demos.format import Demonstrations
+    from coil.runs.manifest import Manifest
+    from coil.train.loop import CoImitation
+
+    run = tmp_path / "run"
+    config = tiny_config("sail", 2 * EPISODE)
+    CoImitation(config, run, Demonstrations.load(gait_demos), progress=False).run()
+    written = json.loads((run / "config.json").read_text())
+    assert COMPONENTS & set(written) == {"sail"}
+    assert written["sail"]["hidden"] == [16, 16]
+    full = dataclasses.asdict(config) | {"sac": config.sac.to_dict()}
+    (run / "config.json").write_text(json.dumps(full, indent=2))  # as runs wrote them before
+    manifest = Manifest.read(run)
+    manifest.record("config.json")
+    manifest.write()
+    resume = ["train", "--resume", str(run), "--demos", str(gait_demos), "--no-progress"]
+    assert main([*resume, "--steps", str(3 * EPISODE)]) == 0
+    assert RunConfig.load(run / "config.json") == config
+    with (run / "episodes.csv").open() as f:
+        assert len(f.read().splitlines()) == 1 + 3
 
 
 def test_toml_config_file(tmp_path):
@@ -214,3 +340,25 @@ def test_train_help_shows_settings_with_their_docstrings(capsys):
     assert "bo.window=INT" in out and "most recent history points the GP is fitted on" in out
     assert "schedule.random_action_steps=INT" in out
     assert "gail.dropout=FLOAT" in out
+
+
+def test_settings_help_lists_every_key_once_with_its_default():
+    lines = settings_help().splitlines()[1:]
+    keys = [line.split("=", 1)[0].strip() for line in lines]
+    assert keys == list(settings(RunConfig))
+    assert (
+        "  sac.hidden_sizes=A_LIST_OF_INT  (default [200, 200, 200])  hidden widths"
+        in "\n".join(lines)
+    )
+
+
+def test_every_rule_is_declared_with_its_field():
+    """One style: a rule is its field's metadata (or, for the agent's SACConfig, the ``sac``
+    field's); the settings that must be checked have one."""
+    ruled = {key for key, s in settings(RunConfig).items() if s.rule is not None}
+    checked = {"seed", "threads", "compile", "schedule.total_steps", "sac.gamma", "sac.seed",
+               "rewarder.batch_size", "prior.vae_scaler", "metric.velocities"}  # fmt: skip
+    assert checked <= ruled
+    assert not {key for key in ruled if key.partition(".")[0] in COMPONENTS}  # the components'
+    with pytest.raises(ConfigError, match=r"^schedule\.eval_episodes = 0 is not allowed; expected"):
+        RunConfig().with_overrides({"schedule.eval_episodes": 0})

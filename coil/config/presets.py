@@ -6,7 +6,7 @@ from the very settings the demo uses: ``coil.demo_config(steps=...)``).
 
 from __future__ import annotations
 
-from coil.config import RunConfig
+from coil.config.schema import RunConfig
 
 
 def demo_config(steps: int | None = None, method: str = "coil", seed: int = 0) -> RunConfig:
