@@ -104,6 +104,13 @@ def restore_rng(state: dict[str, Any]) -> np.random.Generator:
     return np.random.Generator(bit_gen)
 
 
+def at_least(name: str, value: int, low: int) -> int:
+    """``int(value)`` for a setting that must be ``>= low``, else a ValueError naming it."""
+    if value < low:
+        raise ValueError(f"{name} must be >= {low}, got {value}")
+    return int(value)
+
+
 #: Every optimiser class by its ``name``: a subclass that sets ``name`` registers itself, and
 #: :mod:`coil.morpho` imports each of its modules, so a new optimiser is one new file there.
 OPTIMIZERS: dict[str, type[MorphologyOptimizer]] = {}
@@ -156,8 +163,7 @@ class MorphologyOptimizer(ABC):
         Draws come from a generator seeded by ``seed`` (the loop's, per round), never from the
         optimiser's own, so probing leaves its proposal sequence and its checkpoint state alone.
         """
-        if q < 1:
-            raise ValueError(f"q must be >= 1, got {q}")
+        q = at_least("q", q, 1)
         self._use_context(ctx)
         x, y, probe = validate_observations(self.space, history)
         cands = self._probe_candidates(x, y, probe, q, np.random.default_rng(seed))
@@ -169,9 +175,7 @@ class MorphologyOptimizer(ABC):
         Every optimiser accepts it so the loop can call it uniformly; only the Q-function
         baseline's ε-schedule reads it.
         """
-        if steps < 0:
-            raise ValueError(f"env steps must be >= 0, got {steps}")
-        self.env_steps = int(steps)
+        self.env_steps = at_least("env steps", steps, 0)
 
     def _use_context(self, ctx: OptimizerContext | None) -> None:
         """Take what this optimiser needs from the loop's context (the base: the step count)."""

@@ -53,7 +53,7 @@ from gpytorch.kernels import MaternKernel, ScaleKernel
 from gpytorch.means import ConstantMean, Mean
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
-from coil.morpho.base import MorphologyOptimizer
+from coil.morpho.base import MorphologyOptimizer, at_least
 from coil.robots.morphology import MorphologySpace
 
 DTYPE = torch.float64
@@ -79,6 +79,9 @@ class BayesianOptimizer(MorphologyOptimizer):
     """
 
     name = "bo"
+    # What the state holds: the settings (the GP is refitted from the history on resume).
+    _SETTINGS = ("beta", "window", "num_restarts", "raw_samples", "maxiter", "fit_maxiter",
+                 "recommend", "auto_threshold")  # fmt: skip
 
     def __init__(
         self,
@@ -94,12 +97,10 @@ class BayesianOptimizer(MorphologyOptimizer):
         auto_threshold: int | None = None,
     ) -> None:
         super().__init__(space, seed)
-        if window < 1:
-            raise ValueError(f"window must be >= 1, got {window}")
+        self.window = at_least("window", window, 1)
         self.recommend = check_recommend(recommend)
         self.auto_threshold = check_auto_threshold(auto_threshold)
         self.beta = float(beta)
-        self.window = int(window)
         self.num_restarts = int(num_restarts)
         self.raw_samples = int(raw_samples)
         self.maxiter = int(maxiter)
@@ -260,16 +261,7 @@ class BayesianOptimizer(MorphologyOptimizer):
         return cands.reshape(q, self.space.dim)
 
     def _extra_state(self) -> dict[str, Any]:
-        return {
-            "beta": self.beta,
-            "window": self.window,
-            "num_restarts": self.num_restarts,
-            "raw_samples": self.raw_samples,
-            "maxiter": self.maxiter,
-            "fit_maxiter": self.fit_maxiter,
-            "recommend": self.recommend,
-            "auto_threshold": self.auto_threshold,
-        }
+        return {name: getattr(self, name) for name in self._SETTINGS}
 
     def _load_extra_state(self, state: dict[str, Any]) -> None:
         self.beta = float(state["beta"])

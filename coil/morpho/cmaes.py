@@ -18,7 +18,7 @@ from typing import Any
 import cma
 import numpy as np
 
-from coil.morpho.base import MorphologyOptimizer
+from coil.morpho.base import MorphologyOptimizer, at_least
 from coil.robots.morphology import MorphologySpace
 
 _MATCH_ATOL = 1e-8  # unit-cube distance under which a history ξ "is" an asked candidate
@@ -33,9 +33,7 @@ class CMAES(MorphologyOptimizer):
         self, space: MorphologySpace, seed: int = 0, popsize: int = 5, sigma0: float = 0.3
     ) -> None:
         super().__init__(space, seed)
-        if popsize < 2:
-            raise ValueError(f"popsize must be >= 2, got {popsize}")
-        self.popsize = int(popsize)
+        self.popsize = at_least("popsize", popsize, 2)
         self.sigma0 = float(sigma0)
         self._reset()
 

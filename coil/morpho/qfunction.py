@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from coil.morpho.base import MorphologyOptimizer, OptimizerContext
+from coil.morpho.base import MorphologyOptimizer, OptimizerContext, at_least
 from coil.morpho.pso import pso
 from coil.robots.morphology import MorphologySpace
 
@@ -52,12 +52,10 @@ class QFunctionOptimizer(MorphologyOptimizer):
         device: str | torch.device = "cpu",
     ) -> None:
         super().__init__(space, seed)
-        if epsilon_steps < 1:
-            raise ValueError(f"epsilon_steps must be >= 1, got {epsilon_steps}")
+        self.epsilon_steps = at_least("epsilon_steps", epsilon_steps, 1)
         self.q_fn = q_fn
         self.n_particles = int(n_particles)
         self.n_iters = int(n_iters)
-        self.epsilon_steps = int(epsilon_steps)
         self.dtype = dtype
         self.device = torch.device(device)
         self.initial_states: np.ndarray | None = None
