@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from test_reproduce import DEFAULT_2TO3, fake_run
 
+from coil.reproduce import pipeline, recommend
 from coil.reproduce import spec as rp
 
 
@@ -39,14 +40,15 @@ def study(tmp_path, monkeypatch):
     for seed in range(3):  # the ceiling: 60k steps, ends at 0.2
         fake_run(out / f"cheetah-2to3/sail-demonstrator-body/s{seed}", "cheetah-2to3", "sail",
                  seed, [0.5, 0.3, 0.2 + 0.01 * seed], body=DEFAULT_2TO3)  # fmt: skip
-    monkeypatch.setattr(rp, "evaluate_recommendations", lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(recommend, "evaluate_recommendations", lambda *a, **k: 1 / 0)
     return out
 
 
 def test_report_gives_milestones_verdicts_and_figures(study, tmp_path):
     docs = tmp_path / "docs" / "coadaptation"
-    result = rp.reproduce("coadaptation", out=study, docs=docs, figures_only=True,
-                          log=lambda s: None)  # fmt: skip
+    result = pipeline.reproduce(
+        "coadaptation", out=study, docs=docs, figures_only=True, log=lambda s: None
+    )
     text = docs.with_suffix(".md").read_text()
     assert len(result["finished"]) == 12 and not result["missing"]
     coil_row = next(line for line in text.splitlines() if line.startswith("| coil |"))

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from coil.config import RunConfig
+from coil.errors import IntegrityError
 from coil.io import sha256_file
-from coil.reproduce import figures as rf
+from coil.reproduce import claims, collect, pipeline, recommend, report
 from coil.reproduce import spec as rp
 from coil.results.plots import load_run
 from coil.runs.manifest import record_run_files
@@ -112,14 +113,16 @@ def repro(tmp_path, monkeypatch):
     def no_evaluation(*args, **kwargs):
         raise AssertionError("figures-only mode evaluated a policy")
 
-    monkeypatch.setattr("coil.train.sweep.run_sweep", no_training)
-    monkeypatch.setattr(rp, "evaluate_recommendations", no_evaluation)
+    monkeypatch.setattr(pipeline, "run_sweep", no_training)
+    monkeypatch.setattr(recommend, "evaluate_recommendations", no_evaluation)
     return out
 
 
 def test_figures_only_trains_nothing_and_writes_the_table(repro, tmp_path):
     docs = tmp_path / "docs" / "reproduction"
-    result = rp.reproduce("cheetah", out=repro, docs=docs, figures_only=True, log=lambda s: None)
+    result = pipeline.reproduce(
+        "cheetah", out=repro, docs=docs, figures_only=True, log=lambda s: None
+    )
     text = docs.with_suffix(".md").read_text()
     # coil finals 0.3, 0.4, 0.5: mean 0.4, population std 0.0816; sail 0.9, 1.0, 1.1
     assert "coil 0.400 ± 0.082 (n=3); sail 1.000 ± 0.082 (n=3)" in text
@@ -146,7 +149,9 @@ def test_figures_only_trains_nothing_and_writes_the_table(repro, tmp_path):
 
 def test_missing_runs_are_reported(repro, tmp_path):
     docs = tmp_path / "docs" / "reproduction"
-    result = rp.reproduce("cheetah", out=repro, docs=docs, figures_only=True, log=lambda s: None)
+    result = pipeline.reproduce(
+        "cheetah", out=repro, docs=docs, figures_only=True, log=lambda s: None
+    )
     expected = [f"cheetah-3to2/{m}/s{s}" for m in ("coil", "sail", "gail") for s in (0, 1, 2)]
     expected.remove("cheetah-3to2/sail/s0")
     assert sorted(str(Path(p).relative_to(repro)) for p in result["missing"]) == sorted(expected)
@@ -158,8 +163,8 @@ def test_missing_runs_are_reported(repro, tmp_path):
 
 
 def test_crossover_over_steps(repro):
-    runs, _ = rf.finished_runs(rp.plan_runs(rp.CHEETAH, repro))
-    cross = rf.crossover(runs)
+    runs, _ = collect.finished_runs(rp.plan_runs(rp.CHEETAH, repro))
+    cross = claims.crossover(runs)
     # coil mean 1.2, 0.6, 0.4 against sail 0.8, 0.8, 1.0: below from 40k steps on
     assert (cross["first_below"], cross["below_from"], cross["last_step"]) == (
         40_000,
@@ -168,25 +173,25 @@ def test_crossover_over_steps(repro):
     )
 
 
-def stat(*values: float) -> rf.Stat:
-    return rf.Stat(list(values))
+def stat(*values: float) -> claims.Stat:
+    return claims.Stat(list(values))
 
 
 def test_claim_verdicts():
-    assert rf.below_verdict(stat(0.1, 0.2), stat(1.0, 1.1, 1.2)) == "not decidable yet (n < 3)"
-    assert rf.below_verdict(stat(0.3, 0.4, 0.5), stat(0.9, 1.0, 1.1)) == "holds"
-    assert rf.below_verdict(stat(0.9, 1.0, 1.1), stat(0.3, 0.4, 0.5)) == "does not hold"
-    overlap = rf.below_verdict(stat(0.2, 0.6, 1.0), stat(0.7, 0.8, 0.9))
+    assert claims.below_verdict(stat(0.1, 0.2), stat(1.0, 1.1, 1.2)) == "not decidable yet (n < 3)"
+    assert claims.below_verdict(stat(0.3, 0.4, 0.5), stat(0.9, 1.0, 1.1)) == "holds"
+    assert claims.below_verdict(stat(0.9, 1.0, 1.1), stat(0.3, 0.4, 0.5)) == "does not hold"
+    overlap = claims.below_verdict(stat(0.2, 0.6, 1.0), stat(0.7, 0.8, 0.9))
     assert overlap == "not decidable at this budget (spreads overlap)"
-    assert rf.even_verdict([stat(0.3, 0.4, 0.5), stat(0.35, 0.45, 0.4)]) == "holds"
-    assert rf.even_verdict([stat(0.3, 0.31, 0.32), stat(0.9, 0.91, 0.92)]) == "does not hold"
-    assert rf.even_verdict([stat(0.3, 0.4), stat(0.3, 0.4, 0.5)]).startswith("not decidable")
+    assert claims.even_verdict([stat(0.3, 0.4, 0.5), stat(0.35, 0.45, 0.4)]) == "holds"
+    assert claims.even_verdict([stat(0.3, 0.31, 0.32), stat(0.9, 0.91, 0.92)]) == "does not hold"
+    assert claims.even_verdict([stat(0.3, 0.4), stat(0.3, 0.4, 0.5)]).startswith("not decidable")
     both = {"b": 0.01, "f": 0.0}
-    assert rf.shin_foot_verdict([both, both]) == "not decidable yet (n < 3)"
-    assert rf.shin_foot_verdict([both, both, both]) == "holds"
-    assert rf.shin_foot_verdict([both, both, {"b": 0.5, "f": 0.9}]) == "does not hold"
-    assert rf.shin_foot_verdict([both, both, {"b": 0.5, "f": 0.1}]).startswith("not decidable")
-    ratios = rf.near_zero_legs(shrunk(bshin=0.015, ffoot=0.035), DEFAULT_2TO3)
+    assert claims.shin_foot_verdict([both, both]) == "not decidable yet (n < 3)"
+    assert claims.shin_foot_verdict([both, both, both]) == "holds"
+    assert claims.shin_foot_verdict([both, both, {"b": 0.5, "f": 0.9}]) == "does not hold"
+    assert claims.shin_foot_verdict([both, both, {"b": 0.5, "f": 0.1}]).startswith("not decidable")
+    ratios = claims.near_zero_legs(shrunk(bshin=0.015, ffoot=0.035), DEFAULT_2TO3)
     assert ratios == pytest.approx({"b": 0.1, "f": 0.5})
 
 
@@ -197,14 +202,14 @@ def test_collect_leaves_out_checkpoints_and_stays_finished(tmp_path, monkeypatch
         (run / folder).mkdir()
         (run / folder / "big.bin").write_bytes(b"x" * 100)
     (run / "checkpoint" / "state.json").write_text("{}")
-    (run / "policy.pt").write_bytes(b"p" * (rp.MAX_POLICY_BYTES + 1))
+    (run / "policy.pt").write_bytes(b"p" * (collect.MAX_POLICY_BYTES + 1))
     (source / "cheetah-2to3/coil/.cache").mkdir()
     unfinished = source / "cheetah-2to3/sail/s0"
     unfinished.mkdir(parents=True)
     (unfinished / "checkpoint").mkdir()
     (unfinished / "checkpoint" / "state.json").write_text("{}")
     specs = rp.plan_runs(rp.CHEETAH, out)
-    result = rp.collect_runs(specs, source, evaluate=False, log=lambda s: None)
+    result = collect.collect_runs(specs, source, log=lambda s: None)
     dest = out / "cheetah-2to3/coil/s0"
     assert result["copied"] == [str(dest)]
     assert str(out / "cheetah-2to3/sail/s0") in result["unfinished"]
@@ -220,12 +225,12 @@ def test_collect_leaves_out_checkpoints_and_stays_finished(tmp_path, monkeypatch
     assert not (out / "cheetah-2to3/coil/.cache").exists()
     assert run_status(dest) == "done"  # the sweep skips it
     assert load_run(dest).summary["final_distance"] == 0.4  # the figures read it
-    again = rp.collect_runs(specs, source, evaluate=False, log=lambda s: None)
+    again = collect.collect_runs(specs, source, log=lambda s: None)
     assert again["kept"] == [str(dest)] and again["copied"] == []
     # a small policy is kept
     small = fake_run(source / "cheetah-2to3/sail/s1", "cheetah-2to3", "sail", 1, [1.0, 1.0, 1.0])
     (small / "policy.pt").write_bytes(b"p" * 1000)
-    rp.collect_runs(specs, source, evaluate=False, log=lambda s: None)
+    collect.collect_runs(specs, source, log=lambda s: None)
     assert (out / "cheetah-2to3/sail/s1/policy.pt").stat().st_size == 1000
 
 
@@ -251,75 +256,107 @@ def test_unknown_reproduction_names_the_valid_ones():
 
 def test_recommendation_of_a_real_tiny_run(tmp_path, gait_demos, monkeypatch):
     """A finished tiny coil run (BO, 6 observations: the default auto rule reports the tried
-    body): the box and the tried body, 1 episode each in W₁ and W₂², cached against the
-    summary."""
+    body): the box and the tried body, 1 episode each in W₁ and W₂², refitted on the exact
+    history of its checkpoint, cached against the summary."""
     from helpers import tiny_run
 
     run_dir = tmp_path / "cheetah-2to3" / "coil" / "s0"
     summary = tiny_run(run_dir, "coil", 0, gait_demos)
-    result = rp.evaluate_recommendations(run_dir, episodes=1)
+    result = recommend.evaluate_recommendations(run_dir, episodes=1)
     bodies = result["bodies"]
     assert set(bodies) == {"box", "tried", "best_y", "default"}
-    assert rp.body_labels(run_dir) == tuple(rp.recommended_bodies(run_dir))  # without a refit
+    assert recommend.body_labels(run_dir) == tuple(recommend.recommended_bodies(run_dir))
     assert bodies["default"]["xi"] == DEFAULT_2TO3
     assert result["reported"] == "tried" and bodies["tried"]["reported"]
+    assert result["history"] == "checkpoint/state.json"
     assert bodies["tried"]["xi"] == summary["best_morphology"]  # exact, from summary.json
-    np.testing.assert_allclose(  # refitted on the CSV's 6 digits: close, not equal
-        list(bodies["tried"]["refit_xi"].values()), list(summary["best_morphology"].values()),
-        atol=1e-3,
-    )  # fmt: skip
-    history = rp.read_history(run_dir, list(summary["best_morphology"]))
-    tried = np.array([h[0] for h in history])
+    assert bodies["tried"]["refit_xi"] == summary["best_morphology"]  # the exact history's
+    history, where = recommend.read_history(run_dir)
+    assert where == "checkpoint/state.json" and len(history) == result["observations"]
     xi_tried = np.array(list(bodies["tried"]["xi"].values()))
-    assert np.abs(tried - xi_tried).max(axis=1).min() < 1e-5  # a tried body (CSV: 6 digits)
+    assert any(np.array_equal(x, xi_tried) for x, _ in history)  # a tried body, exactly
     for body in ("box", "tried"):
         w1, w2 = bodies[body]["W1"]["distance_stacked"], bodies[body]["W2sq"]["distance_stacked"]
         assert w1 > 0 and w2 > 0 and w1 != w2
-    assert rp.read_recommendation(run_dir) == json.loads(
+    assert recommend.read_recommendation(run_dir) == json.loads(
         (run_dir / "recommendation.json").read_text()
     )
     # A cache from before the default body: only that body is evaluated, the rest kept.
     partial = json.loads((run_dir / "recommendation.json").read_text())
     del partial["bodies"]["default"]
     (run_dir / "recommendation.json").write_text(json.dumps(partial))
-    cached = rp.read_recommendation(run_dir)
-    assert rp.unevaluated_bodies(rp.recommended_bodies(run_dir), cached) == ["default"]
+    cached = recommend.read_recommendation(run_dir)
+    assert recommend.unevaluated_bodies(recommend.recommended_bodies(run_dir), cached) == [
+        "default"
+    ]
     evaluated = []
-    original = rp._PolicyOnProblem.evaluate
+    original = recommend.PolicyOnProblem.evaluate
 
     def counting(self, xi, episodes, seed):
         evaluated.append(tuple(np.round(xi, 6)))
         return original(self, xi, episodes, seed)
 
-    monkeypatch.setattr(rp._PolicyOnProblem, "evaluate", counting)
-    monkeypatch.setattr(rp, "EVAL_EPISODES", 1)
-    completed = rp.ensure_recommendation(run_dir, log=lambda s: None)
+    monkeypatch.setattr(recommend.PolicyOnProblem, "evaluate", counting)
+    monkeypatch.setattr(recommend, "EVAL_EPISODES", 1)
+    completed = recommend.ensure_recommendation(run_dir, log=lambda s: None)
     assert evaluated == [tuple(DEFAULT_2TO3.values())]  # the default body only, both grounds
     for body in ("box", "tried"):
         assert completed["bodies"][body] == bodies[body]
     assert completed["bodies"]["default"] == bodies["default"]  # same policy, seed: same numbers
-    real_bodies = rp.recommended_bodies
+    real_bodies = recommend.recommended_bodies
     refit = lambda d: pytest.fail("refitted a complete cache")  # noqa: E731
-    monkeypatch.setattr(rp, "recommended_bodies", refit)
-    assert rp.ensure_recommendation(run_dir, log=lambda s: None) == completed  # complete: cached
-    monkeypatch.setattr(rp, "recommended_bodies", real_bodies)
+    monkeypatch.setattr(recommend, "recommended_bodies", refit)
+    assert recommend.ensure_recommendation(run_dir, log=lambda s: None) == completed  # cached
+    monkeypatch.setattr(recommend, "recommended_bodies", real_bodies)
     assert len(evaluated) == 1
     (run_dir / "summary.json").write_text((run_dir / "summary.json").read_text() + " ")
-    assert rp.read_recommendation(run_dir) is None  # a changed summary: stale
+    with pytest.raises(IntegrityError, match="summary.json is damaged or was changed"):
+        recommend.read_recommendation(run_dir)  # read through the run's manifest
+    record_run_files(run_dir, {"summary.json": sha256_file(run_dir / "summary.json")})
+    assert recommend.read_recommendation(run_dir) is None  # the run was redone: stale
+
+
+def test_history_without_a_checkpoint_is_the_table_to_six_digits(tmp_path, gait_demos):
+    """A committed run (no checkpoint) is refitted on ``morphologies.csv``; a run collected
+    without its checkpoint, on its source's exact history."""
+    from helpers import tiny_run
+
+    source = tmp_path / "src"
+    run_dir = source / "cheetah-2to3" / "coil" / "s0"
+    tiny_run(run_dir, "coil", 0, gait_demos)
+    exact, where = recommend.read_history(run_dir)
+    assert where == "checkpoint/state.json"
+    specs = [s for s in rp.plan_runs(rp.CHEETAH, tmp_path / "out") if s.method == "coil"]
+    collect.collect_runs(specs, source, log=lambda s: None)
+    copy = specs[0].dir
+    assert not (copy / "checkpoint").exists()
+    table, where = recommend.read_history(copy)
+    assert where == "morphologies.csv" and len(table) == len(exact)
+    for (x, y), (x_csv, y_csv) in zip(exact, table, strict=True):
+        np.testing.assert_allclose(x_csv, x, rtol=1e-5)
+        assert y_csv == pytest.approx(y, rel=1e-5)
+    from_source, where = recommend.read_history(copy, source=run_dir)
+    assert where == "checkpoint/state.json"
+    assert len(from_source) == len(exact)
+    for (x, y), (x_exact, y_exact) in zip(from_source, exact, strict=True):
+        assert np.array_equal(x, x_exact) and y == y_exact
+    other = tmp_path / "other" / "cheetah-2to3" / "coil" / "s0"  # another run: not the source
+    tiny_run(other, "coil", 1, gait_demos)
+    assert recommend.read_history(copy, source=other)[1] == "morphologies.csv"
 
 
 def test_collect_evaluates_a_kept_run_from_the_sources_policy(tmp_path, monkeypatch):
-    """A run copied with ``evaluate=False`` is evaluated later from the source's policy (the
-    committed copy has none)."""
+    """A run copied without evaluation is evaluated later from the source's policy and history
+    (the committed copy has neither)."""
     source, out = tmp_path / "src", tmp_path / "runs"
     run = fake_run(source / "cheetah-2to3/coil/s0", "cheetah-2to3", "coil", 0, [1.0, 0.5, 0.4])
-    (run / "policy.pt").write_bytes(b"p" * (rp.MAX_POLICY_BYTES + 1))
+    (run / "policy.pt").write_bytes(b"p" * (collect.MAX_POLICY_BYTES + 1))
     specs = rp.plan_runs(rp.CHEETAH, out)
-    rp.collect_runs(specs, source, evaluate=False, log=lambda s: None)
+    collect.collect_runs(specs, source, log=lambda s: None)
     calls = []
-    monkeypatch.setattr(rp, "ensure_recommendation", lambda d, p, log: calls.append((d, p)))
-    rp.collect_runs(specs, source, evaluate=True, log=lambda s: None)
-    assert calls == [(out / "cheetah-2to3/coil/s0", run / "policy.pt")]
+    monkeypatch.setattr(pipeline, "ensure_recommendation", lambda d, s, log: calls.append((d, s)))
+    pipeline.collect_and_evaluate(specs, source, evaluate=True, log=lambda s: None)
+    assert calls == [(out / "cheetah-2to3/coil/s0", run)]
 
 
 def test_scores_in_grounds_match_each_ground_scored_alone():
@@ -338,7 +375,7 @@ def test_scores_in_grounds_match_each_ground_scored_alone():
             return {"distance_stacked": wasserstein(np.concatenate(runs), demos, ground)}
 
     toy, xi = Toy(), np.full(4, 0.5)
-    scores = rp.scores_in_grounds(toy, lambda obs, x: obs + x, xi, episodes=2, seed=3)
+    scores = recommend.scores_in_grounds(toy, lambda obs, x: obs + x, xi, episodes=2, seed=3)
     runs, returns = toy.evaluation_episodes(lambda obs, x: obs + x, xi, 2, 3)
     assert scores == {key: toy.score(runs, returns, g) for key, g in rp.GROUNDS.items()}
     assert scores["W1"] != scores["W2sq"]
@@ -351,23 +388,23 @@ def test_gail_discriminator_stats_from_losses(tmp_path):
     rows = ["episode,steps,rewarder_disc_accuracy,sac_reward_mean"]
     rows += ["10,10000,1.0,", "11,11000,0.9,-1.30", "12,12000,1.0,-1.38"]  # warm-up: no SAC yet
     (gail / "losses.csv").write_text("\n".join(rows) + "\n")
-    stats = rf.discriminator_stats(load_run(gail))
+    stats = claims.discriminator_stats(load_run(gail))
     assert stats["updates_logged"] == 3
     assert stats["accuracy_min"] == pytest.approx(0.9)
     assert stats["accuracy_mean"] == pytest.approx(2.9 / 3)
     assert stats["reward_mean"] == pytest.approx(-1.34)
     assert stats["separated_reward"] == pytest.approx(np.log(0.25))
-    (line,) = [x for x in rf._discriminator_lines([load_run(gail)]) if x]
+    (line,) = [x for x in report._discriminator_lines([load_run(gail)]) if x]
     assert "cheetah-3to2 s1: accuracy min 0.900" in line and "-1.386" in line
     sail = fake_run(tmp_path / "s", "cheetah-3to2", "sail", 1, [0.9, 0.8, 0.7])
     (sail / "losses.csv").write_text("\n".join(rows) + "\n")
-    assert rf.discriminator_stats(load_run(sail)) is None
-    assert rf._discriminator_lines([load_run(sail)]) == []
+    assert claims.discriminator_stats(load_run(sail)) is None
+    assert report._discriminator_lines([load_run(sail)]) == []
 
 
 def test_body_labels_of_a_baseline_run(tmp_path):
     sail = fake_run(tmp_path / "s", "cheetah-3to2", "sail", 0, [0.9, 0.8, 0.7])
-    assert rp.body_labels(sail) == tuple(rp.recommended_bodies(sail)) == ("default",)
+    assert recommend.body_labels(sail) == tuple(recommend.recommended_bodies(sail)) == ("default",)
 
 
 def test_every_coil_run_is_scored_on_the_same_rule(repro):
@@ -380,9 +417,11 @@ def test_every_coil_run_is_scored_on_the_same_rule(repro):
         rec["observations"] = n
         (run_dir / "recommendation.json").write_text(json.dumps(rec))
         run = load_run(run_dir)
-        assert rf.reported_key(run) == "box"
-        assert rf.headline_key(run) == rule
+        assert claims.reported_key(run) == "box"
+        assert claims.headline_key(run) == rule
     rec["observations"] = 12
     (run_dir / "recommendation.json").write_text(json.dumps(rec))
     runs = [load_run(repro / f"cheetah-2to3/coil/s{k}") for k in range(3)]
-    assert rf.headline_stat(runs, "cheetah-2to3", "coil").values == pytest.approx([0.3, 0.4, 0.5])
+    assert claims.headline_stat(runs, "cheetah-2to3", "coil").values == pytest.approx(
+        [0.3, 0.4, 0.5]
+    )

@@ -12,26 +12,50 @@ import json
 import sys
 from pathlib import Path
 
-from coil.cli.args import add_unverified, positive_int, seed_int
+from coil.cli.args import add_unverified, keywords, positive_int, seed_int
+from coil.config import RunConfig, parse_set_arguments
+from coil.errors import require_module
+from coil.io import strict
+from coil.results.plots import plot_runs
+from coil.results.video import RendererUnavailable, render_video
+from coil.runs.manifest import run_demonstrations
+from coil.runs.rundir import RunDir
 from coil.tasks import METHODS, TASKS
+from coil.train.sweep import plan, run_sweep
+
+#: ``coil --help``'s line and the ``--help`` text of each command.
+PLOT = (
+    "figures of runs: distance vs steps (mean ± std over seeds), morphology",
+    "Draw the Wasserstein distance to the demonstrations against environment steps (mean ± std "
+    "over seeds, one line per method, the demonstrations baseline dashed) and the morphology "
+    "parameters against steps (one line per seed), as PNG and PDF. Give run directories or "
+    "folders holding them (a sweep's OUT/TASK); all runs must be of one task.",
+)
+VIDEO = (
+    "MP4 + GIF of a run's imitator at its best morphology beside the demonstrator",
+    "Render the run's policy at its best morphology (MuJoCo, offscreen) beside the "
+    "demonstrator: its expert re-simulated where the demonstrations name a shipped one, else a "
+    "stick figure of their markers; matched markers share a colour. Writes OUT.mp4 and OUT.gif.",
+)
+SWEEP = (
+    "every task × method × seed as Ray tasks; resumable; results table",
+    "Run every combination as a Ray task (one CPU and one thread each), on this machine or on "
+    "a cluster (--address). Re-running the same command resumes: finished runs are skipped, "
+    "checkpointed ones continue. Writes OUT/TASK/METHOD/sSEED, OUT/results.{md,csv} and "
+    "OUT/figures/.",
+)
 
 
-def add_plot_parsers(subparsers) -> None:
-    _add_plot(subparsers)
-    _add_video(subparsers)
-    _add_sweep(subparsers)
+def add_plot_parsers(subparsers: argparse._SubParsersAction) -> None:
+    for name, (help, description), add in (
+        ("plot", PLOT, _plot_options),
+        ("video", VIDEO, _video_options),
+        ("sweep", SWEEP, _sweep_options),
+    ):
+        add(subparsers.add_parser(name, help=help, description=description))
 
 
-def _add_plot(subparsers) -> None:
-    p = subparsers.add_parser(
-        "plot",
-        help="figures of runs: distance vs steps (mean ± std over seeds), morphology",
-        description="Draw the Wasserstein distance to the demonstrations against environment "
-        "steps (mean ± std over seeds, one line per method, the demonstrations "
-        "baseline dashed) and the morphology parameters against steps (one line "
-        "per seed), as PNG and PDF. Give run directories or folders holding them "
-        "(a sweep's OUT/TASK); all runs must be of one task.",
-    )
+def _plot_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("runs", nargs="+", metavar="RUN_DIR")
     p.add_argument(
         "-o",
@@ -51,15 +75,7 @@ def _add_plot(subparsers) -> None:
     p.set_defaults(func=_plot)
 
 
-def _add_video(subparsers) -> None:
-    v = subparsers.add_parser(
-        "video",
-        help="MP4 + GIF of a run's imitator at its best morphology beside the demonstrator",
-        description="Render the run's policy at its best morphology (MuJoCo, offscreen) beside "
-        "the demonstrator: its expert re-simulated where the demonstrations name a shipped one, "
-        "else a stick figure of their markers; matched markers share a colour. Writes OUT.mp4 "
-        "and OUT.gif.",
-    )
+def _video_options(v: argparse.ArgumentParser) -> None:
     v.add_argument("run_dir", metavar="RUN_DIR")
     v.add_argument(
         "-o", "--out", default=None, help="output path without extension (default RUN_DIR/video)"
@@ -94,15 +110,7 @@ def _add_video(subparsers) -> None:
     v.set_defaults(func=_video)
 
 
-def _add_sweep(subparsers) -> None:
-    s = subparsers.add_parser(
-        "sweep",
-        help="every task × method × seed as Ray tasks; resumable; results table",
-        description="Run every combination as a Ray task (one CPU and one thread each), on this "
-        "machine or on a cluster (--address). Re-running the same command resumes: "
-        "finished runs are skipped, checkpointed ones continue. Writes "
-        "OUT/TASK/METHOD/sSEED, OUT/results.{md,csv} and OUT/figures/.",
-    )
+def _sweep_options(s: argparse.ArgumentParser) -> None:
     s.add_argument(
         "--tasks", nargs="+", required=True, metavar="TASK", help=f"of: {', '.join(TASKS)}"
     )
@@ -169,8 +177,6 @@ def _size(text: str) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from coil.results.plots import plot_runs
-
     # The runs' config.json and summary.json are verified as they are read.
     for path in plot_runs(args.runs, args.out, args.metric, note=_note("coil plot")):
         print(path)
@@ -183,12 +189,6 @@ def _note(command: str):
 
 
 def _video(args: argparse.Namespace) -> int:
-    from coil.errors import require_module
-    from coil.io import strict
-    from coil.results.video import RendererUnavailable, render_video
-    from coil.runs.manifest import run_demonstrations
-    from coil.runs.rundir import RunDir
-
     for module in VIDEO_PACKAGES:  # MP4 and GIF both go through ffmpeg: before any work
         require_module(module, "coil video", VIDEO_PIP)
     run = RunDir(args.run_dir)
@@ -199,17 +199,8 @@ def _video(args: argparse.Namespace) -> int:
     if note is not None:
         _note("coil video")(f"{note}; rendering the policy of its last checkpoint")
     try:
-        result = render_video(
-            args.run_dir,
-            args.out,
-            episodes=args.episodes,
-            frames=args.frames,
-            demos=demos,
-            size=args.size,
-            formats=args.formats,
-            shadows=args.shadows,
-            demonstrator=args.demonstrator,
-        )
+        options = keywords(args, "episodes", "frames", "size", "formats", "shadows", "demonstrator")
+        result = render_video(args.run_dir, args.out, demos=demos, **options)
     except RendererUnavailable as exc:  # not one of the errors coil's main() reports
         print(f"coil video: error: {exc}", file=sys.stderr)
         return 2
@@ -237,9 +228,6 @@ def parse_demos(pairs: list[str], tasks: list[str]) -> dict[str, str]:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from coil.config import RunConfig, parse_set_arguments
-    from coil.train.sweep import plan, run_sweep
-
     base = RunConfig.load(args.config) if args.config else None
     specs = plan(
         args.tasks,
@@ -255,13 +243,12 @@ def _sweep(args: argparse.Namespace) -> int:
         for spec in specs:
             print(f"{spec.status:7s} {spec.dir}")
         return 0
-    from coil.errors import require_module
-
     require_module("ray", "coil sweep", SWEEP_PIP)
     try:
         result = run_sweep(
-            specs, address=args.address, num_cpus=args.num_cpus, gpus_per_run=args.gpus_per_run
-        )
+            specs, address=args.address, num_cpus=args.num_cpus, gpus_per_run=args.gpus_per_run,
+            plot=plot_runs,
+        )  # fmt: skip
     except KeyboardInterrupt:
         print(
             "\ninterrupted: run the same command again to resume (finished runs are kept, "

@@ -14,7 +14,6 @@ to where they are and counted as missing in the tables.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -22,16 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from coil.reproduce.figures import (
-    Stat,
-    _f,
-    _recommendation,
-    _save_png,
-    below_verdict,
-    crossover,
-    morphology_best_figure,
-)
-from coil.results.plots import RunRecord, distance_figure, load_run
+from coil.reproduce.claims import Stat, below_verdict, body_of, crossover, number
+from coil.reproduce.collect import labelled_runs
+from coil.reproduce.figures import morphology_best_figure, reference_line, save_png
+from coil.results.plots import RunRecord, distance_figure
 from coil.train.sweep import RunSpec
 
 TASK = "cheetah-2to3"
@@ -41,16 +34,6 @@ MILESTONES = (60_000, 100_000, 150_000)
 
 
 # ----------------------------------------------------------------------------------- inputs
-def labelled_runs(specs: Sequence[RunSpec]) -> list[RunRecord]:
-    """Every run of ``specs`` that has started, its ``method`` replaced by its folder's label
-    (so the ceiling control, a sail run, is drawn and counted apart from sail)."""
-    runs = []
-    for spec in specs:
-        if (spec.dir / "config.json").exists() and (spec.dir / "evaluations.csv").exists():
-            runs.append(dataclasses.replace(load_run(spec.dir), method=spec.dir.parent.name))
-    return runs
-
-
 def _of(runs: Sequence[RunRecord], label: str) -> list[RunRecord]:
     return sorted((r for r in runs if r.method == label), key=lambda r: r.seed)
 
@@ -71,7 +54,7 @@ def recommendation_stat(runs: Sequence[RunRecord], label: str, body: str) -> Sta
     """10-episode W₁ of each finished run's ``body`` (``box``, ``tried``, ``default``)."""
     values = []
     for r in _of(runs, label):
-        entry = ((_recommendation(r) or {}).get("bodies") or {}).get(body, {})
+        entry = body_of(r, body)
         if "W1" in entry:
             values.append(float(entry["W1"]["distance_stacked"]))
     return Stat(values)
@@ -80,7 +63,7 @@ def recommendation_stat(runs: Sequence[RunRecord], label: str, body: str) -> Sta
 # ----------------------------------------------------------------------------------- analysis
 def crossover_steps(runs: Sequence[RunRecord], a: str = "coil", b: str = "sail") -> str:
     """Where ``a``'s mean over seeds first falls below ``b``'s and stays below
-    (:func:`~coil.reproduce.figures.crossover`, in the study's words)."""
+    (:func:`~coil.reproduce.claims.crossover`, in the study's words)."""
     cross = crossover(runs, TASK, a, b)
     if "last_step" not in cross:
         return cross["text"]
@@ -104,18 +87,12 @@ def best_bodies(runs: Sequence[RunRecord], demonstrator_like: dict[str, float]) 
             body = ", ".join(f"{n} {v:.3f}" for n, v in xi.items())
             lines.append(
                 f"| {label} s{r.seed} | {int(ev['steps'][-1])} | {body} | {gap:.3f} | "
-                f"{_f(float(ev['distance_stacked'][-1]))} |"
+                f"{number(float(ev['distance_stacked'][-1]))} |"
             )
     return lines
 
 
 # ----------------------------------------------------------------------------------- figures
-def _hline(ax: Any, value: float | None, style: str, label: str) -> None:
-    if value is not None and math.isfinite(value):
-        ax.axhline(value, color="0.3", ls=style, lw=1.2, label=label)
-        ax.legend(fontsize=8)
-
-
 def study_figures(
     runs: Sequence[RunRecord], folder: Path, check: dict[str, Any] | None
 ) -> list[Path]:
@@ -133,17 +110,17 @@ def study_figures(
             continue
         fig = distance_figure(chosen, title=f"{title} (mean ± std over seeds)")
         ax = fig.axes[0]
-        _hline(ax, ceiling.mean if ceiling.n else None, "-.",
-               f"ceiling: sail on the demonstrator-like body at 60k (n={ceiling.n})")  # fmt: skip
-        _hline(ax, own.get("distance_stacked"), ":",
-               "demonstrator's own policy on the demonstrator-like body")  # fmt: skip
-        written.append(_save_png(fig, folder / f"{stem}.png"))
+        ceiling_text = f"ceiling: sail on the demonstrator-like body at 60k (n={ceiling.n})"
+        reference_line(ax, ceiling.mean if ceiling.n else None, "-.", ceiling_text)
+        own_text = "demonstrator's own policy on the demonstrator-like body"
+        reference_line(ax, own.get("distance_stacked"), ":", own_text)
+        written.append(save_png(fig, folder / f"{stem}.png"))
     for label in ("coil", "coil-rs"):
         chosen = _of(runs, label)
         if chosen:
             fig = morphology_best_figure(chosen, TASK)
             fig.suptitle(f"{TASK}, {label}: the body evaluated (lines) and proposed (dots)")
-            written.append(_save_png(fig, folder / f"bodies_{label}.png"))
+            written.append(save_png(fig, folder / f"bodies_{label}.png"))
     return written
 
 
@@ -203,8 +180,8 @@ def render_study(
         "",
         *milestone_rows(runs),
         "",
-        f"Demonstrations baseline W₁ {_f(baseline)}; the demonstrator's own policy on the "
-        f"demonstrator-like body W₁ {_f(own.get('distance_stacked'))} (10 episodes).",
+        f"Demonstrations baseline W₁ {number(baseline)}; the demonstrator's own policy on the "
+        f"demonstrator-like body W₁ {number(own.get('distance_stacked'))} (10 episodes).",
         "",
         "## Verdicts",
         "",

@@ -11,10 +11,15 @@ with the demonstrator's, so a co-imitation that ends far above it is short of le
 measuring wrongly.
 
 The mapping reads the observation as ``qpos[1:]`` then ``qvel`` (the cheetah environments').
+``coil reproduce`` computes the check once per task into its run folder
+(``OUT/demonstrator-on-imitator-TASK.json``).
 """
 
 from __future__ import annotations
 
+import json
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -22,10 +27,13 @@ import numpy as np
 
 from coil.config import RunConfig
 from coil.envs.registration import make
-from coil.reproduce.spec import scores_in_grounds
+from coil.io import read_json_object, write_text_atomic
+from coil.reproduce.recommend import scores_in_grounds
+from coil.reproduce.spec import EVAL_EPISODES, EVAL_SEED
+from coil.results.video import ExpertReplay
 from coil.rl.sac import SAC
 from coil.robots.cheetah import MIN_LENGTH
-from coil.train.problem import EVAL_SEED, Problem
+from coil.train.problem import Problem
 
 
 def _joint_names(model: mujoco.MjModel) -> list[str]:
@@ -76,13 +84,11 @@ class DemonstratorOnImitator:
 
 
 def demonstrator_on_imitator(
-    task: str, episodes: int = 10, seed: int = EVAL_SEED
+    task: str, episodes: int = EVAL_EPISODES, seed: int = EVAL_SEED
 ) -> dict[str, Any]:
     """``episodes`` deterministic episodes of the demonstrator's expert on the imitator of
     ``task``, with the demonstrator's body and with the imitator's default body (the extra
     joints passive in both); distances to the demonstrations in W₁ and W₂²."""
-    from coil.results.video import ExpertReplay
-
     problem = Problem(RunConfig(task=task, method="sail").validate())
     prov = problem.demos.provenance
     policy_file = ExpertReplay.policy_for(problem.demos)
@@ -111,4 +117,33 @@ def demonstrator_on_imitator(
             "xi": dict(zip(names, map(float, body_xi), strict=True)),
             **scores_in_grounds(problem, act, body_xi, episodes, seed),
         }
+    return result
+
+
+# ------------------------------------------------------------------------------- stored once
+def demonstrator_check_path(out: Path, task: str) -> Path:
+    return out / f"demonstrator-on-imitator-{task}.json"
+
+
+def read_demonstrator_check(out: Path | None, task: str) -> dict[str, Any] | None:
+    """The demonstrator check ``coil reproduce`` stored in ``out`` for ``task``, or None."""
+    path = demonstrator_check_path(out, task) if out is not None else None
+    return read_json_object(path, "demonstrator check") if path and path.exists() else None
+
+
+def ensure_demonstrator_check(
+    out: Path, task: str, log: Callable[[str], None] = print
+) -> dict[str, Any] | None:
+    """The demonstrator's policy on the imitator of ``task`` (:func:`demonstrator_on_imitator`),
+    computed once into ``out``; None where its policy cannot drive the imitator."""
+    cached = read_demonstrator_check(out, task)
+    if cached is not None:
+        return cached
+    try:
+        log(f"{task}: the demonstrator's policy on the imitator ({EVAL_EPISODES} episodes)")
+        result = demonstrator_on_imitator(task, episodes=EVAL_EPISODES)
+    except ValueError as exc:
+        log(f"{task}: no demonstrator check ({exc})")
+        return None
+    write_text_atomic(demonstrator_check_path(out, task), json.dumps(result, indent=1) + "\n")
     return result

@@ -17,7 +17,6 @@ in every figure; a new method needs no edit here.
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import zlib
@@ -26,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.axes import Axes
@@ -33,10 +33,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import EngFormatter
 
+from coil.imitation import rewarder_names
+from coil.morpho import OPTIMIZERS
 from coil.robots.morphology import MorphologySpace
-from coil.runs.logger import read_table
 from coil.runs.rundir import RunDir
-from coil.tasks import METHODS, TASKS, get_method, get_task
+from coil.tasks import METHODS, TASKS, get_method, task_space
 
 METRICS = ("distance_stacked", "distance_mean")
 UNIT_TEXT = {"m": "m", "x": "× default"}
@@ -52,9 +53,6 @@ def method_colour(method: str) -> tuple[float, float, float, float]:
     if method in METHODS:
         cmap = colormaps["tab10" if len(METHODS) <= 10 else "tab20"]
         return cmap(list(METHODS).index(method) % cmap.N)
-    from coil.imitation import rewarder_names
-    from coil.morpho import OPTIMIZERS
-
     try:
         pair = get_method(method)
         rewarders, optimizers = list(rewarder_names()), list(OPTIMIZERS)
@@ -107,24 +105,6 @@ def _finite(x: Any) -> bool:
     return isinstance(x, int | float) and math.isfinite(x)
 
 
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    """A CSV table as float columns (blank cells become NaN); missing file → empty."""
-    return _float_columns(read_table(path)) if path.exists() else {}
-
-
-def _float_columns(rows: list[dict[str, str]]) -> dict[str, np.ndarray]:
-    """Table rows (``RunDir.table``) as float columns; a blank or non-numeric cell is NaN."""
-
-    def number(cell: str | None) -> float:
-        try:
-            return float(cell) if cell not in (None, "") else math.nan
-        except ValueError:
-            return math.nan
-
-    columns = list(rows[0]) if rows else []
-    return {c: np.array([number(r.get(c)) for r in rows], dtype=np.float64) for c in columns}
-
-
 def load_run(path: str | os.PathLike) -> RunRecord:
     """Read a run directory's config, summary and metric tables (config and summary verified
     against the run's manifest)."""
@@ -138,9 +118,9 @@ def load_run(path: str | os.PathLike) -> RunRecord:
         ground=config.metric.ground,
         positions=config.metric.positions,
         summary=run.summary(),
-        evaluations=_float_columns(run.table("evaluations")),
-        morphologies=_float_columns(run.table("morphologies")),
-        episodes=_float_columns(run.table("episodes")),
+        evaluations=run.columns("evaluations"),
+        morphologies=run.columns("morphologies"),
+        episodes=run.columns("episodes"),
         time_limit=config.schedule.max_episode_steps,
     )
 
@@ -232,7 +212,8 @@ def mean_std_over_seeds(
     return grid, np.nanmean(stack, axis=0), np.nanstd(stack, axis=0)
 
 
-def _new_figure(figsize: tuple[float, float]) -> Figure:
+def new_figure(figsize: tuple[float, float]) -> Figure:
+    """A figure of ``figsize`` inches on the Agg canvas (no display needed), laid out to fit."""
     fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -247,7 +228,7 @@ def distance_figure(
         raise ValueError(f"metric is {metric!r}; expected one of {', '.join(METRICS)}")
     task = check_one_task(runs)
     ground, positions = _one_distance(runs)
-    fig = _new_figure((7.0, 4.2))
+    fig = new_figure((7.0, 4.2))
     ax = fig.add_subplot()
     _method_lines(
         ax, runs, lambda r: (_column(r.evaluations, "steps"), _column(r.evaluations, metric)), 1.8
@@ -323,8 +304,6 @@ def _time_limit(run: RunRecord) -> int | None:
     """The run's episode time limit: its ``schedule.max_episode_steps`` or its task's."""
     if run.time_limit is not None:
         return int(run.time_limit)
-    import gymnasium as gym
-
     try:
         return gym.spec(TASKS[run.task].env_id).max_episode_steps
     except gym.error.Error:  # environments not registered in this process
@@ -347,7 +326,7 @@ def episode_length_figure(
     """Training episode length vs environment steps: a moving mean over ``window`` episodes per
     run, mean ± std over seeds per method; ``max_length`` (the time limit) dotted."""
     task = check_one_task(runs)
-    fig = _new_figure((7.0, 3.6))
+    fig = new_figure((7.0, 3.6))
     ax = fig.add_subplot()
     _method_lines(
         ax,
@@ -362,12 +341,6 @@ def episode_length_figure(
         ax.axhline(max_length, color="k", ls=":", lw=1.2, label=f"time limit ({max_length})")
     _steps_axes(ax, f"episode length (mean of {window})", f"{task}: training episode length")
     return fig
-
-
-@functools.lru_cache(maxsize=8)
-def task_space(task: str) -> MorphologySpace:
-    """The imitator's morphology space of ``task`` (names, units, bounds, defaults)."""
-    return get_task(task).space
 
 
 def morphology_figure(runs: Sequence[RunRecord], title: str | None = None) -> Figure:
@@ -395,15 +368,19 @@ def morphology_figure(runs: Sequence[RunRecord], title: str | None = None) -> Fi
 
 
 def parameter_panels(
-    space: MorphologySpace, panel: tuple[float, float], legend_inches: float
+    space: MorphologySpace,
+    panel: tuple[float, float],
+    legend_inches: float,
+    steps_formatter: bool = True,
 ) -> tuple[Figure, list[Axes]]:
     """A figure of one panel (``panel`` inches) per morphology parameter, three to a row, sharing
-    the steps axis: each labelled with its parameter and unit, limited to its bounds (3 % margin);
+    the steps axis (its ticks as 20k, 40k, ... with ``steps_formatter``, else plain numbers):
+    each labelled with its parameter and unit, limited to its bounds (3 % margin);
     ``legend_inches`` below for a legend."""
     n = space.dim
     cols = min(3, n)
     rows = math.ceil(n / cols)
-    fig = _new_figure((panel[0] * cols, panel[1] * rows + legend_inches))
+    fig = new_figure((panel[0] * cols, panel[1] * rows + legend_inches))
     axes = list(np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).ravel())
     for ax in axes[n:]:
         ax.set_visible(False)
@@ -413,7 +390,8 @@ def parameter_panels(
         span = space.upper[i] - space.lower[i]
         ax.set_ylim(space.lower[i] - 0.03 * span, space.upper[i] + 0.03 * span)
         ax.set_ylabel(f"{name} ({UNIT_TEXT.get(unit, unit)})")
-        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+        if steps_formatter:
+            ax.xaxis.set_major_formatter(EngFormatter(sep=""))
         ax.grid(alpha=0.3)
     return fig, axes[:n]
 

@@ -38,6 +38,7 @@ from pathlib import Path
 import gymnasium as gym
 import mujoco
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -98,8 +99,6 @@ def shared_markers(
 
 def marker_colours(keys: Sequence[str]) -> dict[str, tuple[float, float, float, float]]:
     """One distinct colour per matched marker (tab10, tab20 past ten)."""
-    from matplotlib import colormaps
-
     cmap = colormaps["tab10" if len(keys) <= 10 else "tab20"]
     return {k: tuple(float(c) for c in cmap(i % cmap.N)) for i, k in enumerate(keys)}
 
@@ -291,7 +290,7 @@ class _Writers:
     def __init__(
         self, out: Path, size: tuple[int, int], fps: float, formats: Sequence[str]
     ) -> None:
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # the optional [video] extra: imported when a video is written
 
         unknown = [f for f in formats if f not in ENCODERS]
         if unknown:

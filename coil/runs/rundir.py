@@ -1,31 +1,36 @@
 """A run directory and the files it owns, so each consumer loads only what it needs.
 
-``coil evaluate``, ``coil video``, ``coil plot`` and ``coil sweep`` read a run through this class:
-the body from ``final_morphology.json``, the policy from ``policy.pt`` (or the checkpoint's agent
-while the run is unfinished), tables from their CSV files. Every file is checked against the run's
-manifest before it is used (a run without one is refused unless the command accepts unverified
-runs, ``--unverified``); nothing here builds environments or networks beyond the one asked for.
+``coil evaluate``, ``coil video``, ``coil plot``, ``coil sweep`` and ``coil reproduce`` read a run
+through this class: the body from ``final_morphology.json``, the policy from ``policy.pt`` (or the
+checkpoint's agent while the run is unfinished), tables from their CSV files, the optimiser's
+history from the checkpoint's ``state.json`` (exact) or ``morphologies.csv``. Every file is
+checked against the run's manifest before it is used (a run without one is refused unless the
+command accepts unverified runs, ``--unverified``); nothing here builds environments or networks
+beyond the one asked for.
 A run may be read while it is written (its writer renames whole files into place): readers say
 so (:meth:`RunDir.unfinished_note`) and retry a checkpoint swapped away under them.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from coil.errors import IntegrityError, RunDirectoryError
 from coil.config import RunConfig
-from coil.runs.logger import read_table
-from coil.runs.manifest import CHECKPOINT_FORMAT, Manifest, verify_run
-from coil.io import load_torch, read_json_object
-from coil.runs.lock import live_writer, unfinished_note
+from coil.errors import IntegrityError, RunDirectoryError
+from coil.io import load_torch, read_json_object, sha256_file
 from coil.rl.sac import SAC
 from coil.robots.morphology import MorphologySpace
+from coil.runs.checkpoint import decode
+from coil.runs.lock import live_writer, unfinished_note
+from coil.runs.logger import read_table
+from coil.runs.manifest import CHECKPOINT_FORMAT, Manifest, verify_run
 
 CHECKPOINTS = ("checkpoint", "checkpoint.old")
 
@@ -78,12 +83,20 @@ class RunDir:
     # ------------------------------------------------------------------ files
     def config(self) -> RunConfig:
         """``config.json``, verified against the run's manifest."""
+        return RunConfig.load(self._verified_config())
+
+    def config_json(self) -> dict[str, Any]:
+        """``config.json`` as the run wrote it (verified): the settings it recorded, before
+        :class:`RunConfig` fills in defaults that a run older than an option did not have."""
+        return read_json_object(self._verified_config(), "run config")
+
+    def _verified_config(self) -> Path:
         if not self.path.is_dir():
             raise RunDirectoryError(f"{self.path} is not a run directory (no such directory)")
         if not (self.path / "config.json").exists():
             raise RunDirectoryError(f"{self.path} is not a run directory (no config.json)")
         verify_run(self.path, ["config.json"])
-        return RunConfig.load(self.path / "config.json")
+        return self.path / "config.json"
 
     def summary(self) -> dict[str, Any] | None:
         """``summary.json`` of a finished run (verified), ``None`` while it runs."""
@@ -139,6 +152,16 @@ class RunDir:
             manifest.verify("agent.pt", required=True)
         return checkpoint / "agent.pt"
 
+    def verified_copy(self, name: str, path: str | os.PathLike) -> Path:
+        """``path``, a copy of this run's file ``name`` kept elsewhere (a run collected without
+        its policy leaves it in the folder it came from), checked against this run's manifest
+        where that records ``name``."""
+        path = Path(path)
+        entry = Manifest.read(self.path).files.get(name)
+        if entry is not None and sha256_file(path) != entry["sha256"]:
+            raise IntegrityError(f"{path} is not the {name} {self.path}/manifest.json records")
+        return path
+
     def agent(self, device: str = "cpu") -> SAC:
         """The run's policy as a :class:`SAC` agent on ``device`` (see :meth:`policy_path`).
 
@@ -167,3 +190,77 @@ class RunDir:
         empty when the run has not written it yet."""
         path = self.path / f"{name}.csv"
         return read_table(path) if path.exists() else []
+
+    def columns(self, name: str) -> dict[str, np.ndarray]:
+        """``<name>.csv`` as float columns (see :func:`float_columns`); empty when the run has
+        not written it yet."""
+        return float_columns(self.table(name))
+
+    def morphology_history(
+        self, names: Sequence[str]
+    ) -> tuple[list[tuple[np.ndarray, float]], str]:
+        """The blocks' observations ``(ξ, y)`` the optimiser learnt from, in order (a block that
+        did not measure its body is left out, as the loop leaves it out; probe observations are
+        not blocks), and the file they were read from: the checkpoint's ``state.json`` (exact)
+        where it holds every block of ``morphologies.csv``, else that table (ξ and y to 6
+        significant digits: a committed run carries no checkpoint). ``names``: ξ's order."""
+        table = self.columns("morphologies")
+        exact = self._checkpoint_history()
+        if exact is not None and len(exact) == len(table.get("index", ())):
+            return _measured(exact), "checkpoint/state.json"
+        return _measured(_table_history(table, names, self.path / "morphologies.csv")), (
+            "morphologies.csv"
+        )
+
+    def _checkpoint_history(self) -> list[tuple[np.ndarray, float, bool]] | None:
+        """Every block of the newest checkpoint's ``state.json`` (verified), or None."""
+        checkpoint = self.checkpoint
+        if checkpoint is None:
+            return None
+        manifest = Manifest.require(checkpoint, CHECKPOINT_FORMAT)
+        if manifest.exists:
+            manifest.verify("state.json", required=True)
+        path = checkpoint / "state.json"
+        try:
+            entries = decode(read_json_object(path, "checkpoint state"))["loop"]["history"]
+            # [xi, y, measured]; checkpoints from before the flag: [xi, y], every block measured
+            return [(np.asarray(x, dtype=float), float(y), bool(m[0]) if m else True)
+                    for x, y, *m in entries]  # fmt: skip
+        except (KeyError, TypeError, ValueError) as exc:
+            raise IntegrityError(f"{path}: no optimiser history in it ({exc!r})") from exc
+
+
+def _measured(
+    blocks: list[tuple[np.ndarray, float, bool]],
+) -> list[tuple[np.ndarray, float]]:
+    return [(x, y) for x, y, measured in blocks if measured]
+
+
+def _table_history(
+    table: dict[str, np.ndarray], names: Sequence[str], path: Path
+) -> list[tuple[np.ndarray, float, bool]]:
+    """The blocks of ``morphologies.csv`` (columns ``index, y, xi_*``, ``measured`` where the
+    run wrote it) in their order."""
+    if not table:
+        return []
+    wanted = ["index", "y", *(f"xi_{n}" for n in names)]
+    missing = [c for c in wanted if c not in table]
+    if missing:
+        raise RunDirectoryError(f"{path}: no column {missing[0]} (expected {', '.join(wanted)})")
+    order = np.argsort(table["index"])
+    measured = table["measured"] == 1 if "measured" in table else np.ones(len(order), bool)
+    x = np.stack([table[f"xi_{n}"] for n in names], axis=1)
+    return [(x[i], float(table["y"][i]), bool(measured[i])) for i in order]
+
+
+def float_columns(rows: list[dict[str, str]]) -> dict[str, np.ndarray]:
+    """Table rows (:meth:`RunDir.table`) as float columns; a blank or non-numeric cell is NaN."""
+
+    def number(cell: str | None) -> float:
+        try:
+            return float(cell) if cell not in (None, "") else math.nan
+        except ValueError:
+            return math.nan
+
+    columns = list(rows[0]) if rows else []
+    return {c: np.array([number(r.get(c)) for r in rows], dtype=np.float64) for c in columns}

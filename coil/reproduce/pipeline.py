@@ -1,0 +1,114 @@
+"""``coil reproduce NAME``: train what is unfinished, evaluate finished runs once, report.
+
+The runs go through :mod:`coil.train.sweep` (Ray, resumable, finished runs skipped), or are
+copied in from another folder (``collect``: nothing is trained). Each finished run then gets its
+``recommendation.json`` (:mod:`coil.reproduce.recommend`) and each task its demonstrator check,
+once; the report (:mod:`coil.reproduce.report`, or the study's
+:mod:`coil.reproduce.coadaptation_report`) reads only what a committed run keeps.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from coil.io import write_text_atomic
+from coil.reproduce.coadaptation_report import write_study_report
+from coil.reproduce.collect import collect_runs, source_of
+from coil.reproduce.demonstrator_check import ensure_demonstrator_check, read_demonstrator_check
+from coil.reproduce.recommend import ensure_recommendation
+from coil.reproduce.report import write_report
+from coil.reproduce.spec import (
+    DEFAULT_OUT,
+    DEMONSTRATOR_LIKE_2TO3,
+    Reproduction,
+    describe_schedule,
+    get_reproduction,
+    plan_runs,
+    schedule,
+)
+from coil.tasks import task_space
+from coil.train.sweep import RunSpec, run_sweep
+
+
+def reproduce(
+    name: str = "cheetah",
+    out: str | Path | None = None,
+    docs: str | Path | None = None,
+    address: str | None = None,
+    num_cpus: int | None = None,
+    figures_only: bool = False,
+    collect: str | Path | None = None,
+    evaluate: bool = True,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Run what is unfinished (unless ``figures_only`` or ``collect``: then the runs are
+    another folder's), evaluate the recommended bodies of finished runs that lack it (unless
+    ``figures_only``), then write the figures and the claims table (or the study's report)."""
+    rep = get_reproduction(name)
+    out, docs = Path(out or rep.out), Path(docs or rep.docs)
+    sched = schedule(rep)
+    log(describe_schedule(sched))
+    specs = plan_runs(rep, out)
+    result: dict[str, Any] = {"ran": [], "failed": {}}
+    if not figures_only:
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out / "schedule.json", json.dumps(sched, indent=1) + "\n")
+        if collect is not None:  # the runs are the source's: nothing is trained here
+            result["collected"] = collect_and_evaluate(specs, collect, evaluate, log)
+        todo = [s for s in specs if s.status != "done"]
+        if todo and collect is None:
+            swept = run_sweep(specs, address=address, num_cpus=num_cpus, log=log)
+            result["ran"], result["failed"] = swept["ran"], swept["failed"]
+        if evaluate:
+            _evaluate(rep, specs, out, log)
+    if rep.report == "study":
+        report = _study_report(rep, specs, out, docs, log)
+    else:
+        report = write_report(rep, specs, sched, docs, log=log)
+    result.update(report)
+    return result
+
+
+def collect_and_evaluate(
+    specs: Sequence[RunSpec], source: str | Path, evaluate: bool, log: Callable[[str], None]
+) -> dict[str, list[str]]:
+    """:func:`~coil.reproduce.collect.collect_runs`; with ``evaluate``, a copied run gets its
+    ``recommendation.json`` from the source's policy and history (a kept one too, where the
+    source still has its policy: that completes a partial evaluation)."""
+    collected = collect_runs(specs, source, log=log)
+    for spec in specs if evaluate else ():
+        src = source_of(spec, source)
+        copied = str(spec.dir) in collected["copied"]
+        kept = str(spec.dir) in collected["kept"] and (src / "policy.pt").is_file()
+        if copied or kept:
+            ensure_recommendation(spec.dir, src, log=log)
+    return collected
+
+
+def _evaluate(
+    rep: Reproduction, specs: Sequence[RunSpec], out: Path, log: Callable[[str], None]
+) -> None:
+    """Every finished run's recommended bodies and every task's demonstrator check, each
+    computed once (what is there already is kept)."""
+    for spec in specs:
+        if spec.status == "done":
+            ensure_recommendation(spec.dir, log=log)
+    for task in rep.tasks:
+        ensure_demonstrator_check(out, task, log=log)
+
+
+def _study_report(
+    rep: Reproduction,
+    specs: Sequence[RunSpec],
+    out: Path,
+    docs: Path,
+    log: Callable[[str], None],
+) -> dict[str, Any]:
+    task = rep.tasks[0]
+    space = task_space(task)
+    target = dict(zip(space.names, map(float, space.parse(DEMONSTRATOR_LIKE_2TO3)), strict=True))
+    check = read_demonstrator_check(out, task) or read_demonstrator_check(DEFAULT_OUT, task)
+    return write_study_report(specs, docs, check, target, log=log)
