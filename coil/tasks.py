@@ -7,6 +7,7 @@ imitation rewarder and a morphology optimiser.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -16,6 +17,7 @@ from typing import Any
 from coil.demos.format import Demonstrations
 from coil.errors import ConfigError
 from coil.markers import FeatureSelection
+from coil.robots.morphology import MorphologySpace
 
 SHIPPED_DEMOS = Path(__file__).resolve().parent / "data" / "demos"
 
@@ -269,6 +271,13 @@ def get_task(name: str) -> Task:
             f"unknown task {name!r}; valid tasks: {', '.join(TASKS)}, or MJCF::BODY.toml "
             "(coil train --robot MJCF --body BODY.toml)"
         ) from None
+
+
+@functools.lru_cache(maxsize=8)
+def task_space(task: str) -> MorphologySpace:
+    """The imitator's morphology space of ``task`` (names, units, bounds, defaults), built once
+    per task: :attr:`Task.space` makes an environment to read it."""
+    return get_task(task).space
 
 
 #: A method not in :data:`METHODS` may be named ``REWARDER+OPTIMISER`` (``gail+cmaes``): any pair

@@ -333,7 +333,7 @@ def _scored(summary: dict[str, Any] | None) -> bool:
 
 
 def _describe(task: str, morphology: dict[str, float]) -> str:
-    from coil.results.plots import task_space
+    from coil.tasks import task_space
 
     space = task_space(task)
     return space.describe(np.array([morphology[n] for n in space.names]))
