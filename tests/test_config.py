@@ -362,3 +362,21 @@ def test_every_rule_is_declared_with_its_field():
     assert not {key for key in ruled if key.partition(".")[0] in COMPONENTS}  # the components'
     with pytest.raises(ConfigError, match=r"^schedule\.eval_episodes = 0 is not allowed; expected"):
         RunConfig().with_overrides({"schedule.eval_episodes": 0})
+
+
+def _spelled(value) -> str:
+    """A value as ``--set`` spells it."""
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, tuple):
+        return ",".join(map(str, value))
+    return str(value)
+
+
+def test_set_takes_every_key():
+    """``--set KEY=VALUE`` for every key in the settings list, each at its default."""
+    default = RunConfig()
+    for key, s in settings(RunConfig).items():
+        assert default.with_overrides({key: _spelled(s.default)}) == default, key
