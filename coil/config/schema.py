@@ -76,7 +76,7 @@ class ScheduleConfig:
     total_steps: int = setting(
         1_500_000, at_least(1), "environment steps of the whole run (paper: 1.5 M)."
     )
-    episodes_per_morphology: int = setting(
+    episodes_per_morphology: int = setting(  # N_ξ in the paper
         20, at_least(1), "episodes each morphology is trained for (N_ξ)."
     )
     random_action_steps: int = setting(
