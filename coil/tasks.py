@@ -15,8 +15,12 @@ from pathlib import Path
 from typing import Any
 
 from coil.demos.format import Demonstrations
+from coil.envs import make
 from coil.errors import ConfigError
 from coil.markers import FeatureSelection
+from coil.registry import Registry
+from coil.robots import ROBOTS
+from coil.robots.mjcf import GYMNASIUM_PREFIX, load_body
 from coil.robots.morphology import MorphologySpace
 
 SHIPPED_DEMOS = Path(__file__).resolve().parent / "data" / "demos"
@@ -50,8 +54,6 @@ class Task:
 
     def make_env(self, **kwargs: Any):
         """The imitator's environment (``kwargs`` go to ``gym.make``: ``max_episode_steps``)."""
-        from coil.envs import make
-
         return make(self.env_id, **{**self.env_kwargs, **kwargs})
 
     @property
@@ -101,6 +103,7 @@ def _mocap(preset: str) -> Callable[[], Demonstrations]:
     def load() -> Demonstrations:
         directory = os.environ.get("COIL_CMU_DIR")
         if directory:
+            # only a rebuild from raw CMU files needs the mocap pipeline (SciPy's filters)
             from coil.demos.mocap.presets import build_preset
 
             return build_preset(preset)  # reads COIL_CMU_DIR itself: errors name it
@@ -116,59 +119,43 @@ def _mocap(preset: str) -> Callable[[], Demonstrations]:
     return load
 
 
-TASKS: dict[str, Task] = {
-    t.name: t
-    for t in (
-        Task(
-            "cheetah-2to3",
-            "coil/Cheetah3-v0",
-            "cheetah2",
-            ("knee", "tip"),
-            False,
-            False,
-            _shipped("cheetah2"),
-        ),
-        Task(
-            "cheetah-3to2",
-            "coil/Cheetah2-v0",
-            "cheetah3",
-            ("knee", "tip"),
-            False,
-            False,
-            _shipped("cheetah3"),
-        ),
-        Task(
-            "humanoid-walk",
-            "coil/Humanoid-v0",
-            "cmu-human",
-            None,
-            True,
-            True,
-            _mocap("walk"),
-            head=True,
-        ),
-        Task(
-            "humanoid-jog",
-            "coil/Humanoid-v0",
-            "cmu-human",
-            None,
-            True,
-            True,
-            _mocap("jog"),
-            head=True,
-        ),
-        Task(
-            "humanoid-soccer",
-            "coil/Humanoid-v0",
-            "cmu-human",
-            None,
-            True,
-            True,
-            _mocap("soccer"),
-            head=True,
-        ),
+def _cheetah(name: str, imitator: str, demonstrator: str) -> Task:
+    """One cheetah imitating the other's shipped expert on the markers both legs have."""
+    return Task(
+        name,
+        ROBOTS[imitator].env_id,
+        demonstrator,
+        markers=("knee", "tip"),
+        torso_velocity=False,
+        absorbing=False,
+        demos=_shipped(demonstrator),
     )
-}
+
+
+def _humanoid(preset: str) -> Task:
+    """The humanoid imitating CMU motion capture (``preset``: walk, jog, soccer) on every limb
+    marker, the head and the torso's velocity; a fall ends the episode (absorbing states)."""
+    return Task(
+        f"humanoid-{preset}",
+        ROBOTS["humanoid"].env_id,
+        "cmu-human",
+        markers=None,
+        torso_velocity=True,
+        absorbing=True,
+        demos=_mocap(preset),
+        head=True,
+    )
+
+
+#: Every built-in task by name (:mod:`coil.registry`: the one style of every registry).
+TASKS: Registry[Task] = Registry(
+    "task",
+    (
+        _cheetah("cheetah-2to3", "cheetah3", demonstrator="cheetah2"),
+        _cheetah("cheetah-3to2", "cheetah2", demonstrator="cheetah3"),
+        *(_humanoid(preset) for preset in ("walk", "jog", "soccer")),
+    ),
+)
 
 
 @dataclass(frozen=True)
@@ -190,9 +177,10 @@ class Method:
         return self.optimizer != "fixed"
 
 
-METHODS: dict[str, Method] = {
-    m.name: m
-    for m in (
+#: Every named method (the paper's pairs; any other pair is ``REWARDER+OPTIMISER``).
+METHODS: Registry[Method] = Registry(
+    "method",
+    (
         Method("coil", "sail", "bo", "SAIL + Bayesian optimisation (the paper's method)"),
         Method("coil-gail", "gail", "bo", "GAIL (AIRL reward) + Bayesian optimisation"),
         Method("coil-pwil", "pwil", "bo", "PWIL + Bayesian optimisation"),
@@ -210,8 +198,8 @@ METHODS: dict[str, Method] = {
             "SAIL + BO, candidate bodies probed with the current policy between blocks",
             probe_bodies=4,
         ),
-    )
-}
+    ),
+)
 
 
 # A robot given by files is the task ``MJCF::BODY.toml`` (what ``coil train --robot MJCF --body
@@ -222,8 +210,6 @@ BODY_TASK_SEPARATOR = "::"
 def body_task_name(body: str | os.PathLike, robot: str | os.PathLike | None = None) -> str:
     """The task name of the robot in body file ``body`` on MJCF ``robot`` (absolute paths, so a
     run resumes from any directory); checks the files."""
-    from coil.robots.mjcf import GYMNASIUM_PREFIX, load_body
-
     spec = load_body(body, mjcf=robot)
     mjcf = os.fspath(robot) if robot is not None else None
     if mjcf is not None and not mjcf.startswith(GYMNASIUM_PREFIX):
@@ -244,8 +230,6 @@ def _no_demos(name: str) -> Callable[[], Demonstrations]:
 def body_task(name: str) -> Task:
     """The task of a robot given by MJCF + body file (``MJCF::BODY.toml`` or ``BODY.toml``):
     φ and absorbing states as the body file's ``[imitation]`` table says."""
-    from coil.robots.mjcf import load_body
-
     mjcf, _, body = name.rpartition(BODY_TASK_SEPARATOR)
     spec = load_body(body, mjcf=mjcf or None)
     return Task(
@@ -289,6 +273,7 @@ def get_method(name: str) -> Method:
     """A named method, or the pair ``REWARDER+OPTIMISER`` of registered components."""
     if name in METHODS:
         return METHODS[name]
+    # the rewarder and optimiser registries import torch and BoTorch: only a pair needs them
     from coil.imitation import rewarder_names
     from coil.morpho import OPTIMIZERS
 

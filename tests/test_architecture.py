@@ -18,7 +18,7 @@ PACKAGE = ROOT / "coil"
 
 #: lowest first; a module's layer is the longest prefix of its dotted name listed here
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("coil.errors", "coil.io", "coil.version"),
+    ("coil.errors", "coil.io", "coil.registry", "coil.version"),
     ("coil.robots",),
     ("coil.markers",),
     ("coil.envs",),

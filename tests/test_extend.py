@@ -16,8 +16,7 @@ import torch
 from test_experiment import EPISODE, tiny_config
 
 from coil.demos.format import Demonstrations
-from coil.imitation import build_rewarder, rewarder_names
-from coil.imitation.base import _REGISTRY, RewarderContext
+from coil.imitation import REWARDERS, RewarderContext, rewarder_names
 from coil.morpho import OPTIMIZERS
 from coil.runs.logger import read_table
 from coil.tasks import get_method
@@ -42,7 +41,7 @@ def extensions() -> Iterator[None]:
     _load("nearest_rewarder")
     _load("coordinate_search")
     yield
-    _REGISTRY.pop("nearest", None)
+    REWARDERS.pop("nearest", None)
     OPTIMIZERS.pop("coordinate", None)
     for name in ("nearest_rewarder", "coordinate_search"):
         sys.modules.pop(name, None)
@@ -63,7 +62,7 @@ def test_the_files_register_themselves_and_pair_as_a_method() -> None:
 def test_the_rewarder_built_from_the_context_scores_demonstrations_highest() -> None:
     demo = np.random.default_rng(0).normal(size=(50, 4)).astype(np.float32)
     ctx = RewarderContext(feat_dim=4, act_dim=2, xi_dim=1, demo_feat=demo, demo_next=demo, seed=0)
-    rewarder = build_rewarder("nearest", ctx, scale=2.0)
+    rewarder = REWARDERS["nearest"].build(ctx, scale=2.0)
     on_demo = rewarder.batch_reward({"feat": torch.tensor(demo), "next_feat": torch.tensor(demo)})
     assert torch.allclose(on_demo, torch.zeros(50), atol=1e-5)
     far = torch.tensor(demo) + 10.0

@@ -15,8 +15,12 @@ from coil.cli import build_parser, main
 from coil.demos.recorder import record
 from coil.envs import env_ids, make, register_envs
 from coil.envs.rollout import UnitActions, rescale_action, rollout, unit_actions
-from coil.robots import ROBOTS, expert_bodies, get_robot
-from coil.tasks import TASKS, body_task_name, get_task
+from coil.imitation import REWARDERS
+from coil.imitation.gail import GAIL
+from coil.morpho import OPTIMIZERS
+from coil.registry import Registry
+from coil.robots import ROBOTS, RobotEntry, expert_bodies, get_robot
+from coil.tasks import METHODS, TASKS, body_task_name, get_task
 
 ROOT = Path(__file__).resolve().parents[1]
 WALKER = ROOT / "examples" / "walker" / "walker.toml"
@@ -127,3 +131,18 @@ def test_train_cli_builds_a_task_from_a_robot_given_by_files(tmp_path, capsys):
 def test_gym_make_still_works_after_register_envs():
     register_envs()
     assert gym.make("coil/Cheetah3-v0").unwrapped.robot.name == "cheetah3"
+
+
+def test_every_registry_is_one_registry_keyed_by_its_entries_names():
+    for registry in (REWARDERS, OPTIMIZERS, ROBOTS, TASKS, METHODS):
+        assert isinstance(registry, Registry)
+        assert all(entry.name == name for name, entry in registry.items())
+    assert REWARDERS.register(GAIL) is GAIL  # the same class again (a module re-imported)
+    with pytest.raises(ValueError, match="two rewarders named 'gail'"):
+
+        class Other(GAIL):
+            name = "gail"
+
+    assert REWARDERS["gail"] is GAIL
+    with pytest.raises(ValueError, match="two robots named 'cheetah3'"):
+        Registry("robot", [ROBOTS["cheetah3"], RobotEntry("cheetah3", "m:C", "c/C-v0", "m:E", 9)])

@@ -31,6 +31,9 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from coil.registry import Registry
+from coil.rl.sac import UpdateInfo
+
 ArrayLike = Tensor | np.ndarray
 RewardFn = Callable[[Tensor, Tensor, Mapping[str, Tensor]], Tensor]
 ActorExtraLoss = Callable[[Mapping[str, Tensor], Tensor], Tensor]
@@ -171,18 +174,10 @@ class FeatureNormalizer(nn.Module):
         return (x - self.mean) / self.std
 
 
-REWARDERS: dict[str, type[Rewarder]] = {}
-
-
-def register_rewarder(name: str) -> Callable[[type[Rewarder]], type[Rewarder]]:
-    """Class decorator: make a rewarder constructible by name through :func:`make_rewarder`."""
-
-    def deco(cls: type[Rewarder]) -> type[Rewarder]:
-        REWARDERS[name] = cls
-        cls.name = name
-        return cls
-
-    return deco
+#: Every rewarder class by its ``name``: a subclass that sets ``name`` registers itself (see
+#: :mod:`coil.registry`), and :mod:`coil.imitation` imports each of its modules, so a new
+#: rewarder is one new file there.
+REWARDERS: Registry[type[Rewarder]] = Registry("rewarder")
 
 
 def rewarder_names() -> tuple[str, ...]:
@@ -210,15 +205,6 @@ def make_rewarder(name: str, feat_dim: int, **kw: Any) -> Rewarder:
     return cls(feat_dim, config=config, **kw)
 
 
-def build_rewarder(name: str, ctx: RewarderContext, **options: Any) -> Rewarder:
-    """The rewarder registered as ``name``, built for the loop's context (:meth:`Rewarder.build`);
-    ``options`` are its config fields (``batch_size``, ``dropout``, …)."""
-    key = name.lower()
-    if key not in REWARDERS:
-        raise ValueError(f"unknown rewarder {name!r}; valid names: {', '.join(rewarder_names())}")
-    return REWARDERS[key].build(ctx, **options)
-
-
 class Rewarder(ABC):
     """An imitation reward on marker features, trained on demonstration vs imitator batches.
 
@@ -232,6 +218,11 @@ class Rewarder(ABC):
     #: True: :meth:`reward` can score any sampled batch. False: the loop must store per-step
     #: rewards when the transition is collected (PWIL).
     rewards_at_sampling_time: ClassVar[bool] = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "name" in cls.__dict__:
+            REWARDERS.register(cls)
 
     def __init__(
         self,
@@ -454,8 +445,6 @@ class Rewarder(ABC):
     def _metrics(self, **values: Tensor | float) -> Mapping[str, float]:
         """Scalar metrics as a lazy mapping: floats on first read, in one device transfer, so a
         step whose metrics nobody reads costs no host sync."""
-        from coil.rl.sac import UpdateInfo
-
         return UpdateInfo(
             {
                 k: v.detach().reshape(())

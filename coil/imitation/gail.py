@@ -20,7 +20,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from coil.imitation.base import Rewarder, RewarderConfig, mlp, register_rewarder
+from coil.imitation.base import Rewarder, RewarderConfig, mlp
 from coil.imitation.penalty import gradient_penalty
 
 
@@ -50,10 +50,10 @@ class GAILConfig(RewarderConfig):
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
 
 
-@register_rewarder("gail")
 class GAIL(Rewarder):
     """Logistic discriminator; reward = its logit (the AIRL reward)."""
 
+    name = "gail"
     config_cls = GAILConfig
     config: GAILConfig
 

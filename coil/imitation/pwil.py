@@ -53,7 +53,6 @@ from coil.imitation.base import (
     RewardFn,
     as_float_tensor,
     check_features,
-    register_rewarder,
 )
 
 
@@ -76,10 +75,10 @@ class PWILConfig(RewarderConfig):
             raise ValueError("episode_length and subsample must be ≥ 1")
 
 
-@register_rewarder("pwil")
 class PWIL(Rewarder):
     """Greedy primal-Wasserstein coupling reward, stateful within an episode."""
 
+    name = "pwil"
     config_cls = PWILConfig
     config: PWILConfig
     rewards_at_sampling_time = False

@@ -28,6 +28,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from coil.registry import Registry
 from coil.robots.morphology import MorphologySpace
 
 #: The kind of a history entry: a training block's y(ξ) (a pair, or a triple ending in
@@ -111,9 +112,10 @@ def at_least(name: str, value: int, low: int) -> int:
     return int(value)
 
 
-#: Every optimiser class by its ``name``: a subclass that sets ``name`` registers itself, and
-#: :mod:`coil.morpho` imports each of its modules, so a new optimiser is one new file there.
-OPTIMIZERS: dict[str, type[MorphologyOptimizer]] = {}
+#: Every optimiser class by its ``name``: a subclass that sets ``name`` registers itself (see
+#: :mod:`coil.registry`), and :mod:`coil.morpho` imports each of its modules, so a new optimiser
+#: is one new file there.
+OPTIMIZERS: Registry[type[MorphologyOptimizer]] = Registry("morphology optimiser")
 
 
 class MorphologyOptimizer(ABC):
@@ -128,7 +130,7 @@ class MorphologyOptimizer(ABC):
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         if "name" in cls.__dict__:
-            OPTIMIZERS[cls.name] = cls
+            OPTIMIZERS.register(cls)
 
     def __init__(self, space: MorphologySpace, seed: int = 0) -> None:
         self.space = space

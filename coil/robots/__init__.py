@@ -13,7 +13,9 @@ import importlib
 import os
 from dataclasses import dataclass
 
+from coil.registry import Registry
 from coil.robots.base import Limb, MarkerLayout, Robot
+from coil.robots.mjcf import MjcfRobot
 from coil.robots.morphology import MorphologySpace
 
 MJCF_ENV_ID = "coil/Mjcf-v0"  # the environment of a robot given by MJCF + body file
@@ -44,9 +46,10 @@ class RobotEntry:
         return getattr(importlib.import_module(module), cls)()
 
 
-ROBOTS: dict[str, RobotEntry] = {
-    e.name: e
-    for e in (
+#: Every built-in robot by name (:mod:`coil.registry`: the one style of every registry).
+ROBOTS: Registry[RobotEntry] = Registry(
+    "robot",
+    (
         RobotEntry(
             "cheetah3",
             "coil.robots.cheetah:Cheetah3",
@@ -70,8 +73,8 @@ ROBOTS: dict[str, RobotEntry] = {
             "coil.envs.humanoid:HumanoidEnv",
             300,
         ),
-    )
-}
+    ),
+)
 
 
 def robot_entry(name: str) -> RobotEntry:
@@ -102,8 +105,6 @@ def get_robot(name: str, body: str | os.PathLike | None = None) -> Robot:
     if body is None and is_body_file(name):
         name, body = None, name
     if body is not None:
-        from coil.robots.mjcf import MjcfRobot
-
         return MjcfRobot.from_files(body, mjcf=name)
     return robot_entry(name).make()
 

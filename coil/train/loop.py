@@ -53,7 +53,7 @@ from coil.config import RunConfig, replay_size
 from coil.demos.format import Demonstrations
 from coil.envs.rollout import EVAL_SEED, rollout
 from coil.errors import CoilError, IntegrityError, RunDirectoryError
-from coil.imitation import PretrainContext, RewarderContext, build_rewarder
+from coil.imitation import REWARDERS, PretrainContext, RewarderContext
 from coil.io import (
     json_bytes,
     load_npz,
@@ -152,10 +152,9 @@ class CoImitation:
         demo_feat, demo_next = self.problem.demo_transitions
         self.demo_feat = torch.as_tensor(demo_feat, dtype=torch.float32, device=config.device)
         self.demo_next = torch.as_tensor(demo_next, dtype=torch.float32, device=config.device)
-        self.rewarder = build_rewarder(
-            self.method.rewarder, self._rewarder_context(demo_feat, demo_next),
-            **config.rewarder_options(),
-        )  # fmt: skip
+        self.rewarder = REWARDERS[self.method.rewarder].build(
+            self._rewarder_context(demo_feat, demo_next), **config.rewarder_options()
+        )
         self.optimizer = make_optimizer(
             self.method.optimizer, self.space, seed=config.seed, **config.optimizer_options()
         )

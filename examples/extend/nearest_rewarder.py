@@ -2,10 +2,10 @@
 
 Nothing is learned (``_update`` only reports a statistic), which makes it a useful sanity
 baseline: a policy that maximises it stays close to *some* demonstrated state at every step,
-without matching how often each is visited (what the Wasserstein-based rewarders add). Put this
-file in ``coil/imitation/`` (every module there is imported, so the decorator registers it) or
-import it before building a run; the method ``nearest+<optimiser>`` then pairs it with any
-registered optimiser, e.g. ``coil train --method nearest+bo``.
+without matching how often each is visited (what the Wasserstein-based rewarders add). Setting
+``name`` registers the class; put this file in ``coil/imitation/`` (every module there is
+imported) or import it before building a run; the method ``nearest+<optimiser>`` then pairs it
+with any registered optimiser, e.g. ``coil train --method nearest+bo``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from coil.imitation.base import ArrayLike, Rewarder, RewarderConfig, register_rewarder
+from coil.imitation.base import ArrayLike, Rewarder, RewarderConfig
 
 
 @dataclass
@@ -26,8 +26,8 @@ class NearestConfig(RewarderConfig):
     scale: float = 1.0
 
 
-@register_rewarder("nearest")
 class NearestDemo(Rewarder):
+    name = "nearest"
     config_cls = NearestConfig
     config: NearestConfig
 
