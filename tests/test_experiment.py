@@ -489,7 +489,7 @@ def test_evaluate_command_reports_mean_and_spread(tiny_runs, gait_demos, capsys)
     from coil.cli import main
     from coil.demos.format import Demonstrations
     from coil.rl.sac import SAC
-    from coil.train.loop import load_run_config
+    from coil.runs.rundir import RunDir
 
     run_dir = tiny_runs / "sail" / "s0"
     capsys.readouterr()
@@ -497,7 +497,7 @@ def test_evaluate_command_reports_mean_and_spread(tiny_runs, gait_demos, capsys)
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     # The run's own demonstrations (the tiny runs were trained on ``gait_demos``).
     run = CoImitation(
-        load_run_config(run_dir), run_dir, Demonstrations.load(gait_demos), progress=False
+        RunDir(run_dir).config(), run_dir, Demonstrations.load(gait_demos), progress=False
     )
     run.load_checkpoint()
     run.agent = SAC.load(run_dir / "policy.pt")

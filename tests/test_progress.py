@@ -23,10 +23,14 @@ class Clock:
         return self.now
 
 
-def _loop(total: int = 1000) -> SimpleNamespace:
-    config = SimpleNamespace(method="coil", task="cheetah-2to3", schedule=SimpleNamespace(
-        total_steps=total))  # fmt: skip
-    return SimpleNamespace(config=config, state=SimpleNamespace(steps=0, episodes=0, xi=[0.1]))
+def _loop(total: int = 1000, title: str = "coil cheetah-2to3") -> SimpleNamespace:
+    """What the bar reads of a loop (coil.train.callbacks.Loop)."""
+    return SimpleNamespace(
+        title=title,
+        total_steps=total,
+        state=SimpleNamespace(steps=0, episodes=0),
+        episode_note=lambda row: f"ep {row['episode']}",
+    )
 
 
 def _steps(bar: ProgressBar, loop: SimpleNamespace, n: int, clock: Clock, dt: float) -> None:
@@ -55,6 +59,22 @@ def test_not_a_terminal_gets_a_plain_line_at_most_every_interval_and_one_at_the_
         "8.0 steps/s, ETA 0:01:50",
     ]
     assert "\r" not in stream.getvalue()
+
+
+def test_the_plain_line_names_the_loops_headline():
+    """An expert's training shows its last return where the co-imitation loop shows a
+    distance."""
+    stream, clock, loop = io.StringIO(), Clock(), _loop(total=2000, title="expert cheetah2")
+    bar = ProgressBar(stream=stream, interval_s=10.0, clock=clock, headline="return")
+    bar.on_run_start(loop)
+    _steps(bar, loop, 1000, clock, 0.001)
+    loop.state.episodes = 1
+    bar.on_episode(loop, {"episode": 1, "return": "-103.32"})
+    bar.on_close(loop)
+    assert stream.getvalue() == (
+        "expert cheetah2: step 1000/2000 (50.0 %), episode 1, last return -103.320, "
+        "1000.0 steps/s, ETA 0:00:01\n"
+    )
 
 
 def test_a_long_run_to_a_file_stays_small():

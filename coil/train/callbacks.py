@@ -1,9 +1,14 @@
-"""What happens around Algorithm 1 without being part of it: logs, checkpoints, the progress bar,
-timers. Each is a :class:`Callback`; the loop calls every hook of every callback in order.
+"""What happens around a training loop without being part of it: logs, checkpoints, the
+progress bar, timers. Each is a :class:`Callback`; the loop calls every hook of every callback in
+order.
 
-Hooks receive the loop (:class:`~coil.train.loop.CoImitation`) and read what they need
-from it (``loop.state``, ``loop.config``, ``loop.clock``). A hook that raises stops the run; the
-run's ``finally`` still closes every callback (:meth:`Callback.on_close`).
+Hooks receive the loop as a :class:`Loop`: the view of it that callbacks read (its directory,
+counters, what the progress bar says). :class:`~coil.train.loop.CoImitation` and
+:class:`~coil.train.expert.ExpertTraining` both provide it, and this module imports neither, so
+the imports go one way: loops → callbacks. The hooks that only the co-imitation loop calls (a
+scored body, a probe, an evaluation, losses) receive a :class:`BodyLoop`, which adds the body
+space and the history. A hook that raises stops the run; the run's ``finally`` still closes
+every callback (:meth:`Callback.on_close`).
 """
 
 from __future__ import annotations
@@ -12,50 +17,118 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any, TextIO
+from pathlib import Path
+from typing import Any, Protocol, TextIO
 
 from tqdm.auto import tqdm
 
+from coil.robots.morphology import MorphologySpace
 from coil.runs.logger import RunLogger, read_table
 
-if TYPE_CHECKING:
-    from coil.train.loop import CoImitation
+
+class Counters(Protocol):
+    """A loop's progress as callbacks read it."""
+
+    steps: int
+    episodes: int
+
+
+class Loop(Protocol):
+    """What every callback may read of the loop that calls it."""
+
+    dir: Path  # the run directory
+    resumed: bool  # whether the run continues from a checkpoint
+
+    @property
+    def state(self) -> Counters: ...
+
+    @property
+    def title(self) -> str:
+        """What the progress bar calls the run (``coil cheetah-2to3``, ``expert cheetah2``)."""
+        ...
+
+    @property
+    def total_steps(self) -> int: ...
+
+    def episode_note(self, row: dict[str, Any]) -> str:
+        """The progress bar's note on a finished episode (its row)."""
+        ...
+
+    def rows_to_redo(self) -> dict[str, set[int]]:
+        """On resume, per table, the episodes whose rows this run writes again (beyond those
+        after the checkpoint, which every table loses)."""
+        ...
+
+    def checkpoint_due(self) -> bool: ...
+
+    def save_checkpoint(self) -> None: ...
+
+
+class History(Counters, Protocol):
+    """The co-imitation loop's progress: also the scored bodies, ``[[ξ, y, measured], ...]``."""
+
+    history: list[list]
+
+
+class BodyLoop(Loop, Protocol):
+    """What the hooks only the co-imitation loop calls read beyond :class:`Loop`."""
+
+    @property
+    def state(self) -> History: ...
+
+    @property
+    def space(self) -> MorphologySpace: ...
+
+    @property
+    def baseline(self) -> float: ...
 
 
 class Callback:
     """Override the hooks you need; every hook is a no-op by default."""
 
-    def on_run_start(self, loop: CoImitation) -> None:
+    def on_run_start(self, loop: Loop) -> None:
         """After the run directory is ready (fresh or resumed), before the first episode."""
 
-    def on_step(self, loop: CoImitation) -> None:
+    def on_step(self, loop: Loop) -> None:
         """After every environment step and its learning step."""
 
-    def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
-        """When an episode's row (with its distance) is ready, in episode order."""
+    def on_episode(self, loop: Loop, row: dict[str, Any]) -> None:
+        """When an episode's row (co-imitation: with its distance) is ready, in episode order."""
 
-    def on_morphology(self, loop: CoImitation, xi: list[float], y: float) -> None:
+    def on_morphology(self, loop: BodyLoop, xi: list[float], y: float) -> None:
         """When a body's block is scored: ``y(ξ)`` joined the history."""
 
-    def on_probe(self, loop: CoImitation, row: dict[str, Any]) -> None:
+    def on_probe(self, loop: BodyLoop, row: dict[str, Any]) -> None:
         """When a probed candidate body is scored (``row``: its ``probes.csv`` row; a probe
         round runs between a block's score and the next body, see coil/train/probes.py)."""
 
-    def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
+    def on_evaluation(self, loop: BodyLoop, result: dict[str, Any]) -> None:
         """When a periodic (or the final) evaluation of the best body is scored (its distances
         are computed beside the learner): ``result`` has its ``episode``, ``steps``, ``xi``."""
 
-    def on_losses(self, loop: CoImitation, losses: dict[str, float]) -> None:
+    def on_losses(self, loop: BodyLoop, losses: dict[str, float]) -> None:
         """At an episode's end, with the latest losses read from the learning step."""
 
-    def on_episode_end(self, loop: CoImitation) -> None:
+    def on_episode_end(self, loop: Loop) -> None:
         """After an episode's bookkeeping (its block scored, evaluations done): checkpoints."""
 
-    def on_checkpoint(self, loop: CoImitation) -> None:
+    def on_checkpoint(self, loop: Loop) -> None:
         """After a checkpoint was written."""
 
-    def on_close(self, loop: CoImitation) -> None:
+    def on_close(self, loop: Loop) -> None:
         """When the run stops, finished or not (flush files, close bars)."""
+
+
+def _every(hook: str) -> Callable[..., None]:
+    """:class:`Callbacks`' ``hook``: the hook of every callback, in order."""
+
+    def call(self: Callbacks, *args: Any) -> None:
+        for cb in self.callbacks:
+            getattr(cb, hook)(*args)
+
+    call.__name__ = call.__qualname__ = hook
+    call.__doc__ = getattr(Callback, hook).__doc__
+    return call
 
 
 class Callbacks(Callback):
@@ -67,45 +140,16 @@ class Callbacks(Callback):
     def __iter__(self) -> Iterator[Callback]:
         return iter(self.callbacks)
 
-    def on_run_start(self, loop: CoImitation) -> None:
-        for cb in self.callbacks:
-            cb.on_run_start(loop)
-
-    def on_step(self, loop: CoImitation) -> None:
-        for cb in self.callbacks:
-            cb.on_step(loop)
-
-    def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
-        for cb in self.callbacks:
-            cb.on_episode(loop, row)
-
-    def on_morphology(self, loop: CoImitation, xi: list[float], y: float) -> None:
-        for cb in self.callbacks:
-            cb.on_morphology(loop, xi, y)
-
-    def on_probe(self, loop: CoImitation, row: dict[str, Any]) -> None:
-        for cb in self.callbacks:
-            cb.on_probe(loop, row)
-
-    def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
-        for cb in self.callbacks:
-            cb.on_evaluation(loop, result)
-
-    def on_losses(self, loop: CoImitation, losses: dict[str, float]) -> None:
-        for cb in self.callbacks:
-            cb.on_losses(loop, losses)
-
-    def on_episode_end(self, loop: CoImitation) -> None:
-        for cb in self.callbacks:
-            cb.on_episode_end(loop)
-
-    def on_checkpoint(self, loop: CoImitation) -> None:
-        for cb in self.callbacks:
-            cb.on_checkpoint(loop)
-
-    def on_close(self, loop: CoImitation) -> None:
-        for cb in self.callbacks:
-            cb.on_close(loop)
+    on_run_start = _every("on_run_start")
+    on_step = _every("on_step")
+    on_episode = _every("on_episode")
+    on_morphology = _every("on_morphology")
+    on_probe = _every("on_probe")
+    on_evaluation = _every("on_evaluation")
+    on_losses = _every("on_losses")
+    on_episode_end = _every("on_episode_end")
+    on_checkpoint = _every("on_checkpoint")
+    on_close = _every("on_close")
 
 
 class SectionClock:
@@ -151,8 +195,9 @@ class ProgressBar(Callback):
 
     A bar redraws itself many times a second; sent to a file (``nohup coil train ... > log``)
     every redraw stays there, hundreds of KB of them. The plain line says what the bar says:
-    steps of the total, the episode, the last episode's distance, the rate and the time left.
-    ``stream`` (default ``sys.stderr`` when the run starts) and ``clock`` are there for tests.
+    steps of the total, the episode, the last episode's ``headline`` (a column of its row: the
+    co-imitation loop's distance, an expert's return), the rate and the time left. ``stream``
+    (default ``sys.stderr`` when the run starts) and ``clock`` are there for tests.
     """
 
     def __init__(
@@ -161,26 +206,24 @@ class ProgressBar(Callback):
         stream: TextIO | None = None,
         interval_s: float = 60.0,
         clock: Callable[[], float] = time.monotonic,
+        headline: str = "distance",
     ) -> None:
-        self.enabled = enabled
-        self.stream = stream
-        self.interval_s = interval_s
-        self.clock = clock
+        self.enabled, self.stream, self.headline = enabled, stream, headline
+        self.interval_s, self.clock = interval_s, clock
         self.bar: tqdm | None = None
         self._plain: TextIO | None = None  # the stream of plain lines, when not a terminal
-        self._distance: float | None = None
+        self._value: float | None = None  # the last episode's headline
 
-    def on_run_start(self, loop: CoImitation) -> None:
-        cfg = loop.config
+    def on_run_start(self, loop: Loop) -> None:
         if not self.enabled:
             return
         stream = self.stream if self.stream is not None else sys.stderr
         if _interactive(stream):
             self.bar = tqdm(
-                total=cfg.schedule.total_steps,
+                total=loop.total_steps,
                 initial=loop.state.steps,
                 unit="step",
-                desc=f"{cfg.method} {cfg.task}",
+                desc=loop.title,
                 file=stream,
                 smoothing=0.05,
                 dynamic_ncols=True,
@@ -190,39 +233,36 @@ class ProgressBar(Callback):
         self._started = self._last = self.clock()
         self._first_step = loop.state.steps
 
-    def on_step(self, loop: CoImitation) -> None:
+    def on_step(self, loop: Loop) -> None:
         if self.bar is not None:
             self.bar.update(1)
         elif self._plain is not None and self.clock() - self._last >= self.interval_s:
             self._line(loop)
 
-    def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
-        self._distance = row["distance"]
+    def on_episode(self, loop: Loop, row: dict[str, Any]) -> None:
+        self._value = float(row[self.headline])
         if self.bar is not None:
-            xi = " ".join(f"{v:.2g}" for v in loop.state.xi)
-            self.bar.set_postfix_str(
-                f"ep {row['episode']} ξ[{xi}] dist {row['distance']:.3f}", refresh=False
-            )
+            self.bar.set_postfix_str(loop.episode_note(row), refresh=False)
 
-    def on_close(self, loop: CoImitation) -> None:
+    def on_close(self, loop: Loop) -> None:
         if self.bar is not None:
             self.bar.close()
         elif self._plain is not None:
             self._line(loop)  # where the run stopped, finished or not
             self._plain = None
 
-    def _line(self, loop: CoImitation) -> None:
-        """One plain progress line: steps, episodes, last distance, rate and ETA."""
-        now, cfg, st = self.clock(), loop.config, loop.state
+    def _line(self, loop: Loop) -> None:
+        """One plain progress line: steps, episodes, last headline, rate and ETA."""
+        now, st, total = self.clock(), loop.state, loop.total_steps
         self._last = now
-        total = cfg.schedule.total_steps
         done = st.steps - self._first_step
         rate = done / (now - self._started) if now > self._started else 0.0
         eta = _duration((total - st.steps) / rate) if rate > 0 else "unknown"
-        distance = "none yet" if self._distance is None else f"{self._distance:.3f}"
+        value = "none yet" if self._value is None else f"{self._value:.3f}"
         self._plain.write(
-            f"{cfg.method} {cfg.task}: step {st.steps}/{total} ({100 * st.steps / total:.1f} %), "
-            f"episode {st.episodes}, last distance {distance}, {rate:.1f} steps/s, ETA {eta}\n"
+            f"{loop.title}: step {st.steps}/{total} ({100 * st.steps / total:.1f} %), "
+            f"episode {st.episodes}, last {self.headline} {value}, {rate:.1f} steps/s, "
+            f"ETA {eta}\n"
         )
         self._plain.flush()
 
@@ -243,28 +283,28 @@ def _duration(seconds: float) -> str:
     return f"{whole // 3600}:{whole % 3600 // 60:02d}:{whole % 60:02d}"
 
 
+#: The columns of an episode's row that are also TensorBoard scalars (those the row has).
+EPISODE_SCALARS = ("distance", "env_return", "return", "steps_per_s")
+
+
 class RunFiles(Callback):
     """The run's CSV tables and TensorBoard scalars (:class:`~coil.runs.logger.RunLogger`).
 
     On a resumed run, rows and scalars the killed run wrote after its checkpoint are dropped
-    first, so nothing is lost or duplicated.
+    first, and the rows it will write again (:meth:`Loop.rows_to_redo`), so nothing is lost or
+    duplicated.
     """
 
     def __init__(self) -> None:
         self.logger: RunLogger | None = None
 
-    def on_run_start(self, loop: CoImitation) -> None:
+    def on_run_start(self, loop: Loop) -> None:
         st = loop.state
         self.logger = RunLogger(loop.dir, purge_step=st.steps + 1 if loop.resumed else None)
         self.logger.truncate_after(st.episodes)
-        # evaluations the checkpoint left pending are scored again: drop what the killed run
-        # may have logged of them after its checkpoint
-        self.logger.drop_rows("evaluations", {r["episode"] for r in st.pending_evaluations})
-        if loop.resumed and st.episodes % loop.config.schedule.eval_every_episodes != 0:
-            # off the schedule, an evaluation at the checkpoint's episode can only be the final
-            # one, made after the last checkpoint by a run killed while finishing: made again
-            self.logger.drop_rows("evaluations", {st.episodes})
         self._truncate_probes(st.episodes)
+        for table, episodes in loop.rows_to_redo().items():
+            self.logger.drop_rows(table, episodes)
 
     def _truncate_probes(self, episode: int) -> None:
         """Drop ``probes.csv`` rows of rounds after ``episode`` (a killed run's, after its
@@ -274,18 +314,18 @@ class RunFiles(Callback):
             later = {int(r["episode"]) for r in read_table(path) if int(r["episode"]) > episode}
             self.logger.drop_rows("probes", later)
 
-    def on_episode(self, loop: CoImitation, row: dict[str, Any]) -> None:
+    def on_episode(self, loop: Loop, row: dict[str, Any]) -> None:
         self.logger.row("episodes", **row)
-        scalars = {k: row[k] for k in ("distance", "env_return", "steps_per_s")}
+        scalars = {k: float(row[k]) for k in EPISODE_SCALARS if k in row}
         self.logger.scalars(row["steps"], "episode", scalars)
 
-    def on_losses(self, loop: CoImitation, losses: dict[str, float]) -> None:
+    def on_losses(self, loop: BodyLoop, losses: dict[str, float]) -> None:
         st = loop.state
         flat = {k.replace("/", "_"): v for k, v in sorted(losses.items())}
         self.logger.row("losses", lenient=True, episode=st.episodes, steps=st.steps, **flat)
         self.logger.scalars(st.steps, "train", losses)
 
-    def on_morphology(self, loop: CoImitation, xi: list[float], y: float) -> None:
+    def on_morphology(self, loop: BodyLoop, xi: list[float], y: float) -> None:
         st, names = loop.state, loop.space.names
         body = dict(zip(names, xi, strict=True))
         self.logger.row(
@@ -299,12 +339,12 @@ class RunFiles(Callback):
         )
         self.logger.scalars(st.steps, "morphology", {"y": y, **body})
 
-    def on_probe(self, loop: CoImitation, row: dict[str, Any]) -> None:
+    def on_probe(self, loop: BodyLoop, row: dict[str, Any]) -> None:
         self.logger.row("probes", **row)
         if row["used"]:  # one tag per candidate: a round's probes share their step
             self.logger.scalars(row["steps"], "probe", {f"y_{row['probe']}": row["y"]})
 
-    def on_evaluation(self, loop: CoImitation, result: dict[str, Any]) -> None:
+    def on_evaluation(self, loop: BodyLoop, result: dict[str, Any]) -> None:
         xi, episode, steps = result["xi"], result["episode"], result["steps"]
         ev = {k: v for k, v in result.items() if k not in ("xi", "episode", "steps")}
         self.logger.row(
@@ -317,7 +357,7 @@ class RunFiles(Callback):
         )
         self.logger.scalars(steps, "eval", {**ev, "baseline": loop.baseline})
 
-    def on_close(self, loop: CoImitation) -> None:
+    def on_close(self, loop: Loop) -> None:
         if self.logger is not None:
             self.logger.close()
 
@@ -325,6 +365,6 @@ class RunFiles(Callback):
 class Checkpoints(Callback):
     """A checkpoint at the episode ends the schedule names, and at the last one."""
 
-    def on_episode_end(self, loop: CoImitation) -> None:
+    def on_episode_end(self, loop: Loop) -> None:
         if loop.checkpoint_due():
             loop.save_checkpoint()

@@ -49,10 +49,11 @@ from typing import Any
 import numpy as np
 import torch
 
+import coil.version
 from coil.config import RunConfig, replay_size
 from coil.demos.format import Demonstrations
 from coil.envs.rollout import EVAL_SEED, rollout
-from coil.errors import CoilError, IntegrityError, RunDirectoryError
+from coil.errors import CoilError, IntegrityError, RunDirectoryError, one_line
 from coil.imitation import REWARDERS, PretrainContext, RewarderContext
 from coil.io import (
     json_bytes,
@@ -91,7 +92,6 @@ from coil.train.callbacks import (
 from coil.train.compiled_step import make_learning_step
 from coil.train.probes import probe_round, probes_due
 from coil.train.problem import Problem, deterministic
-from coil.version import __version__, versions
 
 # Phases of Algorithm 1 (what :meth:`CoImitation.phases` reports).
 RANDOM_ACTIONS, POLICY = "random actions", "policy"
@@ -518,6 +518,25 @@ class CoImitation:
         st, sched = self.state, self.config.schedule
         return st.episodes % sched.checkpoint_every_episodes == 0 or st.steps >= sched.total_steps
 
+    # What the callbacks read besides the state (coil.train.callbacks.Loop).
+    title = property(lambda self: f"{self.config.method} {self.config.task}")
+    total_steps = property(lambda self: self.config.schedule.total_steps)
+
+    def episode_note(self, row: dict[str, Any]) -> str:
+        """The progress bar's note: the episode, the body it ran and its distance."""
+        xi = " ".join(f"{v:.2g}" for v in self.state.xi)
+        return f"ep {row['episode']} ξ[{xi}] dist {row['distance']:.3f}"
+
+    def rows_to_redo(self) -> dict[str, set[int]]:
+        """The evaluations this run scores again: those the checkpoint left pending, and, off
+        the evaluation schedule, one at the checkpoint's episode (it can only be the final one,
+        made after the last checkpoint by a run killed while finishing)."""
+        st = self.state
+        redo = {r["episode"] for r in st.pending_evaluations}
+        if self.resumed and st.episodes % self.config.schedule.eval_every_episodes != 0:
+            redo.add(st.episodes)
+        return {"evaluations": redo}
+
     def _prepare(self, resume: bool) -> None:
         """Validate, take the run directory's lock, then load the checkpoint or start the run
         directory and pre-train. What can refuse is decided before a file is written: settings
@@ -654,8 +673,8 @@ class CoImitation:
             "ground": self.config.metric.ground,
             "position_features": self.config.metric.positions,
             "wall_s": round(st.wall_s, 1),
-            "tool_version": __version__,
-            "versions": versions(),  # coil, torch, mujoco, gymnasium, numpy, POT, BoTorch
+            "tool_version": coil.version.__version__,
+            "versions": coil.version.versions(),  # coil, torch, mujoco, gymnasium, numpy, POT, …
         }
         files = {
             "policy.pt": self._agent_bytes(),
@@ -702,7 +721,7 @@ class CoImitation:
                 if isinstance(exc, CoilError):
                     raise
                 raise IntegrityError(
-                    f"{source / name}: does not fit this run ({_one_line(exc)})"
+                    f"{source / name}: does not fit this run ({one_line(exc, 200)})"
                 ) from exc
         try:
             self.state = LoopState(**state["loop"])
@@ -711,18 +730,4 @@ class CoImitation:
             torch.set_rng_state(torch.tensor(state["rng"]["torch"], dtype=torch.uint8))
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
             where = source / "state.json"
-            raise IntegrityError(f"{where}: not a checkpoint state ({_one_line(exc)})") from exc
-
-
-def load_run_config(run_dir: str | os.PathLike) -> RunConfig:
-    """A run's ``config.json``, verified against the run's manifest."""
-    return RunDir(run_dir).config()
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())[:200]
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
-def is_finite(x: float | None) -> bool:
-    return x is not None and math.isfinite(x)
+            raise IntegrityError(f"{where}: not a checkpoint state ({one_line(exc, 200)})") from exc

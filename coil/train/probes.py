@@ -27,15 +27,17 @@ places them in the history); every probe is a row of ``probes.csv``.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
+from coil.config import RunConfig
 from coil.metrics.background import EpisodeDistances
-from coil.train.problem import deterministic
-
-if TYPE_CHECKING:
-    from coil.train.loop import CoImitation
+from coil.morpho.base import MorphologyOptimizer, OptimizerContext
+from coil.rl.sac import SAC
+from coil.robots.morphology import MorphologySpace
+from coil.tasks import Method
+from coil.train.problem import Problem, deterministic
 
 #: Reset seeds of probe episodes (episode ``i`` of every candidate uses ``PROBE_SEED + i``).
 PROBE_SEED = 3_000_017
@@ -43,7 +45,41 @@ PROBE_SEED = 3_000_017
 PROBE_STREAM = 23
 
 
-def probes_due(loop: CoImitation) -> bool:
+class ProbedState(Protocol):
+    """The loop's progress as a round reads and extends it (``probes``: ``[ξ, y, after]``)."""
+
+    steps: int
+    episodes: int
+    history: list[list]
+    probes: list[list]
+
+
+class ProbedLoop(Protocol):
+    """What a probe round reads of the loop (:class:`~coil.train.loop.CoImitation`, which
+    imports this module: the loop is seen through this view, never imported)."""
+
+    config: RunConfig
+    method: Method
+    optimizer: MorphologyOptimizer
+    agent: SAC
+    problem: Problem
+
+    @property
+    def state(self) -> ProbedState: ...
+
+    @property
+    def space(self) -> MorphologySpace: ...
+
+    def next_body_from_optimizer(self) -> bool: ...
+
+    def episode_measures_body(self) -> bool: ...
+
+    def optimizer_history(self) -> list[tuple]: ...
+
+    def optimizer_context(self) -> OptimizerContext: ...
+
+
+def probes_due(loop: ProbedLoop) -> bool:
     """Whether a block that ended now is followed by a probe round: probes are on, the next
     body is the optimiser's, the policy is trained (what a probe measures), a training block
     follows, and this block is an ``every``-th one."""
@@ -58,7 +94,7 @@ def probes_due(loop: CoImitation) -> bool:
     )
 
 
-def probe_round(loop: CoImitation, distances: EpisodeDistances) -> list[dict[str, Any]]:
+def probe_round(loop: ProbedLoop, distances: EpisodeDistances) -> list[dict[str, Any]]:
     """One round: candidates from the optimiser, their episodes, their distances (on the
     loop's distance worker, each computed while the next candidate runs); the probes with a
     distance join ``loop.state.probes``. Returns the rows of ``probes.csv``, in order."""
@@ -94,7 +130,7 @@ def probe_round(loop: CoImitation, distances: EpisodeDistances) -> list[dict[str
     return rows
 
 
-def run_probe(loop: CoImitation, xi: np.ndarray) -> tuple[list[np.ndarray], list[float]]:
+def run_probe(loop: ProbedLoop, xi: np.ndarray) -> tuple[list[np.ndarray], list[float]]:
     """The probe episodes of one candidate: compared marker positions and returns."""
     act = deterministic(loop.agent)
     return loop.problem.evaluation_episodes(act, xi, loop.config.probe.episodes, PROBE_SEED)
