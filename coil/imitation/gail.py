@@ -5,7 +5,7 @@
 itself rather than ``log σ(ℓ) − log(1 − σ(ℓ))``, which loses precision (and overflows to ±inf)
 once ψ saturates. Maximising it minimises KL(imitator ‖ demonstrator) (Ghasemipour et al. 2020).
 
-Settings follow the paper's appendix and the authors' code (DESIGN §4b): MLP 3 × 200 ReLU,
+Settings follow the paper's appendix and the authors' published code: MLP 3 × 200 ReLU,
 dropout 0.5, Adam lr 3e-4 with weight decay 1e-5 ("disc decay"), batch 64, and smoothed labels
 0.8 (demonstrator) / 0.2 (imitator) so that the logits stay bounded (at the optimum on separable
 data ℓ = ±log 4 ≈ ±1.39) instead of growing without limit.

@@ -5,7 +5,7 @@ default morphology ``[1, 1, 1]`` it compiles to exactly Gymnasium's model (plus 
 Timestep 0.003 s × frame skip 5 = 0.015 s per control step, the paper's.
 
 Morphology: one dimensionless factor per part, bounds ``[0.5, 2]``, default 1. The rule is the
-authors' template's (DESIGN §4b): a factor multiplies *segment lengths*, and every child body
+paper authors' humanoid template's: a factor multiplies *segment lengths*, and every child body
 moves by exactly the length its parent segment gained, so feet, hands, joint offsets and the
 fixed gaps between segments keep their size.
 

@@ -5,7 +5,7 @@ with rewards from the current rewarder computed when the batch is sampled; then 
 ``y(ξ)`` — the mean over those episodes of the exact Wasserstein distance between the episode's
 marker positions and all demonstration frames — and ask the morphology optimiser for the next ξ.
 
-Phases (the authors' schedule, DESIGN §4b; every boundary is a configuration value):
+Phases (the schedule of the authors' code; every boundary is a configuration value):
 
 - acting: **random actions** for the first ``random_action_steps``, then the policy;
 - learning: **rewarder warm-up** (the rewarder trains from the first full batch, SAC does not)
