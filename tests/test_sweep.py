@@ -14,6 +14,7 @@ from helpers import EPISODE, record_gait_demos, tiny_config
 
 from coil.cli import main
 from coil.demos.format import Demonstrations
+from coil.results.plots import plot_runs
 from coil.train.loop import CoImitation
 from coil.train.sweep import WORKER_ENV, plan, run_sweep
 
@@ -46,7 +47,7 @@ def _specs(out: Path, seeds, demos: Path):
 @pytest.fixture(scope="module")
 def finished(ray_session, demos, tmp_path_factory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("sweep") / "out"
-    return out, run_sweep(_specs(out, [0, 1], demos), log=lambda _: None)
+    return out, run_sweep(_specs(out, [0, 1], demos), log=lambda _: None, plot=plot_runs)
 
 
 def _rows(path: Path) -> list[dict]:

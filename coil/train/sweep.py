@@ -16,8 +16,9 @@ On a cluster (``address``), every node needs coil installed and ``OUT`` on a fil
 all see; the driver only schedules and reads the run directories.
 
 At the end the sweep writes ``OUT/results.md`` and ``OUT/results.csv`` (task × method: final
-distance mean ± std over seeds, best morphology) and the figures of :mod:`coil.results.plots`
-per task under ``OUT/figures/``.
+distance mean ± std over seeds, best morphology) and, given a plotting function (``coil sweep``
+passes :func:`coil.results.plots.plot_runs`, a layer above this one), the figures per task under
+``OUT/figures/``.
 """
 
 from __future__ import annotations
@@ -37,10 +38,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from coil.config import RunConfig
+from coil.demos.format import Demonstrations
+from coil.runs.lock import refuse_if_live
+from coil.runs.manifest import clear_run_files
 from coil.runs.rundir import RunDir
-from coil.tasks import get_method, get_task
+from coil.tasks import get_method, get_task, task_space
+from coil.train.loop import CoImitation
+
+#: Makes one task's figures from its run directories in a folder; returns the files written.
+Plot = Callable[[list[Path], Path], list[Path]]
 
 WORKER_ENV = {
     "OMP_NUM_THREADS": "1",
@@ -110,16 +119,9 @@ def plan(
 
 def execute(spec: RunSpec) -> dict[str, Any]:
     """Run (or resume) one spec in this process; its output goes to ``RUN_DIR/sweep.log``."""
-    for key, value in WORKER_ENV.items():
+    for key, value in WORKER_ENV.items():  # for what reads them later (threads, rendering)
         os.environ.setdefault(key, value)
-    import torch
-
     torch.set_num_threads(1)
-    from coil.demos.format import Demonstrations
-    from coil.runs.lock import refuse_if_live
-    from coil.runs.manifest import clear_run_files
-    from coil.train.loop import CoImitation
-
     status = spec.status
     if status == "done":
         return spec.run.summary()
@@ -151,7 +153,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
 
 def _remote_execute():
     """``execute`` as a Ray task (created lazily so importing this module needs no Ray)."""
-    import ray
+    import ray  # optional (coil's [ray] extra): imported where a sweep runs
 
     @ray.remote(num_cpus=1, max_retries=0)
     def run_remote(spec: RunSpec) -> dict[str, Any]:
@@ -165,7 +167,7 @@ def _remote_execute():
 
 def _start_ray(address: str | None, num_cpus: int | None) -> bool:
     """Connect to ``address`` or start a local Ray; returns whether this call started it."""
-    import ray
+    import ray  # optional, as above
 
     if ray.is_initialized():
         return False
@@ -188,8 +190,11 @@ def run_sweep(
     num_cpus: int | None = None,
     log: Callable[[str], None] = print,
     gpus_per_run: float = 0.0,
+    plot: Plot | None = None,
 ) -> dict[str, Any]:
-    """Run every unfinished spec on Ray, then write the results table and figures.
+    """Run every unfinished spec on Ray, then write the results table and, with ``plot``, the
+    figures of each task (``plot(run_dirs, folder)``; the CLI passes
+    :func:`coil.results.plots.plot_runs`, which sits above this package).
 
     ``gpus_per_run`` (e.g. 0.25: four runs share a GPU) only tells Ray's scheduler; the runs use
     the GPU when their config says ``device=cuda``.
@@ -209,7 +214,7 @@ def run_sweep(
         log(f"finished already: {path}")
     ran, failed = run_on_ray(todo, address, num_cpus, gpus_per_run, log) if todo else ([], {})
     table = write_results(specs, out)
-    figures = write_figures(specs, out / "figures", log)
+    figures = write_figures(specs, out / "figures", plot, log) if plot is not None else []
     log(f"results: {table[0]} and {table[1]}")
     return {
         "skipped": skipped,
@@ -239,7 +244,7 @@ def run_on_ray(
     """Each spec as a Ray task (starting a local Ray unless one runs or ``address`` names a
     cluster), logged as each ends; returns the directories that finished and
     ``{directory: traceback}`` of those that failed."""
-    import ray
+    import ray  # optional, as above
 
     started = _start_ray(address, num_cpus)
     try:
@@ -333,8 +338,6 @@ def _scored(summary: dict[str, Any] | None) -> bool:
 
 
 def _describe(task: str, morphology: dict[str, float]) -> str:
-    from coil.tasks import task_space
-
     space = task_space(task)
     return space.describe(np.array([morphology[n] for n in space.names]))
 
@@ -380,18 +383,16 @@ def write_results(specs: Sequence[RunSpec], out: Path) -> tuple[Path, Path]:
 
 
 def write_figures(
-    specs: Sequence[RunSpec], folder: Path, log: Callable[[str], None] = print
+    specs: Sequence[RunSpec], folder: Path, plot: Plot, log: Callable[[str], None] = print
 ) -> list[Path]:
-    """Per task, the distance and morphology figures of its runs that have evaluations."""
-    from coil.results.plots import plot_runs
-
+    """Per task, ``plot``'s figures of its runs that have evaluations, in ``folder/TASK``."""
     written: list[Path] = []
     for task in dict.fromkeys(s.task for s in specs):
         dirs = [s.dir for s in specs if s.task == task and (s.dir / "evaluations.csv").exists()]
         if not dirs:
             continue
         try:
-            written += plot_runs(dirs, folder / task)
+            written += plot(dirs, folder / task)
         except Exception as exc:  # a figure must not cost the table
             log(f"figures for {task} failed: {exc}")
             print(traceback.format_exc(), file=sys.stderr)
