@@ -53,7 +53,11 @@ def max_cost_cells() -> int:
     return value
 
 
-def deterministic(agent: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+#: ``act(obs, xi)``: an action for an observation on body ξ.
+BodyPolicy = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def deterministic(agent: Any) -> BodyPolicy:
     """``act(obs, xi)``: the agent's deterministic action, what evaluations score."""
     return lambda obs, xi: agent.act(obs, xi, deterministic=True)
 
@@ -216,22 +220,14 @@ class Problem:
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(
-        self,
-        act: Callable[[np.ndarray, np.ndarray], np.ndarray],
-        xi: np.ndarray,
-        episodes: int,
-        seed: int = EVAL_SEED,
+        self, act: BodyPolicy, xi: np.ndarray, episodes: int, seed: int = EVAL_SEED
     ) -> dict[str, Any]:
         """``episodes`` episodes of ``act(obs, xi)`` (deterministic for a fair score) on body
         ``xi``: the distance of each to the demonstrations, and of all their frames stacked."""
         return self.score(*self.evaluation_episodes(act, xi, episodes, seed))
 
     def evaluation_episodes(
-        self,
-        act: Callable[[np.ndarray, np.ndarray], np.ndarray],
-        xi: np.ndarray,
-        episodes: int,
-        seed: int = EVAL_SEED,
+        self, act: BodyPolicy, xi: np.ndarray, episodes: int, seed: int = EVAL_SEED
     ) -> tuple[list[np.ndarray], list[float]]:
         """The compared marker positions of each episode, and its return."""
         runs, returns, frames, ret = [], [], [], 0.0
