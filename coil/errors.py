@@ -7,6 +7,8 @@ exit status 2; anything else is a bug and keeps its traceback.
 
 from __future__ import annotations
 
+import importlib
+
 
 class CoilError(ValueError):
     """An expected failure; the message names the file, setting or option and what is allowed."""
@@ -45,8 +47,6 @@ def quote(value: object, limit: int = QUOTE_LIMIT) -> str:
 def require_module(module: str, command: str, pip: str) -> object:
     """Import ``module`` for ``command``; a missing package is a one-line
     :class:`MissingDependencyError` naming what to ``pip install``."""
-    import importlib
-
     try:
         return importlib.import_module(module)
     except ModuleNotFoundError as exc:

@@ -22,6 +22,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from coil.errors import CoilError, IntegrityError, one_line
 
 NO_SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
@@ -70,7 +72,7 @@ def torch_bytes(obj: Any) -> bytes:
     """``torch.save`` of :func:`canonical` ``obj`` into memory (then written with
     :func:`write_bytes_atomic`): equal content gives equal bytes, so a resumed run's
     ``policy.pt`` is byte for byte the uninterrupted run's."""
-    import torch
+    import torch  # here, not at the top: coil.io also serves readers that need no torch
 
     buf = io.BytesIO()
     torch.save(canonical(obj), buf)
@@ -85,7 +87,7 @@ def canonical(obj: Any) -> Any:
     (an optimiser's ``'lr'`` key is the interned literal in a fresh run, a new string after
     ``load_state_dict``). Here every string is interned, every container is new and every tensor
     owns its storage: no sharing but that of equal strings, in both."""
-    import torch
+    import torch  # here, not at the top: coil.io also serves readers that need no torch
 
     if isinstance(obj, torch.Tensor):
         return obj.detach().clone()
@@ -118,8 +120,6 @@ def json_bytes(value: Any, indent: int | None = 1, sort_keys: bool = False) -> b
 
 def npz_bytes(arrays: Mapping[str, Any]) -> bytes:
     """An uncompressed ``.npz`` of ``arrays`` in memory."""
-    import numpy as np
-
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     return buf.getvalue()
@@ -151,7 +151,7 @@ def read_json_object(path: str | os.PathLike, what: str = "file") -> dict[str, A
 
 def load_torch(path: str | os.PathLike, map_location: Any = "cpu") -> Any:
     """``torch.load(weights_only=True)``; an unreadable file is a :class:`CoilError` naming it."""
-    import torch
+    import torch  # here, not at the top: coil.io also serves readers that need no torch
 
     path = Path(path)
     if path.is_dir():
@@ -169,8 +169,6 @@ def load_torch(path: str | os.PathLike, map_location: Any = "cpu") -> Any:
 
 def load_npz(path: str | os.PathLike) -> dict[str, Any]:
     """Every array of an ``.npz`` (no pickle); an unreadable file is a :class:`CoilError`."""
-    import numpy as np
-
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:

@@ -18,6 +18,7 @@ from typing import Any
 import gymnasium as gym
 
 from coil.robots import MJCF_ENV_ID, ROBOTS, is_body_file
+from coil.robots.mjcf import load_body
 
 
 def env_ids() -> dict[str, str]:
@@ -48,8 +49,6 @@ def make(robot: str | os.PathLike, body: str | os.PathLike | None = None, **kwar
     if body is None and is_body_file(robot):
         robot, body = None, robot
     if body is not None:
-        from coil.robots.mjcf import load_body
-
         spec = load_body(body, mjcf=robot)
         kwargs.setdefault("max_episode_steps", spec.max_episode_steps)
         return gym.make(MJCF_ENV_ID, body=spec.body_file, mjcf=spec.mjcf_file, **kwargs)

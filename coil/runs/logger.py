@@ -31,7 +31,7 @@ class RunLogger:
         self._columns: dict[str, list[str]] = {}
         self._tb = None
         if tensorboard:
-            try:
+            try:  # optional, and slow to import: only when TensorBoard scalars are asked for
                 from torch.utils.tensorboard import SummaryWriter
             except ImportError:  # tensorboard not installed: CSV only
                 SummaryWriter = None
