@@ -27,9 +27,10 @@ import numpy as np
 
 from coil.config import RunConfig
 from coil.envs.registration import make
+from coil.envs.rollout import EVAL_SEED
 from coil.io import read_json_object, write_text_atomic
 from coil.reproduce.recommend import scores_in_grounds
-from coil.reproduce.spec import EVAL_EPISODES, EVAL_SEED
+from coil.reproduce.spec import EVAL_EPISODES
 from coil.results.video import ExpertReplay
 from coil.rl.sac import SAC
 from coil.robots.cheetah import MIN_LENGTH

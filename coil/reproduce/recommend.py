@@ -27,12 +27,13 @@ import numpy as np
 import torch
 
 from coil.config import RunConfig
+from coil.envs.rollout import EVAL_SEED
 from coil.errors import RunDirectoryError
 from coil.io import read_json_object, sha256_file, write_bytes_atomic
 from coil.metrics.wasserstein import demonstrations_baseline
 from coil.morpho import OPTIMIZERS
 from coil.morpho.bo import BayesianOptimizer
-from coil.reproduce.spec import EVAL_EPISODES, EVAL_SEED, GROUNDS
+from coil.reproduce.spec import EVAL_EPISODES, GROUNDS
 from coil.rl.sac import SAC
 from coil.robots.morphology import MorphologySpace
 from coil.runs.manifest import check_demonstrations, run_demonstrations
