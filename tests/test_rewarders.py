@@ -12,6 +12,7 @@ import pytest
 import torch
 from torch import nn
 
+import coil.io
 from coil.demos.format import Demonstrations
 from coil.imitation import (
     GAIL,
@@ -24,7 +25,6 @@ from coil.imitation import (
     gradient_penalty,
     load_or_train,
     make_rewarder,
-    pretrain_inverse_dynamics,
     pretrain_key_parts,
     pretrain_vae,
     rewarder_names,
@@ -188,7 +188,7 @@ def test_inverse_dynamics_recovers_actions_of_linear_system() -> None:
     torch.manual_seed(0)
     s, s2, xi, act = linear_system(3000, 0)
     model = InverseDynamics(F, 2, xi_dim=1, hidden=(128, 128), lr=1e-3)
-    summary = pretrain_inverse_dynamics(model, s[:2500], s2[:2500], xi[:2500], act[:2500], 40, 128)
+    summary = model.fit(s[:2500], s2[:2500], xi[:2500], act[:2500], 40, 128)
     assert summary["loss"][-1] < summary["loss"][0]
     with torch.no_grad():
         pred = model(*(torch.as_tensor(x[2500:], dtype=torch.float32) for x in (s, s2, xi)))
@@ -289,6 +289,23 @@ def test_cache_key_follows_demonstration_content(tmp_path) -> None:
     second, hit2 = load_or_train(parts, train, tmp_path)
     assert (hit1, hit2) == (False, True) and len(calls) == 1
     assert torch.equal(first["w"], second["w"]) and second["n"] == 7
+
+
+def test_an_interrupted_cache_write_leaves_the_previous_entry(tmp_path, monkeypatch) -> None:
+    parts = pretrain_key_parts("vae", demos_with(rotating_point(3, 30, 0)), "b", {}, seed=0)
+    load_or_train(parts, lambda: {"w": torch.zeros(2)}, tmp_path)
+    entry = tmp_path / f"{cache_key(parts)}.pt"
+    before = entry.read_bytes()
+    (tmp_path / f"{cache_key(parts)}.sha256").unlink()  # unrecorded: rebuilt on the next load
+
+    def killed(*args) -> None:
+        raise OSError("killed mid-write")
+
+    monkeypatch.setattr(coil.io.os, "replace", killed)
+    with pytest.raises(OSError, match="killed"):
+        load_or_train(parts, lambda: {"w": torch.ones(2)}, tmp_path)
+    assert entry.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([entry.name, entry.stem + ".json"])
 
 
 def test_sail_pretrained_vae_loads_back_identically(tmp_path) -> None:

@@ -15,19 +15,20 @@ from coil.imitation.base import (
     Rewarder,
     RewarderConfig,
     RewarderContext,
+    build_rewarder,
     make_rewarder,
     rewarder_names,
 )
 from coil.imitation.cache import array_hash, cache_key, load_or_train, pretrain_key_parts
 from coil.imitation.gail import GAIL, GAILConfig
-from coil.imitation.inverse_dynamics import InverseDynamics, pretrain_inverse_dynamics
+from coil.imitation.inverse_dynamics import InverseDynamics
 from coil.imitation.penalty import gradient_penalty
 from coil.imitation.pwil import PWIL, PWILConfig
 from coil.imitation.sail import SAIL, SAILConfig, policy_prior_loss
 from coil.imitation.vae import NextStateVAE, pretrain_vae
 
-# Every module of this package, so a rewarder in a new file (a subclass that sets ``name``) is
-# known without an edit here.
+# Every module of this package, so a rewarder in a new file (``@register_rewarder``) is known
+# without an edit here.
 for _module in pkgutil.iter_modules(__path__):
     importlib.import_module(f"{__name__}.{_module.name}")
 
@@ -47,12 +48,12 @@ __all__ = [
     "RewarderContext",
     "SAILConfig",
     "array_hash",
+    "build_rewarder",
     "cache_key",
     "gradient_penalty",
     "load_or_train",
     "make_rewarder",
     "policy_prior_loss",
-    "pretrain_inverse_dynamics",
     "pretrain_key_parts",
     "pretrain_vae",
     "rewarder_names",

@@ -64,18 +64,6 @@ class InverseDynamics(nn.Module):
     def device(self) -> torch.device:
         return self.in_mean.device
 
-    def settings(self) -> dict[str, Any]:
-        """Everything about the model that changes what training produces (for cache keys)."""
-        return {
-            "feat_dim": self.feat_dim,
-            "act_dim": self.act_dim,
-            "xi_dim": self.xi_dim,
-            "hidden": list(self.hidden),
-            "lr": self.lr,
-            "betas": list(self.betas),
-            "weight_decay": self.weight_decay,
-        }
-
     def _raw_inputs(self, feat: Tensor, next_feat: Tensor, xi: Tensor | None) -> Tensor:
         parts = [feat, next_feat - feat]
         if self.xi_dim:
@@ -120,7 +108,10 @@ class InverseDynamics(nn.Module):
         batch: int = 1024,
         refit_normalizer: bool = True,
     ) -> dict[str, Any]:
-        """Pre-train on ``(N, ·)`` arrays of imitator transitions; returns per-epoch mean loss."""
+        """Pre-train on ``(N, ·)`` arrays of imitator transitions; returns per-epoch mean loss.
+
+        SAIL pre-trains on random-action transitions (paper: 50 K steps, a random morphology
+        per episode when co-adapting; authors: 300 epochs)."""
         f = as_float_tensor(feats, self.device)
         n = as_float_tensor(next_feats, self.device)
         a = as_float_tensor(actions, self.device)
@@ -149,17 +140,3 @@ class InverseDynamics(nn.Module):
             losses.append(total / len(f))
         history = torch.stack(losses).tolist() if losses else []
         return {"loss": history, "final_loss": history[-1] if history else float("nan")}
-
-
-def pretrain_inverse_dynamics(
-    model: InverseDynamics,
-    feats: ArrayLike,
-    next_feats: ArrayLike,
-    xis: ArrayLike | None,
-    actions: ArrayLike,
-    epochs: int = 300,
-    batch: int = 1024,
-) -> dict[str, Any]:
-    """Pre-train ``g_inv`` on random-action transitions the caller collected (paper: 50 K steps,
-    a random morphology per episode when co-adapting; authors: 300 epochs)."""
-    return model.fit(feats, next_feats, xis, actions, epochs=epochs, batch=batch)

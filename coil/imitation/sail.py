@@ -52,12 +52,13 @@ from coil.imitation.base import (
     check_features,
     cuda_fused,
     mlp,
+    register_rewarder,
     seeded,
 )
 from coil.imitation.cache import load_or_train_module, pretrain_key_parts
 from coil.imitation.inverse_dynamics import InverseDynamics
 from coil.imitation.penalty import gradient_penalty
-from coil.imitation.vae import NextStateVAE
+from coil.imitation.vae import NextStateVAE, pretrain_vae
 
 REWARD_STANDARDIZE = ("batch", "demo", "none")
 _STD_EPS = 1e-8
@@ -127,6 +128,7 @@ def policy_prior_loss(
     return scaler * per_sample.mean()
 
 
+@register_rewarder("sail")
 class SAIL(Rewarder):
     """Wasserstein-critic reward plus the VAE/inverse-dynamics policy prior.
 
@@ -134,7 +136,6 @@ class SAIL(Rewarder):
     reward is available (no policy prior).
     """
 
-    name = "sail"
     config_cls = SAILConfig
     config: SAILConfig
 
@@ -316,60 +317,34 @@ class SAIL(Rewarder):
         With ``cache_dir`` the key holds the demonstrations' content hash, ``body``, the feature
         names, every training setting and ``seed``. Returns True when loaded from the cache.
         """
-        feat, nxt = demos.transitions() if hasattr(demos, "transitions") else demos
+        options = {"epochs": epochs, "batch": batch, "holdout": holdout, "patience": patience}
 
         def fit() -> Any:
             with seeded(seed, self.device):
-                return self.vae.fit(feat, nxt, epochs, batch, holdout, patience)
+                return pretrain_vae(self.vae, demos, **options)
 
         if cache_dir is None:
             fit()
             return False
         if body is None:
             raise ValueError("caching needs the body name")
-        settings = {**self.vae.settings(), "epochs": epochs, "batch": batch,
-                    "holdout": holdout, "patience": patience}  # fmt: skip
-        parts = pretrain_key_parts("sail-vae", demos, body, settings, seed)
+        parts = pretrain_key_parts(
+            "sail-vae", demos, body, {**self.vae.settings(), **options}, seed
+        )
         hit = load_or_train_module(self.vae, parts, fit, cache_dir)
         self.vae.eval()
         return hit
 
     def pretrain_inverse_dynamics(
-        self,
-        feats: ArrayLike,
-        next_feats: ArrayLike,
-        xis: ArrayLike | None,
-        actions: ArrayLike,
-        epochs: int = 300,
-        batch: int = 1024,
-        *,
-        seed: int | None = None,
-        cache_dir: str | None = None,
-        demos: Any = None,
-        body: str | None = None,
-        data_id: str | None = None,
-    ) -> bool:
-        """Pre-train ``g_inv`` on random-action transitions, optionally through the cache.
-
-        The cache key adds ``data_id`` (e.g. :func:`coil.imitation.cache.array_hash` of the
-        arrays, or a description of how they were collected) to the usual parts.
-        """
+        self, *transitions: ArrayLike | None, seed: int | None = None, **fit_options: Any
+    ) -> dict[str, Any]:
+        """Pre-train ``g_inv`` under ``seed`` on random-action ``transitions`` (``feats,
+        next_feats, xis, actions``), with ``fit_options`` as :meth:`InverseDynamics.fit` takes
+        them; returns its summary."""
         if self.g_inv is None:
             raise RuntimeError("SAIL was built without act_dim, so it has no inverse dynamics")
-        g_inv = self.g_inv
-
-        def fit() -> Any:
-            with seeded(seed, self.device):
-                return g_inv.fit(feats, next_feats, xis, actions, epochs, batch)
-
-        if cache_dir is None:
-            fit()
-            return False
-        if demos is None or body is None or data_id is None:
-            raise ValueError("caching needs demos, body and data_id")
-        settings = {**g_inv.settings(), "epochs": epochs, "batch": batch, "data_id": data_id}
-        parts = pretrain_key_parts("sail-inverse-dynamics", demos, body, settings, seed)
-        return load_or_train_module(g_inv, parts, fit, cache_dir)
+        with seeded(seed, self.device):
+            return self.g_inv.fit(*transitions, **fit_options)
 
     # ----- state -------------------------------------------------------------------------
     def _modules(self) -> dict[str, nn.Module]:

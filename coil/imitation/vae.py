@@ -120,24 +120,11 @@ class NextStateVAE(nn.Module):
             raise ValueError(f"{len(feat)} transitions are too few for holdout={holdout}")
         n_train = len(feat) - n_val
         tr_f, tr_n, va_f, va_n = feat[:n_train], nxt[:n_train], feat[n_train:], nxt[n_train:]
-        with torch.no_grad():
-            for (m, s), (mb, sb) in (
-                (standardizer_stats(tr_f), (self.in_mean, self.in_std)),
-                (standardizer_stats(tr_n - tr_f), (self.delta_mean, self.delta_std)),
-            ):
-                mb.copy_(m)
-                sb.copy_(s)
+        self._fit_standardizers(tr_f, tr_n)
         best, best_epoch, best_state, history = float("inf"), -1, None, []
         epoch = -1
         for epoch in range(epochs):
-            self.train()
-            perm = torch.randperm(n_train, device=self.device)
-            for start in range(0, n_train, batch):
-                idx = perm[start : start + batch]
-                loss, _, _ = self.loss(tr_f[idx], tr_n[idx])
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                self.optimizer.step()
+            self._train_epoch(tr_f, tr_n, batch)
             if not n_val:
                 continue
             self.eval()
@@ -158,19 +145,34 @@ class NextStateVAE(nn.Module):
             "val_mse": history,
         }
 
+    @torch.no_grad()
+    def _fit_standardizers(self, feat: Tensor, next_feat: Tensor) -> None:
+        """Input and change statistics of the training split (frozen while training)."""
+        for (m, s), (mb, sb) in (
+            (standardizer_stats(feat), (self.in_mean, self.in_std)),
+            (standardizer_stats(next_feat - feat), (self.delta_mean, self.delta_std)),
+        ):
+            mb.copy_(m)
+            sb.copy_(s)
 
-def pretrain_vae(
-    model: NextStateVAE,
-    demos: Any,
-    epochs: int = 100,
-    batch: int = 256,
-    holdout: float = 0.1,
-    patience: int = 20,
-) -> dict[str, Any]:
-    """Pre-train ``model`` on demonstrations: a ``Demonstrations`` or a ``(φ(s), φ(s'))`` pair.
+    def _train_epoch(self, feat: Tensor, next_feat: Tensor, batch: int) -> None:
+        """One pass over the training split in a random order, ``batch`` transitions a step."""
+        self.train()
+        perm = torch.randperm(len(feat), device=self.device)
+        for start in range(0, len(feat), batch):
+            idx = perm[start : start + batch]
+            loss, _, _ = self.loss(feat[idx], next_feat[idx])
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            self.optimizer.step()
+
+
+def pretrain_vae(model: NextStateVAE, demos: Any, **fit_options: Any) -> dict[str, Any]:
+    """Pre-train ``model`` on demonstrations: a ``Demonstrations`` or a ``(φ(s), φ(s'))`` pair;
+    ``fit_options`` are those of :meth:`NextStateVAE.fit`.
 
     Transitions never cross an episode boundary (``Demonstrations.transitions`` pairs frames
     within each episode).
     """
     feat, nxt = demos.transitions() if hasattr(demos, "transitions") else demos
-    return model.fit(feat, nxt, epochs=epochs, batch=batch, holdout=holdout, patience=patience)
+    return model.fit(feat, nxt, **fit_options)
