@@ -25,7 +25,6 @@ from coil.imitation import (
     gradient_penalty,
     load_or_train,
     make_rewarder,
-    pretrain_inverse_dynamics,
     pretrain_key_parts,
     pretrain_vae,
     rewarder_names,
@@ -189,7 +188,7 @@ def test_inverse_dynamics_recovers_actions_of_linear_system() -> None:
     torch.manual_seed(0)
     s, s2, xi, act = linear_system(3000, 0)
     model = InverseDynamics(F, 2, xi_dim=1, hidden=(128, 128), lr=1e-3)
-    summary = pretrain_inverse_dynamics(model, s[:2500], s2[:2500], xi[:2500], act[:2500], 40, 128)
+    summary = model.fit(s[:2500], s2[:2500], xi[:2500], act[:2500], 40, 128)
     assert summary["loss"][-1] < summary["loss"][0]
     with torch.no_grad():
         pred = model(*(torch.as_tensor(x[2500:], dtype=torch.float32) for x in (s, s2, xi)))
