@@ -3,10 +3,12 @@
 1. Updates/s of :meth:`coil.rl.sac.SAC.update` with the paper's networks (3 × 200 ReLU actor and
    twin critics; obs 17 + ξ 6, act 6) at each batch size, hidden layers in float32 and in
    bfloat16 (``hidden_dtype``): the update alone on pre-sampled batches, and replay sampling +
-   update (:func:`coil.rl.loop.sac_update`). Its FLOP rate (count: ``_common.sac_update_flops``)
-   is compared with the machine's ``torch.mm`` rate on the same layer shapes and on 1024³.
-2. Training throughput: env steps/s with one update per step, :func:`coil.rl.loop.train_sac` on
-   ``coil/Cheetah3-v0`` (ξ appended), beside Stable-Baselines3's SAC and SBX's SAC on Gymnasium's
+   update (``SAC.update(replay.sample(batch))``). Its FLOP rate (count:
+   ``_common.sac_update_flops``) is compared with the machine's ``torch.mm`` rate on the same
+   layer shapes and on 1024³.
+2. Training throughput: env steps/s with one update per step (coil's rollout, replay and SAC,
+   as expert training uses them: act, step, store, sample, update) on ``coil/Cheetah3-v0`` (ξ
+   appended), beside Stable-Baselines3's SAC and SBX's SAC on Gymnasium's
    ``HalfCheetah-v5`` configured the same (3 × 200 ReLU, batch, γ 0.97, lr 3e-4, τ 0.005,
    ``train_freq=1, gradient_steps=1``, same ``learning_starts``, automatic entropy). Each runs
    ``--learning-starts`` random steps, ``--warmup`` untimed update steps, then ``--steps`` timed
@@ -61,7 +63,7 @@ from _common import (
 )
 
 from coil.envs.registration import register_envs
-from coil.rl.loop import env_step, reset_episode, sac_update, train_sac
+from coil.envs.rollout import rollout, unit_actions
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC, SACConfig
 from coil.train.compiled_step import LearningStep
@@ -71,11 +73,6 @@ OBS, ACT, XI = 17, 6, 6
 ENV_ID = "coil/Cheetah3-v0"
 PEER_ENV_ID = "HalfCheetah-v5"
 DTYPES = ("float32", "bfloat16")
-
-
-def _no_features(obs: np.ndarray, info: dict) -> np.ndarray:
-    del obs, info
-    return np.zeros(0, np.float32)
 
 
 def _random_replay(size: int, seed: int) -> ReplayBuffer:
@@ -118,7 +115,7 @@ class UpdateRates:
             agent.update(self.batches[i % len(self.batches)])
         t1 = time.perf_counter()
         for _ in range(n):
-            sac_update(agent, self.buf)
+            agent.update(self.buf.sample(agent.config.batch_size))
         t2 = time.perf_counter()
         self.best["update_per_s"] = max(self.best["update_per_s"], n / (t1 - t0))
         self.best["sample_update_per_s"] = max(self.best["sample_update_per_s"], n / (t2 - t1))
@@ -146,14 +143,15 @@ def profile_updates(batch: int, dtype: str) -> tuple[str, list[list]]:
 
 
 class CoilSAC(Stepper):
-    """coil's SAC through :func:`coil.rl.loop.train_sac` (ξ appended), advanced in chunks."""
+    """coil's SAC (ξ appended) on one endless rollout, advanced in chunks: act, step, store,
+    then one update per step once the replay holds ``update_after`` transitions."""
 
     def __init__(self, s: PeerSettings, dtype: str, env_id: str = ENV_ID) -> None:
         self.name = f"coil SAC {'bf16' if dtype == 'bfloat16' else 'fp32'}"
         self.env_id, self.settings = env_id, s
-        self.env = gym.make(env_id)
+        self.env = unit_actions(gym.make(env_id))
         obs_dim, act_dim = self.env.observation_space.shape[0], self.env.action_space.shape[0]
-        xi_dim = len(np.atleast_1d(getattr(self.env.unwrapped, "morphology", [])))
+        self.xi = np.atleast_1d(getattr(self.env.unwrapped, "morphology", [])).astype(np.float32)
         cfg = SACConfig(
             batch_size=s.batch_size,
             hidden_sizes=s.hidden,
@@ -163,23 +161,36 @@ class CoilSAC(Stepper):
             hidden_dtype=dtype,
             seed=s.seed,
         )
-        self.agent = SAC(obs_dim, act_dim, xi_dim, cfg)
-        self.buffer = ReplayBuffer(s.total + 10, obs_dim, act_dim, xi_dim, 0, seed=s.seed)
+        self.agent = SAC(obs_dim, act_dim, len(self.xi), cfg)
+        self.buffer = ReplayBuffer(s.total + 10, obs_dim, act_dim, len(self.xi), 0, seed=s.seed)
         self.rng = np.random.default_rng(s.seed)
+        self.random_steps = 0  # uniform random actions still to take
+        self.walk = rollout(self.env, self._act, None, s.seed)
+        self.prev = next(self.walk)
 
-    def _train(self, steps: int, start_steps: int, update_after: int) -> int:
-        stats = train_sac(
-            self.env,
-            self.agent,
-            self.buffer,
-            steps,
-            start_steps=start_steps,
-            update_after=update_after,
-            feature_fn=_no_features,
-            progress=False,
-            rng=self.rng,
-        )
-        return stats.steps
+    def _act(self, obs: np.ndarray) -> np.ndarray:
+        if self.random_steps > 0:
+            return self.rng.uniform(-1.0, 1.0, self.agent.act_dim).astype(np.float32)
+        return self.agent.act(obs, self.xi)
+
+    def update(self) -> None:
+        """One learning step on a fresh replay batch."""
+        self.agent.update(self.buffer.sample(self.settings.batch_size, device=self.agent.device))
+
+    def _train(self, steps: int, random_steps: int, update_after: int) -> int:
+        self.random_steps = random_steps
+        for _ in range(steps):
+            step = next(self.walk)
+            if step.t == 0:  # the reset state of the next episode
+                self.prev, step = step, next(self.walk)
+            self.random_steps -= 1
+            if not step.diverged:
+                self.buffer.add(self.prev.obs, step.action, step.obs, self.xi, step.terminated,
+                                step.reward)  # fmt: skip
+            self.prev = step
+            if len(self.buffer) >= update_after:
+                self.update()
+        return steps
 
     def warm(self) -> None:
         s = self.settings
@@ -196,29 +207,9 @@ class CoilSACCompiled(CoilSAC):
         super().__init__(s, "float32", env_id)
         self.name = "coil SAC fp32 compiled" + ("" if mode == "default" else " (autotune)")
         self.step = LearningStep(self.agent, None, None, None, s.batch_size, s.batch_size, mode)
-        self.state = None
 
-    def _run(self, steps: int, random_steps: int, update_after: int) -> int:
-        if self.state is None:
-            seed = int(self.rng.integers(2**31))
-            self.state = reset_episode(self.env, seed, feature_fn=_no_features)
-        for i in range(steps):
-            self.state, term, trunc = env_step(
-                self.env, self.agent, self.buffer, self.state, self.rng, i < random_steps,
-                _no_features,
-            )  # fmt: skip
-            if len(self.buffer) >= update_after:
-                self.step(self.buffer.sample(self.settings.batch_size, device=self.agent.device))
-            if term or trunc:
-                self.state = reset_episode(self.env, None, feature_fn=_no_features)
-        return steps
-
-    def warm(self) -> None:
-        s = self.settings
-        self._run(s.learning_starts + s.warmup, s.learning_starts, s.learning_starts)
-
-    def advance(self, n: int) -> int:
-        return self._run(n, 0, 0)
+    def update(self) -> None:
+        self.step(self.buffer.sample(self.settings.batch_size, device=self.agent.device))
 
 
 def main() -> None:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from coil.io import load_npz, npz_bytes
 from coil.rl.replay import ReplayBuffer
 
 OBS, ACT, MORPH, FEAT = 4, 2, 3, 5
@@ -118,9 +119,9 @@ def test_state_dict_roundtrip_through_npz_without_pickle(tmp_path) -> None:
     _fill(buf, 11)  # wrapped
     buf.sample(4)  # advance the RNG
     path = tmp_path / "replay.npz"
-    buf.save(str(path))
+    path.write_bytes(npz_bytes(buf.state_dict()))  # as checkpoints write it
     other = ReplayBuffer(8, OBS, ACT, MORPH, FEAT, seed=99)
-    other.load(str(path))
+    other.load_state_dict(load_npz(path))
     assert (other.size, other.pos) == (buf.size, buf.pos)
     for a, b in zip(buf.sample(6).values(), other.sample(6).values(), strict=True):
         torch.testing.assert_close(a, b)  # same storage and same RNG stream

@@ -1,14 +1,12 @@
-"""SAC: learning, entropy tuning, checkpoints, input checks, and the training loop."""
+"""SAC: learning, entropy tuning, checkpoints, input checks (its training loop: test_expert.py)."""
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
-from coil.rl import SAC, ReplayBuffer, SACConfig, train_sac
-from coil.rl.loop import EpisodeEnd
+from coil.rl import SAC, ReplayBuffer, SACConfig
 
 RNG = np.random.default_rng(0)
 SMALL = SACConfig(batch_size=64, hidden_sizes=(32, 32), seed=0)
@@ -224,93 +222,3 @@ def test_runs_on_cuda(tmp_path) -> None:
     np.testing.assert_allclose(
         cpu.act(obs, np.ones(3), True), agent.act(obs, np.ones(3), True), atol=1e-5
     )
-
-
-# ---------------------------------------------------------------------- the training loop
-
-
-class _CountdownEnv(gym.Env):
-    """Terminates after ``horizon`` steps when ``terminate`` else truncates; has a body."""
-
-    def __init__(self, horizon: int, terminate: bool) -> None:
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
-        self.action_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
-        self.horizon, self.terminate = horizon, terminate
-        self.morphology = np.array([0.5, 1.5])
-        self.t = 0
-        self.actions: list[float] = []
-
-    def _obs(self) -> np.ndarray:
-        return np.array([self.t, -self.t], np.float32)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.t = 0
-        return self._obs(), {"features": np.array([0.0, 0.0, 0.0], np.float32)}
-
-    def step(self, action):
-        self.actions.append(float(action[0]))
-        self.t += 1
-        end = self.t >= self.horizon
-        info = {"features": np.array([self.t, 2 * self.t, 3 * self.t], np.float32)}
-        return self._obs(), 1.0, end and self.terminate, end and not self.terminate, info
-
-
-@pytest.mark.parametrize("terminate", [True, False])
-def test_train_sac_stores_terminal_but_not_truncated_as_done(terminate: bool) -> None:
-    env = _CountdownEnv(horizon=5, terminate=terminate)
-    agent = SAC(2, 1, 2, SACConfig(batch_size=8, hidden_sizes=(8,)))
-    buf = ReplayBuffer(100, 2, 1, morph_dim=2, feat_dim=3, seed=0)
-    ends: list[EpisodeEnd] = []
-    stats = train_sac(
-        env, agent, buf, total_steps=23, start_steps=10, update_after=8,
-        callback=ends.append, progress=False, rng=0,
-    )  # fmt: skip
-    assert stats.steps == 23 and stats.updates == 23 - 7 and stats.episodes == 4
-    assert stats.episode_returns == [5.0] * 4 and stats.episode_lengths == [5] * 4
-    assert [e.terminated for e in ends] == [terminate] * 4
-    assert [e.truncated for e in ends] == [not terminate] * 4
-    obs = buf.field("obs")
-    done = buf.field("done")
-    assert done.tolist() == [float(terminate and t == 4) for t in obs[:, 0]]
-    np.testing.assert_array_equal(buf.field("xi"), np.tile([0.5, 1.5], (23, 1)))
-    np.testing.assert_array_equal(buf.field("feat")[:, 0], obs[:, 0])  # φ(s) of each step
-    np.testing.assert_array_equal(buf.field("next_feat")[:, 0], obs[:, 0] + 1)  # φ(s')
-    assert max(abs(a) for a in env.actions) > 1.0  # rescaled to the [-2, 2] action box
-    assert np.all(np.abs(buf.field("action")) <= 1.0)  # the replay keeps the agent's action
-
-
-def test_train_sac_callback_can_stop_early() -> None:
-    env = _CountdownEnv(horizon=3, terminate=False)
-    agent = SAC(2, 1, 2, SACConfig(batch_size=4, hidden_sizes=(8,)))
-    buf = ReplayBuffer(100, 2, 1, 2, 3, seed=0)
-    stats = train_sac(
-        env, agent, buf, 100, start_steps=0, update_after=4, callback=lambda e: e.index < 1,
-        progress=False, rng=0,
-    )  # fmt: skip
-    assert stats.episodes == 2 and stats.steps == 6
-
-
-@pytest.mark.slow
-def test_sac_learns_pendulum() -> None:
-    """Random actions score about -1200 on Pendulum-v1; 5 000 steps of SAC reach about -150."""
-    torch.manual_seed(0)
-    env = gym.make("Pendulum-v1")
-    cfg = SACConfig(
-        batch_size=256, gamma=0.99, hidden_sizes=(64, 64), lr=1e-3, init_alpha=0.2, seed=0
-    )
-    agent = SAC(3, 1, 0, cfg)
-    buf = ReplayBuffer(10_000, 3, 1, seed=0)
-    stats = train_sac(env, agent, buf, 5_000, start_steps=1_000, update_after=1_000,
-                      progress=False, rng=0)  # fmt: skip
-    assert stats.mean_return(last=5) > -400
-    returns = []
-    for i in range(5):
-        obs, _ = env.reset(seed=1_000 + i)
-        done, ret = False, 0.0
-        while not done:
-            obs, r, terminated, truncated, _ = env.step(2.0 * agent.act(obs, deterministic=True))
-            ret += float(r)
-            done = terminated or truncated
-        returns.append(ret)
-    assert np.mean(returns) > -400, returns

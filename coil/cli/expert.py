@@ -51,7 +51,7 @@ def add_expert_parser(subparsers) -> None:
 def _train(args: argparse.Namespace) -> int:
     import torch
 
-    from coil.rl.expert import train_expert
+    from coil.train.expert import train_expert
 
     check_device(args.device, "--device")
     if args.threads:
@@ -68,7 +68,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from coil.rl.expert import record_expert
+    from coil.train.expert import record_expert
 
     check_device(args.device, "--device")
     policy = Path(args.policy)

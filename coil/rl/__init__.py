@@ -1,30 +1,10 @@
-"""Reinforcement-learning backbone: SAC over ``[obs, ξ]``, a replay with late rewards, a loop."""
+"""Reinforcement-learning backbone: SAC over ``[obs, ξ]`` and a replay with late rewards.
 
-from coil.rl.loop import (
-    EpisodeEnd,
-    EpisodeState,
-    TrainStats,
-    env_step,
-    reset_episode,
-    sac_update,
-    to_env_action,
-    train_sac,
-)
+The loops that drive them are in :mod:`coil.train`: the co-imitation loop, and expert
+training (plain SAC on an environment's own reward).
+"""
+
 from coil.rl.replay import ReplayBuffer, RewardFn
 from coil.rl.sac import SAC, SACConfig, UpdateInfo
 
-__all__ = [
-    "SAC",
-    "EpisodeEnd",
-    "EpisodeState",
-    "ReplayBuffer",
-    "RewardFn",
-    "SACConfig",
-    "TrainStats",
-    "UpdateInfo",
-    "env_step",
-    "reset_episode",
-    "sac_update",
-    "to_env_action",
-    "train_sac",
-]
+__all__ = ["SAC", "ReplayBuffer", "RewardFn", "SACConfig", "UpdateInfo"]

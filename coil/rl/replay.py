@@ -270,14 +270,6 @@ class ReplayBuffer:
         self.rng = np.random.Generator(getattr(np.random, rng_state["bit_generator"])())
         self.rng.bit_generator.state = rng_state
 
-    def save(self, path: str) -> None:
-        """Write an uncompressed ``.npz`` (no pickle)."""
-        np.savez(path, **self.state_dict())
-
-    def load(self, path: str) -> None:
-        with np.load(path, allow_pickle=False) as data:
-            self.load_state_dict({k: data[k] for k in data.files})
-
 
 def _leading_dim(fields: Mapping[str, np.ndarray | None]) -> int:
     sizes = {len(np.asarray(v)) for v in fields.values() if v is not None}

@@ -477,6 +477,12 @@ class SAC:
         state = torch.load(path, map_location=device or "cpu", weights_only=True)
         if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path} is not a SAC checkpoint")
+        return cls.from_state_dict(state, device)
+
+    @classmethod
+    def from_state_dict(cls, state: Mapping[str, Any], device: str | None = None) -> SAC:
+        """Build an agent from :meth:`state_dict` output (its config, shapes and weights),
+        optionally on another device."""
         config = SACConfig.from_dict(state["config"])
         if device is not None:
             config.device = device
