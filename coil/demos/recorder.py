@@ -8,9 +8,9 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
+import coil.version
 from coil.demos.format import Demonstrations
 from coil.envs.rollout import Policy, rollout
-from coil.version import __version__
 
 
 def record(
@@ -55,7 +55,7 @@ def record(
         "morphology_names": list(base.robot.space.names),
         "env_id": env.spec.id if env.spec is not None else None,
         "seed": seed,
-        "tool_version": __version__,
+        "tool_version": coil.version.__version__,
         "episode_returns": [round(r, 2) for r in returns],
         # a robot given by files: what rebuilds its environment
         **(

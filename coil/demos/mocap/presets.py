@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import coil.version
 from coil.demos.format import Demonstrations
 from coil.demos.mocap.amc import CMU_FPS, parse_amc
 from coil.demos.mocap.asf import parse_asf
@@ -38,7 +39,6 @@ from coil.demos.mocap.retarget import (
 )
 from coil.markers import feature_names
 from coil.robots.base import MarkerLayout
-from coil.version import __version__
 
 ENV_VAR = "COIL_CMU_DIR"
 
@@ -222,7 +222,7 @@ def from_files(
         "lowpass_hz": cutoff_hz,
         "resampling": resampling,
         "tool": "coil demos mocap",
-        "tool_version": __version__,
+        "tool_version": coil.version.__version__,
     }
     return Demonstrations(episodes, feature_names(layout), dt, provenance)
 
