@@ -122,7 +122,11 @@ def test_no_module_imports_another_modules_private_names() -> None:
     for module, path in modules().items():
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("coil"):
-                private = [a.name for a in node.names if a.name.startswith("_")]
+                private = [
+                    a.name
+                    for a in node.names
+                    if a.name.startswith("_") and not a.name.endswith("__")  # __version__ is public
+                ]
                 if private and node.module != module:
                     offenders.append(f"{module}: from {node.module} import {', '.join(private)}")
     assert not offenders, "\n".join(offenders)
