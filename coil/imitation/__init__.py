@@ -15,7 +15,6 @@ from coil.imitation.base import (
     Rewarder,
     RewarderConfig,
     RewarderContext,
-    build_rewarder,
     make_rewarder,
     rewarder_names,
 )
@@ -27,8 +26,8 @@ from coil.imitation.pwil import PWIL, PWILConfig
 from coil.imitation.sail import SAIL, SAILConfig, policy_prior_loss
 from coil.imitation.vae import NextStateVAE, pretrain_vae
 
-# Every module of this package, so a rewarder in a new file (``@register_rewarder``) is known
-# without an edit here.
+# Every module of this package, so a rewarder in a new file (a subclass that sets ``name``) is
+# known without an edit here.
 for _module in pkgutil.iter_modules(__path__):
     importlib.import_module(f"{__name__}.{_module.name}")
 
@@ -48,7 +47,6 @@ __all__ = [
     "RewarderContext",
     "SAILConfig",
     "array_hash",
-    "build_rewarder",
     "cache_key",
     "gradient_penalty",
     "load_or_train",

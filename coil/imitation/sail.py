@@ -52,7 +52,6 @@ from coil.imitation.base import (
     check_features,
     cuda_fused,
     mlp,
-    register_rewarder,
     seeded,
 )
 from coil.imitation.cache import load_or_train_module, pretrain_key_parts
@@ -128,7 +127,6 @@ def policy_prior_loss(
     return scaler * per_sample.mean()
 
 
-@register_rewarder("sail")
 class SAIL(Rewarder):
     """Wasserstein-critic reward plus the VAE/inverse-dynamics policy prior.
 
@@ -136,6 +134,7 @@ class SAIL(Rewarder):
     reward is available (no policy prior).
     """
 
+    name = "sail"
     config_cls = SAILConfig
     config: SAILConfig
 
