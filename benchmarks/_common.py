@@ -25,10 +25,16 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
+
+from coil.demos.format import Demonstrations
+from coil.demos.recorder import record
+from coil.tasks import SHIPPED_DEMOS
 
 PAPER_HIDDEN = (200, 200, 200)
 
@@ -299,8 +305,6 @@ class SB3Stepper(Stepper):
     """Stable-Baselines3 (or SBX, same API) SAC, configured like coil's; ``learn`` in chunks."""
 
     def __init__(self, cls: Any, name: str, env_id: str, s: PeerSettings) -> None:
-        import gymnasium as gym
-
         self.name, self.env_id, self.settings = name, env_id, s
         self.model = cls(
             "MlpPolicy",
@@ -415,3 +419,14 @@ def ratio(a: float | None, b: float | None) -> float | None:
 
 def fmt(x: float | None, spec: str = ".1f") -> str:
     return "n/a" if x is None or (isinstance(x, float) and np.isnan(x)) else format(x, spec)
+
+
+def load_demos(path: str | None, seed: int) -> Demonstrations:
+    """The shipped cheetah2 demonstrations, or a few recorded random-policy episodes."""
+    file = Path(path) if path else SHIPPED_DEMOS / "cheetah2_expert.npz"
+    if file.exists():
+        return Demonstrations.load(file)
+    print(f"({file} missing: recording 3 random-policy episodes of coil/Cheetah2-v0 instead)")
+    env = gym.make("coil/Cheetah2-v0")
+    rng = np.random.default_rng(seed)
+    return record(env, lambda obs: rng.uniform(-1, 1, env.action_space.shape), 3, seed=seed)

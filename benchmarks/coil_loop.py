@@ -60,6 +60,7 @@ from _common import (
     PAPER_HIDDEN,
     PeerSettings,
     fmt,
+    load_demos,
     profile_top,
     ratio,
     sb3_stepper,
@@ -70,7 +71,6 @@ from _common import (
 from coil.config import RunConfig
 from coil.demos.format import Demonstrations
 from coil.envs.registration import register_envs
-from coil.tasks import SHIPPED_DEMOS
 from coil.train.callbacks import Callback
 from coil.train.loop import CoImitation
 
@@ -94,21 +94,6 @@ SECTION_NOTES = {
     "evaluate": "5 episodes of the best body + distances",
     "checkpoint": "agent, rewarder, replay, state",
 }
-
-
-def load_demos(path: str | None, seed: int) -> Demonstrations:
-    """The shipped cheetah2 demonstrations, or a few recorded random-policy episodes."""
-    file = Path(path) if path else SHIPPED_DEMOS / "cheetah2_expert.npz"
-    if file.exists():
-        return Demonstrations.load(file)
-    import gymnasium as gym
-
-    from coil.demos.recorder import record
-
-    print(f"({file} missing: recording 3 random-policy episodes of coil/Cheetah2-v0 instead)")
-    env = gym.make("coil/Cheetah2-v0")
-    rng = np.random.default_rng(seed)
-    return record(env, lambda obs: rng.uniform(-1, 1, env.action_space.shape), 3, seed=seed)
 
 
 def make_config(batch: int, args: argparse.Namespace, compile_: str = "off") -> RunConfig:

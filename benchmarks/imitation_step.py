@@ -41,12 +41,12 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 from _common import (
     PAPER_HIDDEN,
     PeerSettings,
     Stepper,
     fmt,
+    load_demos,
     profile_rows,
     ratio,
     sb3_stepper,
@@ -55,9 +55,7 @@ from _common import (
 )
 
 from coil.config import RunConfig
-from coil.demos.format import Demonstrations
 from coil.envs.registration import register_envs
-from coil.tasks import SHIPPED_DEMOS
 from coil.train.callbacks import Callback
 from coil.train.loop import CoImitation
 
@@ -65,21 +63,6 @@ register_envs()  # the coil/... Gymnasium ids
 TASK = "cheetah-2to3"
 METHODS = ("sail", "gail")
 COMPILED = ("sail",)  # methods the fused step covers
-
-
-def load_demos(path: str | None, seed: int) -> Demonstrations:
-    """The shipped cheetah2 demonstrations, or a few recorded random-policy episodes."""
-    file = Path(path) if path else SHIPPED_DEMOS / "cheetah2_expert.npz"
-    if file.exists():
-        return Demonstrations.load(file)
-    import gymnasium as gym
-
-    from coil.demos.recorder import record
-
-    print(f"({file} missing: recording 3 random-policy episodes of coil/Cheetah2-v0 instead)")
-    env = gym.make("coil/Cheetah2-v0")
-    rng = np.random.default_rng(seed)
-    return record(env, lambda obs: rng.uniform(-1, 1, env.action_space.shape), 3, seed=seed)
 
 
 def make_config(
