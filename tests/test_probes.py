@@ -1,8 +1,8 @@
 """Probe episodes (issue 23): candidate bodies scored with the current policy between blocks.
 
 What must hold (besides tests/test_same_behaviour.py: without probes a run is the one recorded
-before probes existed, and runs no probe code): probes never reach the replay, the rewarder or SAC (networks bit-identical when
-the training bodies are forced equal); probe observations are in BO's history with their flag;
+before probes existed, and runs no probe code): probes never reach the replay, the rewarder or
+SAC (networks bit-identical when the training bodies are forced equal); probe observations are in BO's history with their flag;
 a run SIGKILLed during a probe resumes to the uninterrupted run's tables.
 """
 
