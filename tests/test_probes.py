@@ -2,8 +2,9 @@
 
 What must hold (besides tests/test_same_behaviour.py: without probes a run is the one recorded
 before probes existed, and runs no probe code): probes never reach the replay, the rewarder or
-SAC (networks bit-identical when the training bodies are forced equal); probe observations are in BO's history with their flag;
-a run SIGKILLed during a probe resumes to the uninterrupted run's tables.
+SAC (networks bit-identical when the training bodies are forced equal); probe observations are
+in BO's history with their flag; a run SIGKILLed during a probe resumes to the uninterrupted
+run's tables.
 """
 
 from __future__ import annotations
