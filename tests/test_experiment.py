@@ -184,7 +184,7 @@ def _tensorboard_scalars(directory: Path) -> dict[tuple[str, int], float]:
 
 
 def _assert_same_tree(a, b, where: str) -> None:
-    """Nested dicts / lists of tensors and plain values, compared exactly."""
+    """Nested dicts / lists of tensors, arrays and plain values, compared exactly."""
     import torch
 
     if isinstance(a, torch.Tensor):
@@ -197,6 +197,8 @@ def _assert_same_tree(a, b, where: str) -> None:
         assert len(a) == len(b), where
         for i, (x, y) in enumerate(zip(a, b, strict=True)):
             _assert_same_tree(x, y, f"{where}[{i}]")
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b, err_msg=where)
     else:
         assert a == b, where
 

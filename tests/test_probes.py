@@ -22,6 +22,7 @@ import torch
 from test_experiment import (
     EPISODE,
     _assert_same_outputs,
+    _assert_same_tree,
     _csv_without_wall,
     _tensorboard_scalars,
     _train_cmd,
@@ -62,23 +63,6 @@ def _state_arrays(loop: CoImitation) -> dict:
     }
 
 
-def _assert_same(a, b, where: str) -> None:
-    if isinstance(a, torch.Tensor):
-        assert torch.equal(a, torch.as_tensor(b)), where
-    elif isinstance(a, dict):
-        assert a.keys() == b.keys(), where
-        for k in a:
-            _assert_same(a[k], b[k], f"{where}.{k}")
-    elif isinstance(a, list | tuple):
-        assert len(a) == len(b), where
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _assert_same(x, y, f"{where}[{i}]")
-    elif isinstance(a, np.ndarray):
-        np.testing.assert_array_equal(a, b, err_msg=where)
-    else:
-        assert a == b, where
-
-
 def test_probes_leave_the_replay_the_rewarder_and_sac_untouched(tmp_path, gait_demos):
     demos = Demonstrations.load(gait_demos)
     config = tiny_config("coil", 8 * EPISODE)
@@ -105,7 +89,7 @@ def test_probes_leave_the_replay_the_rewarder_and_sac_untouched(tmp_path, gait_d
             tmp_path / "p2" / "run" / f"{name}.csv"
         ), name
     assert len(off.replay) == len(on.replay) == 8 * EPISODE
-    _assert_same(_state_arrays(off), _state_arrays(on), "state")
+    _assert_same_tree(_state_arrays(off), _state_arrays(on), "state")
 
 
 # ------------------------------------------------------------------ BO's history
