@@ -9,7 +9,20 @@ Every feature is named ``limb/marker/quantity/axis``:
   divided by the limb's cumulative segment length from the base up to that marker, measured at the
   body's reference pose), ``vel_abs`` (world linear velocity) and ``vel_rel`` (minus the base's
   velocity).
-- ``axis`` is ``x``, ``y`` or ``z`` of the world frame (x forward, z up).
+- ``axis`` is ``x``, ``y`` or ``z`` of the world frame (x forward, z up), or, in the heading
+  frame, ``hx``, ``hy`` or ``hz`` (below).
+
+**Frames.** In the world frame (the default) a robot that turns changes its features by turning:
+the distance then measures its heading, not its gait. The heading frame takes that out: every
+site position and velocity is first expressed in the root's yaw frame, whose origin is the root
+marker's ground point (its x and y, height 0) and whose axes are the root's heading ``hx`` (along
+the ground), ``hy`` (left of it) and ``hz`` (the world's z: heights stay heights). The yaw is the
+rotation about world z that, after a tilt about a horizontal axis, makes the root body's
+orientation, ``q = q_z(yaw) · q_tilt``: ``yaw = 2·atan2(q_z, q_w)``; a planar robot that pitches
+about y (the cheetahs, the walker) has yaw 0, so its relative features are the world frame's
+under other names. A state rotated about world z has the same heading-frame table (tested).
+The axis names differ between frames, so demonstrations recorded in one frame are refused, by
+name, by a run that compares features in the other.
 
 The full table of a body holds every quantity of every non-base marker, then
 ``torso/root/vel_abs/*`` (the torso's absolute velocity, the forward motion) and, where the body
@@ -20,6 +33,7 @@ they share.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -29,6 +43,8 @@ import numpy as np
 from coil.robots.base import MarkerLayout
 
 AXES = ("x", "y", "z")
+HEADING_AXES = ("hx", "hy", "hz")
+FRAMES = ("world", "heading")
 QUANTITIES = ("pos_abs", "pos_rel", "pos_norm", "vel_abs", "vel_rel")
 _P1 = np.array([1, 2, 0])  # index permutations for a vectorised cross product
 _P2 = np.array([2, 0, 1])
@@ -36,16 +52,24 @@ POSITION_FLAVOURS = ("abs", "rel", "norm")
 VELOCITY_FLAVOURS = ("abs", "rel")
 
 
-def feature_names(layout: MarkerLayout) -> tuple[str, ...]:
-    """The full, ordered feature table of a body with this marker layout."""
+def frame_axes(frame: str) -> tuple[str, str, str]:
+    """The axis names of ``frame`` (``world``: x, y, z; ``heading``: hx, hy, hz)."""
+    if frame not in FRAMES:
+        raise ValueError(f"feature frame {frame!r} is not one of {FRAMES}")
+    return AXES if frame == "world" else HEADING_AXES
+
+
+def feature_names(layout: MarkerLayout, frame: str = "world") -> tuple[str, ...]:
+    """The full, ordered feature table of a body with this marker layout, in ``frame``."""
+    axes = frame_axes(frame)
     names = []
     for limb in layout.limbs:
         for marker in limb.markers[1:]:
             for quantity in QUANTITIES:
-                names.extend(f"{limb.name}/{marker}/{quantity}/{a}" for a in AXES)
-    names.extend(f"torso/root/vel_abs/{a}" for a in AXES)
+                names.extend(f"{limb.name}/{marker}/{quantity}/{a}" for a in axes)
+    names.extend(f"torso/root/vel_abs/{a}" for a in axes)
     if layout.head_site is not None:
-        names.extend(f"torso/head/pos_rel/{a}" for a in AXES)
+        names.extend(f"torso/head/pos_rel/{a}" for a in axes)
     return tuple(names)
 
 
@@ -70,6 +94,9 @@ class FeatureSelection:
         positions / velocities: flavour of each, or ``None`` to leave that quantity out.
         torso_velocity: include ``torso/root/vel_abs``.
         head: include ``torso/head/pos_rel``.
+        frame: ``world`` (x, y, z) or ``heading`` (hx, hy, hz: the root's yaw frame, for a
+            robot that turns; see the module's docstring). The environment must compute its
+            table in the same frame (``feature_frame``).
     """
 
     markers: tuple[str, ...] | None = None
@@ -78,8 +105,10 @@ class FeatureSelection:
     velocities: str | None = "rel"
     torso_velocity: bool = False
     head: bool = False
+    frame: str = "world"
 
     def __post_init__(self) -> None:
+        frame_axes(self.frame)  # the error names the frames
         if self.positions is not None and self.positions not in POSITION_FLAVOURS:
             raise ValueError(
                 f"positions flavour {self.positions!r} is not one of {POSITION_FLAVOURS} (or None)"
@@ -99,6 +128,7 @@ class FeatureSelection:
             if missing:
                 raise ValueError(f"limbs {missing} are not in this body's layout {sorted(known)}")
             limbs = tuple(limb for limb in limbs if limb.name in self.limbs)
+        axes = frame_axes(self.frame)
         quantities = []
         if self.positions is not None:
             quantities.append(f"pos_{self.positions}")
@@ -114,14 +144,14 @@ class FeatureSelection:
                         f"(its markers: {limb.markers[1:]})"
                     )
                 for quantity in quantities:
-                    names.extend(f"{limb.name}/{marker}/{quantity}/{a}" for a in AXES)
+                    names.extend(f"{limb.name}/{marker}/{quantity}/{a}" for a in axes)
         if self.torso_velocity:
-            names.extend(f"torso/root/vel_abs/{a}" for a in AXES)
+            names.extend(f"torso/root/vel_abs/{a}" for a in axes)
         if self.head:
             if layout.head_site is None:
                 raise ValueError("head features requested but this body has no head marker")
-            names.extend(f"torso/head/pos_rel/{a}" for a in AXES)
-        table = feature_names(layout)
+            names.extend(f"torso/head/pos_rel/{a}" for a in axes)
+        table = feature_names(layout, self.frame)
         return tuple(n for n in table if n in set(names))
 
     def to_json(self) -> dict:
@@ -132,6 +162,7 @@ class FeatureSelection:
             "velocities": self.velocities,
             "torso_velocity": self.torso_velocity,
             "head": self.head,
+            "frame": self.frame,
         }
 
 
@@ -152,12 +183,14 @@ class MarkerReader:
 
     Built once per model (cheap); :meth:`read` costs a few microseconds. The caller must have
     refreshed kinematics and body velocities for the current state (``mj_kinematics``,
-    ``mj_comPos``, ``mj_comVel`` — see :func:`refresh_kinematics`).
+    ``mj_comPos``, ``mj_comVel`` — see :func:`refresh_kinematics`). ``frame``: ``world`` or
+    ``heading`` (the module's docstring); the heading frame costs one small rotation per read.
     """
 
-    def __init__(self, model: mujoco.MjModel, layout: MarkerLayout) -> None:
+    def __init__(self, model: mujoco.MjModel, layout: MarkerLayout, frame: str = "world") -> None:
         self.layout = layout
-        self.names = feature_names(layout)
+        self.frame = frame
+        self.names = feature_names(layout, frame)
 
         def site_id(name: str) -> int:
             i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
@@ -173,6 +206,7 @@ class MarkerReader:
         self._markers = np.array(marker_sites)
         self._bases = np.array(base_sites)
         self._root = site_id(layout.root_site)
+        self._root_body = int(model.site_bodyid[self._root])
         self._head = None if layout.head_site is None else site_id(layout.head_site)
         sites = np.unique(
             np.concatenate(
@@ -251,7 +285,21 @@ class MarkerReader:
         # Linear velocity of each site: v + ω × offset (what mj_objectVelocity computes).
         w = cvel[:, :3]
         vel = cvel[:, 3:] + w[:, _P1] * off[:, _P2] - w[:, _P2] * off[:, _P1]
+        if self.frame == "heading":
+            pos, vel = self._to_heading(data, pos, vel)
         return self._map @ np.concatenate((pos.ravel(), vel.ravel()))
+
+    def _to_heading(
+        self, data: mujoco.MjData, pos: np.ndarray, vel: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Site positions and velocities (rows) in the root's yaw frame: positions from the
+        root marker's ground point, both rotated by minus the root's yaw about world z."""
+        q = data.xquat[self._root_body]
+        yaw = 2.0 * math.atan2(q[3], q[0])  # the twist about z of q = q_z(yaw) · q_tilt
+        c, s = math.cos(yaw), math.sin(yaw)
+        rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # R_z(yaw)
+        ground = pos[self._root_slot] * np.array([1.0, 1.0, 0.0])
+        return (pos - ground) @ rotation, vel @ rotation  # rows times R: R^T applied to each
 
 
 def refresh_kinematics(model: mujoco.MjModel, data: mujoco.MjData) -> None:

@@ -16,7 +16,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from coil.markers import MarkerReader, refresh_kinematics
+from coil.markers import MarkerReader, frame_axes, refresh_kinematics
 from coil.robots.base import Robot
 
 _INSTABILITY_WARNINGS = (
@@ -76,7 +76,8 @@ class MorphologyEnv(gym.Env):
     ``DataCollector`` need one structure per episode):
 
     - ``features``: the full marker feature table (see :mod:`coil.markers`); ``feature_names``
-      names its columns;
+      names its columns; ``feature_frame="heading"`` computes it in the root's yaw frame (axes
+      ``hx``, ``hy``, ``hz``), the same for a state rotated about world z;
     - ``morphology``: ξ of the body being simulated (a copy);
     - ``diverged``: whether this step's state went non-finite (always ``False`` at ``reset``);
     - the task's terms (``x_position``, ``x_velocity``, ``reward_forward``, ...): at ``reset``
@@ -106,8 +107,11 @@ class MorphologyEnv(gym.Env):
         reset_noise_scale: float = 0.1,
         width: int = 480,
         height: int = 480,
+        feature_frame: str = "world",
     ) -> None:
         self.robot = robot
+        frame_axes(feature_frame)  # an unknown frame is one line naming the frames
+        self.feature_frame = feature_frame
         self._morphology = (
             robot.space.default
             if morphology is None
@@ -143,7 +147,7 @@ class MorphologyEnv(gym.Env):
     def _load(self, xi: np.ndarray) -> None:
         self.model = self.robot.build(xi)
         self.data = mujoco.MjData(self.model)
-        self.markers = MarkerReader(self.model, self.robot.layout)
+        self.markers = MarkerReader(self.model, self.robot.layout, self.feature_frame)
         self.init_qpos = self.data.qpos.copy()
         self.init_qvel = self.data.qvel.copy()
         self._height_dof = root_height_dof(self.model)
