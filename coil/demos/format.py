@@ -1,14 +1,20 @@
 """Demonstrations: episodes of named marker features, stored as ``.npz`` without pickle.
 
-File layout (format version 1), all arrays plain numeric or unicode so ``np.load`` needs no
-pickle:
+File layout, all arrays plain numeric or unicode so ``np.load`` needs no pickle:
 
 - ``metadata``: a 0-d unicode array holding JSON — ``format``, ``format_version``,
   ``feature_names``, ``dt`` (seconds per frame), ``episode_lengths``, ``terminated`` (per episode)
   and ``provenance`` (source, body, morphology, seed, tool version, and any extras such as mocap
-  subject/trial and source file hashes);
+  subject/trial and source file hashes); version 2 adds ``recorded``, the names below;
 - ``episode_000``, ``episode_001``, ...: float64 arrays of shape ``(T_i, F)``, one row per visited
-  state (including the initial state, so ``T_i`` is the number of steps + 1).
+  state (including the initial state, so ``T_i`` is the number of steps + 1);
+- version 2 only, for each name in ``recorded``: ``NAME_000``, ... — what a policy's recording
+  holds beside the features, so other tools can train from the file (:data:`RECORDED`):
+  ``observations`` and ``qpos``/``qvel`` (the MuJoCo state) per visited state, ``actions`` and
+  ``rewards`` per step.
+
+A file without recorded arrays (mocap, or anything built from features) is written as version 1,
+byte for byte what coil wrote before version 2, so older coils still read it; both load.
 """
 
 from __future__ import annotations
@@ -28,7 +34,12 @@ from coil.io import sha256_bytes, write_bytes_atomic
 from coil.markers import column_indices, is_position
 
 FORMAT = "coil-demonstrations"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions this coil reads (1: features only).
+READ_VERSIONS = (1, 2)
+#: Arrays a recording may hold beside the features, each with how many frames fewer than the
+#: features' it has (a step's action and reward lie between two visited states).
+RECORDED = {"observations": 0, "actions": 1, "rewards": 1, "qpos": 0, "qvel": 0}
 _QUOTED = 200  # characters of a library error a message quotes
 
 
@@ -47,10 +58,16 @@ class Demonstrations:
     terminated: list[bool] | None = None
     # Where the set was read from ({"path", "sha256"} of the file), or None (built in memory).
     source: dict[str, str] | None = field(default=None, compare=False, repr=False)
+    # Name (a key of RECORDED) → one float64 array per episode: what a recording kept beside
+    # the features (empty: features only, as from mocap).
+    recorded: dict[str, list[np.ndarray]] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         self.feature_names = tuple(self.feature_names)
         self.episodes = [np.asarray(e, dtype=np.float64) for e in self.episodes]
+        self.recorded = {
+            k: [np.asarray(a, dtype=np.float64) for a in v] for k, v in self.recorded.items()
+        }
         if self.terminated is None:
             self.terminated = [False] * len(self.episodes)
         self.validate()
@@ -84,6 +101,35 @@ class Demonstrations:
                     f"{name} has a non-finite value at frame {row}, feature "
                     f"{self.feature_names[col]!r}"
                 )
+        for key, arrays in self.recorded.items():
+            self._check_recorded(where, key, arrays)
+
+    def _check_recorded(self, where: str, key: str, arrays: list[np.ndarray]) -> None:
+        """One recorded array per episode, of the episode's length less RECORDED[key] frames,
+        the same width in every episode, finite."""
+        if key not in RECORDED:
+            raise DemonstrationFormatError(
+                f"{where}: recorded array {key!r} is not one of {sorted(RECORDED)}"
+            )
+        if len(arrays) != len(self.episodes):
+            raise DemonstrationFormatError(
+                f"{where}: {key} has {len(arrays)} arrays for {len(self.episodes)} episodes"
+            )
+        ndim = 1 if key == "rewards" else 2
+        for i, (a, ep) in enumerate(zip(arrays, self.episodes, strict=True)):
+            frames = len(ep) - RECORDED[key]
+            width = a.shape[1:] if i == 0 else arrays[0].shape[1:]
+            if a.ndim != ndim or a.shape[0] != frames or a.shape[1:] != width:
+                expected = (frames, *width) if ndim == 2 else (frames,)
+                raise DemonstrationFormatError(
+                    f"{where}: {key}_{i:03d} has shape {a.shape}, expected {expected} "
+                    f"(episode_{i:03d} has {len(ep)} frames)"
+                )
+            if not np.all(np.isfinite(a)):
+                raise DemonstrationFormatError(
+                    f"{where}: {key}_{i:03d} has a non-finite value at frame "
+                    f"{np.argwhere(~np.isfinite(a))[0][0]}"
+                )
 
     # ----- views --------------------------------------------------------------------------
     @property
@@ -103,6 +149,7 @@ class Demonstrations:
             dict(self.provenance),
             list(self.terminated),
             self.source,
+            {k: list(v) for k, v in self.recorded.items()},
         )
 
     def positions(self) -> Demonstrations:
@@ -134,14 +181,18 @@ class Demonstrations:
         self.validate()
         meta = {
             "format": FORMAT,
-            "format_version": FORMAT_VERSION,
+            "format_version": FORMAT_VERSION if self.recorded else 1,
             "feature_names": list(self.feature_names),
             "dt": self.dt,
             "episode_lengths": [int(len(e)) for e in self.episodes],
             "terminated": [bool(t) for t in self.terminated],
-            "provenance": _jsonable(self.provenance),
+            "provenance": jsonable(self.provenance),
         }
+        if self.recorded:
+            meta["recorded"] = list(self.recorded)
         arrays = {f"episode_{i:03d}": ep for i, ep in enumerate(self.episodes)}
+        for key, values in self.recorded.items():
+            arrays.update({f"{key}_{i:03d}": a for i, a in enumerate(values)})
         buf = io.BytesIO()
         np.savez_compressed(buf, metadata=np.array(json.dumps(meta)), **arrays)
         write_bytes_atomic(path, buf.getvalue())
@@ -170,7 +221,7 @@ class Demonstrations:
                 f"{path}: not a readable .npz file ({one_line(exc, _QUOTED)})"
             ) from None
         with archive:
-            meta, episodes = _read_archive(path, archive)
+            meta, episodes, recorded = _read_archive(path, archive)
         try:
             demos = cls(
                 episodes,
@@ -178,6 +229,7 @@ class Demonstrations:
                 float(meta["dt"]),
                 meta.get("provenance", {}),
                 meta.get("terminated"),
+                recorded=recorded,
             )
         except DemonstrationFormatError as exc:
             raise DemonstrationFormatError(f"{path}: {exc}") from None
@@ -201,23 +253,43 @@ def _member(path: str, archive: Any, key: str) -> np.ndarray:
     return value
 
 
-def _read_archive(path: str, archive: Any) -> tuple[dict[str, Any], list[np.ndarray]]:
-    """The checked metadata and episode arrays of an open ``.npz``."""
+def _read_archive(
+    path: str, archive: Any
+) -> tuple[dict[str, Any], list[np.ndarray], dict[str, list[np.ndarray]]]:
+    """The checked metadata, episode arrays and recorded arrays of an open ``.npz``."""
     files = list(archive.files)
     meta = _read_metadata(path, archive, files)
     _check_metadata(path, meta)
     lengths = meta["episode_lengths"]
-    listed = {f"episode_{i:03d}" for i in range(len(lengths))}
+    recorded_names = meta.get("recorded", [])
+    listed = {f"{k}_{i:03d}" for k in ["episode", *recorded_names] for i in range(len(lengths))}
     extra = sorted(f for f in files if f != "metadata" and f not in listed)
     if extra:
         raise DemonstrationFormatError(
             f"{path}: field {extra[0]!r} is not listed in metadata.episode_lengths "
-            f"({len(lengths)} episodes listed)"
+            f"({len(lengths)} episodes listed) and metadata.recorded ({recorded_names})"
         )
     width = len(meta["feature_names"])
-    return meta, [
-        _read_episode(path, archive, files, i, lengths, width) for i in range(len(lengths))
-    ]
+    episodes = [_read_episode(path, archive, files, i, lengths, width) for i in range(len(lengths))]
+    recorded = {
+        key: [_read_recorded(path, archive, files, key, i) for i in range(len(lengths))]
+        for key in recorded_names
+    }
+    return meta, episodes, recorded
+
+
+def _read_recorded(path: str, archive: Any, files: list[str], key: str, i: int) -> np.ndarray:
+    """Recorded array ``key`` of episode ``i``: present and numeric (shapes are checked with the
+    episodes, by :meth:`Demonstrations.validate`)."""
+    name = f"{key}_{i:03d}"
+    if name not in files:
+        raise DemonstrationFormatError(f"{path}: field {name!r} is missing (metadata.recorded)")
+    value = _member(path, archive, name)
+    if value.dtype.kind not in "fiu":
+        raise DemonstrationFormatError(
+            f"{path}: field {name!r} is a {value.dtype} array, expected float64"
+        )
+    return value
 
 
 def _read_metadata(path: str, archive: Any, files: list[str]) -> Any:
@@ -245,11 +317,13 @@ def _read_metadata(path: str, archive: Any, files: list[str]) -> Any:
             f"{path}: metadata.format is {meta.get('format')!r}, expected {FORMAT!r}"
         )
     version = meta.get("format_version")
-    if version != FORMAT_VERSION:
+    if isinstance(version, bool) or version not in READ_VERSIONS:
         raise DemonstrationFormatError(
-            f"{path}: metadata.format_version is {version!r}; this coil reads version "
-            f"{FORMAT_VERSION}"
+            f"{path}: metadata.format_version is {version!r}; this coil reads versions "
+            f"{', '.join(map(str, READ_VERSIONS))}"
         )
+    if version == 1 and "recorded" in meta:
+        raise DemonstrationFormatError(f"{path}: metadata.recorded needs format_version 2")
     return meta
 
 
@@ -280,6 +354,15 @@ def _check_metadata(path: str, meta: dict[str, Any]) -> None:
         raise DemonstrationFormatError(f"{path}: metadata.terminated must be a list of booleans")
     if not isinstance(meta.get("provenance", {}), dict):
         raise DemonstrationFormatError(f"{path}: metadata.provenance must be a JSON object")
+    recorded = meta.get("recorded", [])
+    if (
+        not isinstance(recorded, list)
+        or not all(isinstance(k, str) and k in RECORDED for k in recorded)
+        or len(set(recorded)) != len(recorded)
+    ):
+        raise DemonstrationFormatError(
+            f"{path}: metadata.recorded must list distinct names of {sorted(RECORDED)}"
+        )
 
 
 def _read_episode(
@@ -305,11 +388,13 @@ def _read_episode(
     return ep
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """``value`` with NumPy arrays and scalars as lists and numbers, so JSON can hold it (a
+    provenance written here or into a Minari dataset's metadata)."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
