@@ -437,7 +437,7 @@ def test_manifest_of_the_finished_run_verifies(workspace):
     run = workspace / "run"
     manifest = Manifest.read(run)
     assert set(manifest.verify_all()) >= {"config.json", "policy.pt", "summary.json"}
-    assert manifest.data["demonstrations"]["path"] == str(workspace / "demos.npz")
+    assert manifest.data["demonstrations"]["path"] == "../demos.npz"  # relative to the run
     assert len(Manifest.read(run / "checkpoint", "coil-checkpoint-manifest").verify_all()) == 4
 
 

@@ -16,10 +16,20 @@ import numpy as np
 import pytest
 
 from coil.cli import main
+from coil.demos.format import Demonstrations
 from coil.demos.recorder import record
 from coil.envs import register_envs
+from coil.errors import RunDirectoryError
 from coil.io import sha256_file
-from coil.runs.manifest import CHECKPOINT_FORMAT, Manifest
+from coil.runs.manifest import (
+    CHECKPOINT_FORMAT,
+    Manifest,
+    portable_path,
+    record_run_start,
+    resolve_recorded_path,
+    run_demonstrations,
+)
+from coil.tasks import SHIPPED_DEMOS
 
 register_envs()  # the coil/... ids used by gym.make below
 
@@ -81,7 +91,9 @@ def assert_manifest_verifies(run: Path, demos: Path) -> None:
     verified = set(manifest.verify_all())
     assert {"config.json", "policy.pt", "summary.json", "final_morphology.json"} <= verified
     record = manifest.data["demonstrations"]
-    assert record["path"] == str(demos) and record["sha256"] == sha256_file(demos)
+    assert record["path"] == os.path.relpath(demos, run)  # relative: the two move together
+    assert resolve_recorded_path(run, record["path"]).resolve() == demos.resolve()
+    assert record["sha256"] == sha256_file(demos)
     checkpoint = Manifest.read(run / "checkpoint", CHECKPOINT_FORMAT)
     assert set(checkpoint.verify_all()) == CHECKPOINT_FILES
 
@@ -136,3 +148,74 @@ def test_manifest_verifies_after_sigkill_and_resume(setup):
     assert_manifest_verifies(setup / "run", setup / "demos.npz")
     summary = json.loads((setup / "run" / "summary.json").read_text())
     assert summary["steps"] == steps
+
+
+# ------------------------------------------------------------- where the demonstrations are
+def _started_run(run: Path, demos_path: Path) -> Demonstrations:
+    """A run directory whose manifest records ``demos_path`` as a fresh run would."""
+    demos = Demonstrations.load(demos_path)
+    run.mkdir(parents=True)
+    record_run_start(run, demos, b"{}")
+    return demos
+
+
+def test_a_shipped_file_is_recorded_relative_to_the_package(tmp_path):
+    shipped = SHIPPED_DEMOS / "cheetah2_expert.npz"
+    assert portable_path(shipped, tmp_path) == "package:demos/cheetah2_expert.npz"
+    demos = _started_run(tmp_path / "run", shipped)
+    record = Manifest.read(tmp_path / "run").data["demonstrations"]
+    assert record["path"] == "package:demos/cheetah2_expert.npz"
+    loaded = run_demonstrations(tmp_path / "run")
+    assert loaded.content_hash() == demos.content_hash()
+    assert Path(loaded.source["path"]) == shipped
+
+
+def test_a_run_moved_with_its_demonstrations_still_finds_them(tmp_path):
+    """Another file is recorded relative to the run: a folder moved (or committed and cloned)
+    whole keeps working, where an absolute path would point at the old place."""
+    (tmp_path / "a").mkdir()
+    record(gym.make("coil/Cheetah2-v0", max_episode_steps=5), lambda o: np.zeros(4), 1).save(
+        tmp_path / "a" / "demos.npz"
+    )
+    demos = _started_run(tmp_path / "a" / "runs" / "r", tmp_path / "a" / "demos.npz")
+    assert Manifest.read(tmp_path / "a" / "runs" / "r").data["demonstrations"]["path"] == (
+        "../../demos.npz"
+    )
+    (tmp_path / "a").rename(tmp_path / "b")
+    loaded = run_demonstrations(tmp_path / "b" / "runs" / "r")
+    assert loaded.content_hash() == demos.content_hash()
+    assert Path(loaded.source["path"]) == (tmp_path / "b" / "demos.npz").resolve()
+
+
+def _with_recorded_path(run: Path, path: str) -> None:
+    manifest = Manifest.read(run)
+    manifest.data["demonstrations"]["path"] = path  # as an older coil wrote it
+    manifest.write()
+
+
+def test_an_old_absolute_path_falls_back_to_the_shipped_file_with_a_note(tmp_path, capsys):
+    """Older manifests hold the absolute path of the machine that made the run; where that is
+    gone, the shipped file with the same content is used, and a line says so."""
+    demos = _started_run(tmp_path / "run", SHIPPED_DEMOS / "cmu_jog.npz")
+    _with_recorded_path(tmp_path / "run", "/elsewhere/coil/data/demos/cmu_jog.npz")
+    capsys.readouterr()
+    loaded = run_demonstrations(tmp_path / "run")
+    assert loaded.content_hash() == demos.content_hash()
+    note = capsys.readouterr().err.strip()
+    assert len(note.splitlines()) == 1
+    assert "/elsewhere/coil/data/demos/cmu_jog.npz, which is not there" in note
+    assert f"shipped {SHIPPED_DEMOS / 'cmu_jog.npz'}" in note
+    # a renamed file: found by its content among the shipped ones
+    _with_recorded_path(tmp_path / "run", "/elsewhere/jog-copy.npz")
+    assert run_demonstrations(tmp_path / "run").content_hash() == demos.content_hash()
+
+
+def test_a_missing_file_that_is_not_shipped_names_demos(tmp_path):
+    (tmp_path / "d").mkdir()
+    record(gym.make("coil/Cheetah2-v0", max_episode_steps=5), lambda o: np.ones(4), 1).save(
+        tmp_path / "d" / "cmu_jog.npz"  # a shipped file's name, another content
+    )
+    _started_run(tmp_path / "run", tmp_path / "d" / "cmu_jog.npz")
+    (tmp_path / "d" / "cmu_jog.npz").unlink()
+    with pytest.raises(RunDirectoryError, match=r"cmu_jog.npz, which no longer exists.*--demos"):
+        run_demonstrations(tmp_path / "run")

@@ -6,6 +6,9 @@ A run directory holds ``manifest.json``::
      "files": {"config.json": {"sha256": ..., "bytes": ...}, "policy.pt": {...}, ...},
      "demonstrations": {"path": ..., "sha256": ..., "content_hash": ...}}
 
+(the demonstrations' ``path`` is ``package:demos/NAME.npz`` for a shipped file, else relative to
+the run directory: :func:`portable_path`)
+
 and its ``checkpoint/`` holds its own ``manifest.json`` for ``agent.pt``, ``rewarder.pt``,
 ``replay.npz`` and ``state.json`` (written last, inside the directory that is swapped in
 atomically, so a checkpoint and its checksums always belong together). Every load verifies the
@@ -38,6 +41,7 @@ from typing import Any
 from coil.demos.format import Demonstrations
 from coil.errors import IntegrityError, RunDirectoryError
 from coil.io import json_bytes, read_json_object, sha256_bytes, sha256_file, write_bytes_atomic
+from coil.tasks import SHIPPED_DEMOS
 
 MANIFEST = "manifest.json"
 RUN_FORMAT = "coil-run-manifest"
@@ -245,15 +249,59 @@ class Manifest:
 
 
 # --------------------------------------------------------------------------------- demonstrations
-def demonstrations_record(demos: Any) -> dict[str, Any]:
+#: How a manifest names a shipped demonstrations file: relative to the package's data folder
+#: (``package:demos/cmu_jog.npz``), so a committed run finds it on any clone or install.
+PACKAGE_PREFIX = "package:"
+PACKAGE_DATA = SHIPPED_DEMOS.parent
+
+
+def demonstrations_record(demos: Any, run_dir: str | os.PathLike | None = None) -> dict[str, Any]:
     """What a run records about the demonstrations it trains on: the file (path and sha256)
-    when they came from one, and the content hash of the features the run uses."""
+    when they came from one, and the content hash of the features the run uses.
+
+    The path is portable (:func:`portable_path`): a shipped file relative to the package, any
+    other relative to ``run_dir``, so a run moved together with its files still finds them."""
     source = getattr(demos, "source", None) or {}
     record: dict[str, Any] = {"content_hash": demos.content_hash()}
     if source.get("path"):
-        record["path"] = source["path"]
+        record["path"] = portable_path(source["path"], run_dir)
         record["sha256"] = source["sha256"]
     return record
+
+
+def portable_path(path: str | os.PathLike, run_dir: str | os.PathLike | None = None) -> str:
+    """``path`` as a manifest stores it: ``package:…`` inside coil's data folder, else relative
+    to ``run_dir`` (absolute where there is no relative path, another drive on Windows)."""
+    absolute = Path(os.path.abspath(path))
+    data = PACKAGE_DATA.resolve()
+    if absolute.resolve().is_relative_to(data):
+        return PACKAGE_PREFIX + absolute.resolve().relative_to(data).as_posix()
+    if run_dir is None:
+        return str(absolute)
+    try:
+        return Path(os.path.relpath(absolute, os.path.abspath(run_dir))).as_posix()
+    except ValueError:
+        return str(absolute)
+
+
+def resolve_recorded_path(run_dir: str | os.PathLike, recorded: str) -> Path:
+    """The file a manifest's ``path`` names: ``package:…`` in coil's data folder, a relative
+    path from the run directory, an absolute one (older coil wrote those) as it is."""
+    if recorded.startswith(PACKAGE_PREFIX):
+        return PACKAGE_DATA / recorded.removeprefix(PACKAGE_PREFIX)
+    path = Path(recorded)
+    return path if path.is_absolute() else Path(run_dir) / path
+
+
+def _shipped_copy(recorded: str, sha: str) -> Path | None:
+    """The shipped demonstrations file with the recorded content (the same name first, then
+    any): where an older run's absolute path from another machine points to, or None."""
+    same_name = SHIPPED_DEMOS / Path(recorded.removeprefix(PACKAGE_PREFIX)).name
+    others = sorted(p for p in SHIPPED_DEMOS.glob("*.npz") if p != same_name)
+    for path in ([same_name] if same_name.is_file() else []) + others:
+        if sha256_file(path) == sha:
+            return path
+    return None
 
 
 def run_demonstrations(
@@ -265,12 +313,14 @@ def run_demonstrations(
     Returns ``Demonstrations``, or ``None`` when the run used demonstrations built in memory
     (the task's mocap preset): the caller then compares :func:`check_demonstrations`.
     A run without a record (an older coil) gets ``explicit`` or ``None`` (the task's own).
+    A recorded file that is not there (an absolute path from the machine that made the run) is
+    replaced by the shipped file of the same content, with a one-line note.
     """
     manifest = Manifest.read(run_dir)
     record = manifest.data.get("demonstrations")
     if record is None or not record.get("path"):
         return Demonstrations.load(explicit) if explicit else None
-    recorded, sha = Path(record["path"]), record["sha256"]
+    recorded, sha = record["path"], record["sha256"]
     if explicit is not None:
         path = Path(explicit)
         if not path.is_file():
@@ -281,25 +331,42 @@ def run_demonstrations(
                 f"sha256 {sha[:16]}…); leave --demos out to use the recorded file"
             )
         return Demonstrations.load(path)
-    if not recorded.is_file():
-        raise RunDirectoryError(
-            f"{run_dir} trained on the demonstrations {recorded}, which no longer exists; "
-            f"pass --demos with a copy of it (sha256 {sha[:16]}…)"
+    path = resolve_recorded_path(run_dir, recorded)
+    if not path.is_file():
+        shipped = _shipped_copy(recorded, sha)
+        if shipped is None:
+            raise RunDirectoryError(
+                f"{run_dir} trained on the demonstrations {recorded}, which no longer exists "
+                f"({path}; no shipped file holds it); pass --demos with a copy of it "
+                f"(sha256 {sha[:16]}…)"
+            )
+        print(
+            f"coil: note: {run_dir} trained on {recorded}, which is not there; using the "
+            f"shipped {shipped} (the same sha256)",
+            file=sys.stderr,
         )
-    actual = sha256_file(recorded)
+        return Demonstrations.load(shipped)
+    _check_recorded_file(run_dir, manifest, path, sha)
+    return Demonstrations.load(path)
+
+
+def _check_recorded_file(
+    run_dir: str | os.PathLike, manifest: Manifest, path: Path, sha: str
+) -> None:
+    """Refuse a recorded demonstrations file whose content is no longer the recorded one."""
+    actual = sha256_file(path)
     if actual != sha:
         # the manifest checked its own sha256 when it was read (if it has one): then the file
         # changed; an older manifest cannot tell which of the two did
         which = (
-            f"{recorded} changed since {run_dir} trained on it"
+            f"{path} changed since {run_dir} trained on it"
             if "self_sha256" in manifest.data
-            else f"{recorded} or {manifest.path} changed since {run_dir} trained on it"
+            else f"{path} or {manifest.path} changed since {run_dir} trained on it"
         )
         raise IntegrityError(
             f"{which} (sha256 now {actual[:16]}…, recorded {sha[:16]}…); refusing to mix "
             "demonstrations (pass --demos with the original file)"
         )
-    return Demonstrations.load(recorded)
 
 
 def check_demonstrations(run_dir: str | os.PathLike, demos: Any) -> None:
@@ -319,7 +386,7 @@ def record_run_start(run_dir: str | os.PathLike, demos: Any, config: bytes) -> N
     one."""
     manifest = Manifest.read(run_dir)
     manifest.record_bytes("config.json", config)
-    manifest.data["demonstrations"] = demonstrations_record(demos)
+    manifest.data["demonstrations"] = demonstrations_record(demos, run_dir)
     manifest.write()
 
 
