@@ -1,8 +1,10 @@
 """The figures of ``coil reproduce`` (Matplotlib, Agg), from finished run records only.
 
-Figs. 4, 5a and 5b (distance over steps, mean ± std over the finished seeds), Fig. 8 (each body
-parameter over steps per seed) and the checks behind a claim that does not hold; the studies'
-figures are built from the same pieces (:func:`reference_line`).
+Figs. 4, 5a and 5b (distance over steps, per method the mean over its finished seeds, ± std
+where it has more than one), Fig. 8 (each body parameter over steps per seed) and the checks
+behind a claim that does not hold; the studies' figures are built from the same pieces
+(:func:`reference_line`). Colours, words and ticks are :mod:`coil.results.style`'s, as in
+``coil plot``; titles say what is shown, the legends how many seeds.
 """
 
 from __future__ import annotations
@@ -18,12 +20,22 @@ from matplotlib.figure import Figure
 
 from coil.reproduce.collect import select
 from coil.results.plots import (
-    ENV_STEPS,
     RunRecord,
     distance_figure,
-    method_colour,
     new_figure,
+    panel_legend,
     parameter_panels,
+    reference_bodies,
+)
+from coil.results.style import (
+    BASELINE_LABEL,
+    SEED_MARKERS,
+    SEED_STYLES,
+    distance_label,
+    method_colour,
+    seed_colour,
+    steps_axis,
+    task_title,
 )
 from coil.runs.rundir import RunDir
 from coil.tasks import get_method, task_space
@@ -56,43 +68,46 @@ def reference_line(ax: Axes, value: float | None, style: str, label: str) -> Non
 
 
 def distance_figures(runs: Sequence[RunRecord], folder: Path) -> list[Path]:
-    """Figs. 4, 5a, 5b: distance over steps, mean ± std over the finished seeds."""
+    """Figs. 4, 5a, 5b: distance over steps of the finished seeds (their number in the legend)."""
     written = []
     for stem, task, methods, title in DISTANCE_FIGURES:
         chosen = select(runs, task, *methods)
         if not chosen:
             continue
-        n = {m: len(select(chosen, task, m)) for m in methods}
-        seeds = ", ".join(f"{m} {k}" for m, k in n.items())
-        fig = distance_figure(chosen, title=f"{title} (finished seeds: {seeds}; mean ± std)")
+        fig = distance_figure(chosen, title=title)
         written.append(save_png(fig, folder / f"{stem}.png"))
     return written
 
 
 def morphology_best_figure(runs: Sequence[RunRecord], task: str) -> Figure:
     """Fig. 8: each parameter over steps per seed, BO's best so far (the GP-mean minimiser at
-    each evaluation, ``evaluations.csv``) solid, the proposals (``morphologies.csv``) as dots."""
+    each evaluation, ``evaluations.csv``) as lines, the proposals (``morphologies.csv``) as
+    dots; the method's colour, a line style and a marker per seed; the default and the
+    demonstrator's body marked."""
     space = task_space(task)
-    fig, axes = parameter_panels(space, (3.6, 2.6), 0.6, steps_formatter=False)
-    for ax, name, default in zip(axes, space.names, space.defaults, strict=True):
-        for j, r in enumerate(sorted(runs, key=lambda r: r.seed)):
-            colour = f"C{j}"
+    fig, axes = parameter_panels(space, (3.6, 2.6), 0.6)
+    ordered = sorted(runs, key=lambda r: (r.method, r.seed))
+    for ax, name in zip(axes, space.names, strict=True):
+        for j, r in enumerate(ordered):
+            colour = seed_colour(r.method, j)
+            style, marker = SEED_STYLES[j % len(SEED_STYLES)], SEED_MARKERS[j % len(SEED_MARKERS)]
             ev, mo = r.evaluations, r.morphologies
             if len(ev.get("steps", [])):
                 ax.plot(
-                    ev["steps"], ev[f"xi_{name}"], color=colour, lw=1.6, label=f"s{r.seed} best"
-                )
+                    ev["steps"], ev[f"xi_{name}"], color=colour, ls=style, lw=1.5,
+                    label=f"{r.method} s{r.seed}, best so far",
+                )  # fmt: skip
             if len(mo.get("steps", [])):
                 ax.plot(
-                    mo["steps"], mo[f"xi_{name}"], "o", color=colour, ms=3, alpha=0.5,
-                    label=f"s{r.seed} proposed",
+                    mo["steps"], mo[f"xi_{name}"], marker, color=colour, ms=3, alpha=0.45,
+                    label=f"{r.method} s{r.seed}, proposed",
                 )  # fmt: skip
-        ax.axhline(default, color="0.5", ls=":", lw=1.0, label="default")
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=min(7, len(labels)), fontsize=8)
+    reference_bodies(axes, space, task)
+    panel_legend(fig, axes)
+    methods = ", ".join(sorted({r.method for r in runs}))
     fig.suptitle(
-        f"Fig. 8: {task}, coil — best morphology so far (BO's GP-mean minimiser, lines) and "
-        "proposals (dots)",
+        f"Fig. 8: {task_title(task)}, {methods}: best body so far (BO's GP-mean minimiser, "
+        "lines) and proposed bodies (dots)",
         fontsize=10,
     )
     return fig
@@ -110,7 +125,7 @@ def morphology_figures(runs: Sequence[RunRecord], folder: Path) -> list[Path]:
 
 def _diagnostic_lines(run: RunRecord, ax_bo: Axes, ax_critic: Axes, ax_train: Axes) -> None:
     """One run's BO observations, SAIL critic estimate and training-episode distances."""
-    colour, style = method_colour(run.method), ("-", "--", ":")[run.seed % 3]
+    colour, style = method_colour(run.method), SEED_STYLES[run.seed % len(SEED_STYLES)]
     label = f"{run.method} s{run.seed}"
     mo = run.morphologies
     if get_method(run.method).adapts_morphology and len(mo.get("steps", [])):
@@ -138,22 +153,26 @@ def diagnostics_figure(
     ax_bo, ax_critic, ax_train = fig.subplots(1, 3)
     for r in sorted(runs, key=lambda r: (r.method, r.seed)):
         _diagnostic_lines(r, ax_bo, ax_critic, ax_train)
-    references = [(r.baseline, "demonstrations", "k") for r in runs[:1]]
+    references = [(r.baseline, BASELINE_LABEL, "k") for r in runs[:1]]
     if check is not None:
         own = check["bodies"]["demonstrator"]["W1"]["distance_stacked"]
         references.append((own, "demonstrator's policy on the imitator at its body", "0.4"))
     for ax in (ax_bo, ax_train):
         for value, text, colour in references:
             ax.axhline(value, color=colour, ls="--", lw=1.0, label=text)
-    ax_bo.set_title("BO observations (mean training W₁ per body)", fontsize=9)
-    ax_critic.set_title("SAIL critic's W estimate, agent vs demonstrations", fontsize=9)
-    ax_train.set_title("training-episode W₁ (5-episode running mean)", fontsize=9)
+    ground, positions = runs[0].ground, runs[0].positions
+    ax_bo.set_title("what BO observed: each body's training episodes", fontsize=9)
+    ax_critic.set_title("SAIL critic's estimate, imitator against demonstrations", fontsize=9)
+    ax_train.set_title("each training episode (running mean of 5)", fontsize=9)
+    ax_bo.set_ylabel(distance_label(ground, positions), fontsize=9)
+    ax_critic.set_ylabel("critic's Wasserstein estimate\n(its own features and scale)", fontsize=9)
+    ax_train.set_ylabel(distance_label(ground, positions), fontsize=9)
     for ax in (ax_bo, ax_critic, ax_train):
-        ax.set_xlabel(ENV_STEPS)
+        steps_axis(ax)
         ax.grid(alpha=0.3)
     handles, labels = ax_train.get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=min(8, len(labels)), fontsize=8)
-    fig.suptitle(f"{task}: checks (per run)", fontsize=10)
+    fig.suptitle(f"{task_title(task)}: checks behind the claims, per run", fontsize=10)
     return fig
 
 

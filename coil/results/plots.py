@@ -1,25 +1,26 @@
 """Figures from run directories, in the style of the paper's Fig. 4–8.
 
 - :func:`distance_figure`: the Wasserstein distance to the demonstrations (``evaluations.csv``)
-  against environment steps, mean ± std over seeds, one line per method, the demonstrations
-  baseline dashed (Fig. 4–7).
+  against environment steps, one line per method (the mean over its seeds, ± std shaded where
+  it has more than one), the demonstrations baseline dashed (Fig. 4–7).
 - :func:`morphology_figure`: each morphology parameter against environment steps, one panel per
-  parameter with its unit, one line per seed (Fig. 8).
+  parameter in words with its unit, one line per seed, the default and (where the task's
+  demonstrations say it) the demonstrator's body marked (Fig. 8).
 - :func:`episode_length_figure`: training episode length against environment steps (a moving
   mean over episodes), for terminating tasks: does the imitator learn to stay up?
 
 Runs are grouped by (task, method); runs of different tasks never share a panel, because their
 distances live in different feature spaces. Functions return Matplotlib figures (drawn on the Agg
 canvas, no display needed) so callers and tests can inspect them; :func:`save_figure` writes PNG
-and PDF. A method's colour is its place in the method registry (:func:`method_colour`), the same
-in every figure; a new method needs no edit here.
+and PDF. Colours, words and ticks come from :mod:`coil.results.style`, the same in every figure;
+titles say what is shown, never how far the runs are (``coil plot`` prints that).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
-import zlib
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,39 +28,27 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.ticker import EngFormatter
 
-from coil.imitation import rewarder_names
-from coil.morpho import OPTIMIZERS
+from coil.results.style import (
+    BASELINE_LABEL,
+    DEFAULT_BODY_LABEL,
+    SEED_STYLES,
+    distance_label,
+    method_colour,
+    parameter_label,
+    seed_colour,
+    seeds_text,
+    steps_axis,
+    task_title,
+)
 from coil.robots.morphology import MorphologySpace
 from coil.runs.rundir import RunDir
-from coil.tasks import METHODS, TASKS, get_method, task_space
+from coil.tasks import TASKS, get_method, task_space
 
 METRICS = ("distance_stacked", "distance_mean")
-UNIT_TEXT = {"m": "m", "x": "× default"}
-ENV_STEPS = "environment steps"
-SEED_STYLES = ("-", "--", ":", "-.")  # line style per seed of a method
-
-
-def method_colour(method: str) -> tuple[float, float, float, float]:
-    """A method's colour in every figure, from the registries: a named method (:data:`METHODS`,
-    the paper's first) by its place there on ``tab10`` (``tab20`` past ten); any other
-    rewarder × optimiser pair by the places of its two parts in their registries on ``tab20b``;
-    a name this coil does not know (a run of an older one) by a hash of the name."""
-    if method in METHODS:
-        cmap = colormaps["tab10" if len(METHODS) <= 10 else "tab20"]
-        return cmap(list(METHODS).index(method) % cmap.N)
-    try:
-        pair = get_method(method)
-        rewarders, optimizers = list(rewarder_names()), list(OPTIMIZERS)
-        index = rewarders.index(pair.rewarder) * len(optimizers) + optimizers.index(pair.optimizer)
-    except ValueError:
-        index = zlib.crc32(method.encode())
-    return colormaps["tab20b"](index % 20)
 
 
 def adapts_morphology(method: str) -> bool:
@@ -175,16 +164,6 @@ def group_runs(runs: Sequence[RunRecord]) -> dict[tuple[str, str], list[RunRecor
     return groups
 
 
-def distance_label(ground: str, positions: str) -> str:
-    """Axis label naming the distance, its ground cost and its unit."""
-    symbol, cost, power = {
-        "euclidean": ("W₁", "Euclidean ground cost", ""),
-        "sqeuclidean": ("W₂²", "squared Euclidean ground cost", "²"),
-    }.get(ground, ("W", f"{ground} ground cost", ""))
-    unit = "unitless" if positions == "norm" else f"m{power}"
-    return f"Wasserstein distance {symbol}\n({cost}, pos_{positions} markers; {unit})"
-
-
 def mean_std_over_seeds(
     curves: Sequence[tuple[np.ndarray, np.ndarray]],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -222,8 +201,9 @@ def new_figure(figsize: tuple[float, float]) -> Figure:
 def distance_figure(
     runs: Sequence[RunRecord], metric: str = "distance_stacked", title: str | None = None
 ) -> Figure:
-    """Distance to the demonstrations vs environment steps: one line per method (mean ± std over
-    seeds, shaded), the demonstrations baseline dashed. ``runs`` must share a task."""
+    """Distance to the demonstrations vs environment steps: one line per method (the mean over
+    its seeds, ± std shaded where it has more than one), the demonstrations baseline dashed.
+    ``runs`` must share a task."""
     if metric not in METRICS:
         raise ValueError(f"metric is {metric!r}; expected one of {', '.join(METRICS)}")
     task = check_one_task(runs)
@@ -240,7 +220,7 @@ def distance_figure(
             color="k",
             ls="--",
             lw=1.4,
-            label="demonstrations (between episodes)",
+            label=BASELINE_LABEL,
         )
     which = {
         "distance_stacked": "all evaluation frames stacked",
@@ -249,7 +229,7 @@ def distance_figure(
     _steps_axes(
         ax,
         distance_label(ground, positions),
-        title or f"{task}: distance to the demonstrations\n({which}; mean ± std over seeds)",
+        title or f"{task_title(task)}: distance to the demonstrations ({which})",
     )
     return fig
 
@@ -282,7 +262,7 @@ def _method_lines(
         if not len(steps):
             continue
         colour, seeds = method_colour(method), len(group)
-        label = f"{method} ({seeds} seed{'s' if seeds != 1 else ''})"
+        label = f"{method} ({seeds_text(seeds)})"
         marker = "o" if len(steps) < 15 else None
         ax.plot(steps, mean, color=colour, lw=lw, marker=marker, ms=3, label=label)
         if seeds > 1:
@@ -291,9 +271,8 @@ def _method_lines(
 
 def _steps_axes(ax: Axes, ylabel: str, title: str) -> None:
     """Label a quantity-vs-environment-steps axes: from 0, grid, legend, title."""
-    ax.set_xlabel(ENV_STEPS)
+    steps_axis(ax)
     ax.set_ylabel(ylabel)
-    ax.xaxis.set_major_formatter(EngFormatter(sep=""))
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
@@ -339,13 +318,18 @@ def episode_length_figure(
     )
     if max_length is not None:
         ax.axhline(max_length, color="k", ls=":", lw=1.2, label=f"time limit ({max_length})")
-    _steps_axes(ax, f"episode length (mean of {window})", f"{task}: training episode length")
+    _steps_axes(
+        ax,
+        f"episode length (steps; moving mean\nover {window} training episodes)",
+        f"{task_title(task)}: training episode length",
+    )
     return fig
 
 
 def morphology_figure(runs: Sequence[RunRecord], title: str | None = None) -> Figure:
-    """Each morphology parameter ξ_i against environment steps: one panel per parameter (its unit,
-    bounds as limits, the default dotted), one line per seed (colour per method, style per seed).
+    """Each morphology parameter ξ_i against environment steps: one panel per parameter (in
+    words with its unit, bounds as limits), one line per seed (colour per method, style per
+    seed), the default body dotted and the demonstrator's, where known, dash-dotted.
 
     The value at each logged step is the body used for the block of episodes ending there.
     """
@@ -357,41 +341,88 @@ def morphology_figure(runs: Sequence[RunRecord], title: str | None = None) -> Fi
         for (_, method), group in groups.items():
             for j, r in enumerate(group):
                 style = SEED_STYLES[j % len(SEED_STYLES)]
-                _morphology_line(ax, r, space.names[i], method_colour(method), style)
-        ax.axhline(space.defaults[i], color="0.5", ls=":", lw=1.0, label="default")
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=min(6, len(labels)), fontsize=8)
+                _morphology_line(ax, r, space.names[i], seed_colour(method, j), style)
+    reference_bodies(axes, space, task)
+    panel_legend(fig, axes)
     fig.suptitle(
-        title or f"{task}: morphology parameters over training (one line per seed)", fontsize=11
+        title or f"{task_title(task)}: morphology parameters over training (one line per seed)",
+        fontsize=11,
     )
     return fig
 
 
+def panel_legend(fig: Figure, axes: Sequence[Axes]) -> None:
+    """One legend below the panels, from the first panel's labelled lines."""
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=min(4, len(labels)), fontsize=8)
+
+
+@functools.lru_cache(maxsize=8)
+def demonstrator_body(task: str) -> tuple[str, dict[str, float]] | None:
+    """The demonstrator of built-in ``task`` and its body by parameter name, as its shipped
+    demonstrations record it (their provenance); ``None`` where that is not known (human
+    motion capture, a robot given by files, demonstrations not at hand)."""
+    if task not in TASKS:
+        return None
+    try:
+        provenance = TASKS[task].demos().provenance
+    except (OSError, ValueError):
+        return None
+    names, values = provenance.get("morphology_names"), provenance.get("morphology")
+    if not names or values is None or len(names) != len(values):
+        return None
+    return TASKS[task].demonstrator, dict(zip(names, map(float, values), strict=True))
+
+
+def reference_bodies(axes: Sequence[Axes], space: MorphologySpace, task: str) -> None:
+    """The default body (dotted) and the demonstrator's (dash-dotted, where known) on each
+    parameter's panel. A segment the demonstrator lacks is drawn at the parameter's lower bound
+    (the nearest the imitator comes to not having it)."""
+    known = demonstrator_body(task)
+    for i, ax in enumerate(axes):
+        ax.axhline(space.defaults[i], color="0.5", ls=":", lw=1.0, label=DEFAULT_BODY_LABEL)
+        if known is not None:
+            who, body = known
+            lacks = any(n not in body for n in space.names)
+            label = f"demonstrator's body ({who}{'; segments it lacks at 0' if lacks else ''})"
+            value = body.get(space.names[i], space.lower[i])
+            ax.axhline(value, color="k", ls="-.", lw=1.1, label=label)
+
+
+def panel_grid(n: int, max_cols: int = 4) -> tuple[int, int]:
+    """``(rows, cols)`` for ``n`` panels: few empty places and rows about 1.5 × as wide as tall
+    (4: 2 × 2, 6: 2 × 3, 7: 2 × 4)."""
+
+    def cost(cols: int) -> float:
+        rows = math.ceil(n / cols)
+        return rows * cols - n + abs(cols - 1.5 * rows)
+
+    cols = min(range(1, min(n, max_cols) + 1), key=cost)
+    return math.ceil(n / cols), cols
+
+
 def parameter_panels(
-    space: MorphologySpace,
-    panel: tuple[float, float],
-    legend_inches: float,
-    steps_formatter: bool = True,
+    space: MorphologySpace, panel: tuple[float, float], legend_inches: float
 ) -> tuple[Figure, list[Axes]]:
-    """A figure of one panel (``panel`` inches) per morphology parameter, three to a row, sharing
-    the steps axis (its ticks as 20k, 40k, ... with ``steps_formatter``, else plain numbers):
-    each labelled with its parameter and unit, limited to its bounds (3 % margin);
+    """A figure of one panel (``panel`` inches) per morphology parameter (:func:`panel_grid`),
+    sharing the steps axis: each labelled with its parameter in words and its unit, limited to
+    its bounds (3 % margin); the lowest panel of each column carries the steps ticks and label;
     ``legend_inches`` below for a legend."""
     n = space.dim
-    cols = min(3, n)
-    rows = math.ceil(n / cols)
+    rows, cols = panel_grid(n)
     fig = new_figure((panel[0] * cols, panel[1] * rows + legend_inches))
     axes = list(np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).ravel())
     for ax in axes[n:]:
-        ax.set_visible(False)
-    for ax in axes[max(0, n - cols) : n]:
-        ax.set_xlabel(ENV_STEPS)
-    for i, (ax, name, unit) in enumerate(zip(axes, space.names, space.units, strict=False)):
+        ax.remove()
+    for i, ax in enumerate(axes[:n]):
         span = space.upper[i] - space.lower[i]
         ax.set_ylim(space.lower[i] - 0.03 * span, space.upper[i] + 0.03 * span)
-        ax.set_ylabel(f"{name} ({UNIT_TEXT.get(unit, unit)})")
-        if steps_formatter:
-            ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+        ax.set_ylabel(parameter_label(space, i), fontsize=9)
+        steps_axis(ax)
+        bottom = i + cols >= n  # nothing below it
+        ax.tick_params(axis="x", labelbottom=bottom)
+        if not bottom:
+            ax.set_xlabel("")
         ax.grid(alpha=0.3)
     return fig, axes[:n]
 

@@ -114,7 +114,14 @@ def _length_space(segments: tuple[str, ...]) -> MorphologySpace:
         lower=tuple(MIN_LENGTH for _ in segments),
         upper=tuple(2 * d for d in defaults),
         units=tuple("m" for _ in segments),
+        descriptions=tuple(_describe(s) for s in segments),
     )
+
+
+def _describe(segment: str) -> str:
+    """``bthigh`` → ``back thigh half-length``: what a figure calls the parameter."""
+    leg = {"b": "back", "f": "front"}[segment[0]]
+    return f"{leg} {segment[1:]} half-length"
 
 
 def _scale_segment(spec: mujoco.MjSpec, segment: str, length: float, child: str | None) -> None:

@@ -242,6 +242,7 @@ class Humanoid(Robot):
             lower=(0.5, 0.5, 0.5),
             upper=(2.0, 2.0, 2.0),
             units=("x", "x", "x"),
+            descriptions=("torso scale", "arm length scale", "leg length scale"),
         )
         self.layout = MarkerLayout(
             limbs=tuple(Limb(f"{s}_leg", tuple(_LEG_MARKERS)) for s in SIDES)

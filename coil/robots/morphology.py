@@ -21,6 +21,8 @@ class MorphologySpace:
         defaults: the reference body (Gymnasium's model for the built-in robots).
         lower, upper: inclusive bounds per parameter.
         units: unit of each parameter (``"m"`` for lengths, ``"x"`` for scale factors).
+        descriptions: what each parameter is, in words (``"back thigh half-length"``), so a
+            figure or table can say it without the code name; empty: none given.
     """
 
     names: tuple[str, ...]
@@ -28,6 +30,7 @@ class MorphologySpace:
     lower: tuple[float, ...]
     upper: tuple[float, ...]
     units: tuple[str, ...]
+    descriptions: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -37,6 +40,11 @@ class MorphologySpace:
                     f"MorphologySpace.{field} has {len(getattr(self, field))} "
                     f"entries, expected {n} (one per name)"
                 )
+        if self.descriptions and len(self.descriptions) != n:
+            raise ValueError(
+                f"MorphologySpace.descriptions has {len(self.descriptions)} entries, expected "
+                f"{n} (one per name) or none"
+            )
         if len(set(self.names)) != n:
             raise ValueError(f"MorphologySpace names must be unique, got {self.names}")
         for name, lo, hi, d in zip(self.names, self.lower, self.upper, self.defaults, strict=True):
