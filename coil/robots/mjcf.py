@@ -60,6 +60,16 @@ Body file keys (``[...]`` optional)::
     [absorbing = true]                  # DAC absorbing states (default: when the task ends
                                         #  early, i.e. has [[task.healthy]] entries)
 
+Addresses. Every element the file refers to (``root``, ``head``, the ``lengthen``/``scale``
+geoms, the ``move`` bodies, the markers, the task's joints) is a name or, for one the MJCF
+leaves unnamed, an address below its nearest named ancestor body: ``aux_1/0`` is the first child
+body of ``aux_1`` (child indices in MJCF order; ``world/2`` counts from the world body), and
+``aux_1/0#1`` the second geom (joint, site: whichever the key expects) of that body. Markers
+write them after the kind: ``joint:aux_1/0#0``. A reference that resolves to nothing, or that is
+one element's name and another's address, is an error naming the file, the key and what exists
+there; the spec holds each reference in canonical form (the name, else the address).
+``examples/ant/ant.toml`` uses them for Ant-v5's unnamed lower legs.
+
 Editing rules. A ``lengthen`` parameter with value ``v`` multiplies each listed capsule's length
 by ``s = v / default``: the capsule's end nearer its body's joint (its body origin when the body
 has none) stays, the far end moves by the length gained, and the ``move`` bodies move by the
@@ -276,34 +286,134 @@ class _Reader:
         return float(value[0]), float(value[1])
 
 
-def _element_names(spec: mujoco.MjSpec) -> dict[str, set[str]]:
-    return {
-        "body": {b.name for b in spec.bodies if b.name},
-        "geom": {g.name for g in spec.geoms if g.name},
-        "joint": {j.name for j in spec.joints if j.name},
-        "site": {s.name for s in spec.sites if s.name},
-    }
+# ------------------------------------------------------------------------------ addresses
+# Every element a body file refers to goes through find_element: a name, or for an unnamed
+# element a path from its nearest named ancestor body (see "Addresses" in the module docstring).
+_MEMBERS = {"body": "bodies", "geom": "geoms", "joint": "joints", "site": "sites"}
+_SHOWN = 12  # candidates an error lists
 
 
-def _check_name(r: _Reader, names: dict[str, set[str]], kind: str, name: str, key: str) -> None:
-    if name not in names[kind]:
-        known = sorted(names[kind])
-        shown = ", ".join(known[:12]) + (" ..." if len(known) > 12 else "")
-        raise r.fail(key, f"the name of a {kind} in the MJCF ({shown})", name)
+class _Unresolved(LookupError):
+    """An address that resolves to no element, or to two; the message says what exists there."""
 
 
-def _parse_ref(r: _Reader, names: dict[str, set[str]], ref: Any, key: str) -> str:
-    """Check a marker reference (``joint:NAME``, ``geom:NAME:end`` ...)."""
-    expected = "body:NAME, joint:NAME, site:NAME, geom:NAME, geom:NAME:start or geom:NAME:end"
+def _position(members: list, element: Any) -> int:
+    return next(i for i, m in enumerate(members) if m == element)
+
+
+def element_address(element: Any, kind: str) -> str:
+    """The canonical address of a spec element of ``kind``: its name, else ``NAME/i/j`` (a body:
+    child indices below the nearest named ancestor) or ``BODY#k`` (the body's k-th of its kind)."""
+    if element.name:
+        return element.name
+    if kind != "body":
+        body = element.parent
+        index = _position(getattr(body, _MEMBERS[kind]), element)
+        return f"{element_address(body, 'body')}#{index}"
+    steps = []
+    while not element.name:
+        steps.append(_position(element.parent.bodies, element))
+        element = element.parent
+    return "/".join([element.name, *(str(i) for i in reversed(steps))])
+
+
+def _listing(elements: list, kind: str) -> str:
+    shown = [element_address(e, kind) for e in elements[:_SHOWN]]
+    return ", ".join(shown) + (" ..." if len(elements) > _SHOWN else "") if shown else "none"
+
+
+def _follow(spec: mujoco.MjSpec, kind: str, address: str) -> Any:
+    """The element a path address leads to; None when ``address`` is no path."""
+    if kind == "body":
+        head, *steps = address.split("/")
+        if not steps or not all(s.isdecimal() for s in steps):
+            return None
+        element = spec.body(head) if head else None
+        if element is None:
+            raise _Unresolved(
+                f"a body path from a named body, NAME/INDEX/... (no body named {head!r}; "
+                f"named bodies: {_listing([b for b in spec.bodies if b.name], 'body')})"
+            )
+        for step in steps:
+            children = element.bodies
+            if int(step) >= len(children):
+                raise _Unresolved(
+                    f"a child index below body {element_address(element, 'body')!r} "
+                    f"(its {len(children)} child bodies: {_listing(children, 'body')})"
+                )
+            element = children[int(step)]
+        return element
+    head, sep, index = address.rpartition("#")
+    if not sep or not index.isdecimal():
+        return None
+    body = find_element(spec, "body", head)
+    members = getattr(body, _MEMBERS[kind])
+    if int(index) >= len(members):
+        raise _Unresolved(
+            f"a {kind} index of body {element_address(body, 'body')!r} "
+            f"(its {len(members)} {kind}s: {_listing(members, kind)})"
+        )
+    return members[int(index)]
+
+
+def find_element(spec: mujoco.MjSpec, kind: str, address: str) -> Any:
+    """The one element of ``kind`` ("body", "geom", "joint", "site") at ``address`` in ``spec``.
+
+    Raises LookupError (its message: what was expected and what exists there) when the address
+    resolves to nothing, or to two elements (a name that is also another element's path).
+    """
+    named = getattr(spec, kind)(address) if address else None
+    try:
+        by_path = _follow(spec, kind, address)
+    except _Unresolved:
+        if named is None:
+            raise
+        return named
+    if by_path is None:
+        if named is None:
+            every = list(getattr(spec, _MEMBERS[kind]))
+            raise _Unresolved(
+                f"a {kind} of the MJCF: its name, or for an unnamed one "
+                f"{'NAME/INDEX/...' if kind == 'body' else 'BODY#INDEX'} "
+                f"({kind} addresses: {_listing(every, kind)})"
+            )
+        return named
+    if named is not None and named != by_path:
+        raise _Unresolved(
+            f"one {kind}, not two: the {kind} named {address!r} and the {kind} at the path "
+            f"{address!r} differ (rename one)"
+        )
+    return by_path
+
+
+def _check_name(r: _Reader, spec: mujoco.MjSpec, kind: str, address: Any, key: str) -> str:
+    """The canonical address of the one ``kind`` element ``address`` names (see
+    :func:`find_element`); a body-file error naming ``key`` when there is none or two."""
+    if not isinstance(address, str) or not address:
+        raise r.fail(key, f"a {kind} name or address (a non-empty string)", address)
+    try:
+        return element_address(find_element(spec, kind, address), kind)
+    except _Unresolved as exc:
+        raise r.fail(key, str(exc), address) from None
+
+
+def _parse_ref(r: _Reader, spec: mujoco.MjSpec, ref: Any, key: str) -> str:
+    """A marker reference (``joint:ADDRESS``, ``geom:ADDRESS:end`` ...), canonical."""
+    expected = (
+        "body:NAME, joint:NAME, site:NAME, geom:NAME, geom:NAME:start or geom:NAME:end "
+        "(NAME: a name, or an unnamed element's address)"
+    )
     if not isinstance(ref, str):
         raise r.fail(key, expected, ref)
     parts = ref.split(":")
-    if parts[0] not in ("body", "joint", "site", "geom") or len(parts) not in (2, 3):
+    if parts[0] not in _MEMBERS or len(parts) not in (2, 3):
         raise r.fail(key, expected, ref)
     if len(parts) == 3 and (parts[0] != "geom" or parts[2] not in ("start", "end")):
         raise r.fail(key, expected, ref)
-    _check_name(r, names, parts[0], parts[1], key)
-    return ref
+    parts[1] = _check_name(r, spec, parts[0], parts[1], key)
+    if len(parts) == 3 and int(find_element(spec, "geom", parts[1]).type) not in _LENGTH_TYPES:
+        raise r.fail(key, f"a capsule or cylinder geom for geom:NAME:{parts[2]}", ref)
+    return ":".join(parts)
 
 
 def load_body(path: str | os.PathLike, mjcf: str | os.PathLike | None = None) -> BodySpec:
@@ -321,27 +431,24 @@ def _load_body(path: str, _mtime: int, mjcf: str | None) -> BodySpec:
     r = _Reader(file)
     data = _read_toml(r)
     model_file, spec = _load_mjcf(r, data, mjcf)
-    names = _element_names(spec)
-
-    root = r.string(data, "root", "")
-    _check_name(r, names, "body", root, "root")
+    root = _check_name(r, spec, "body", r.string(data, "root", ""), "root")
     head = data.get("head")
     if head is not None:
-        head = _parse_ref(r, names, head, "head")
+        head = _parse_ref(r, spec, head, "head")
 
     params_table = r.table(data, "parameters", "", None)
     if not params_table:
         raise r.fail("parameters", "at least one [parameters.NAME] table")
     edited: dict[str, str] = {}
-    parameters = [_parse_parameter(r, spec, names, n, p, edited) for n, p in params_table.items()]
-    limbs = _parse_limbs(r, names, r.table(data, "limbs", "", None))
+    parameters = [_parse_parameter(r, spec, n, p, edited) for n, p in params_table.items()]
+    limbs = _parse_limbs(r, spec, r.table(data, "limbs", "", None))
     rule, total = _parse_mass(r, r.table(data, "mass", "", {"rule", "total"}))
     placement = r.table(data, "placement", "", {"keep_clearance"})
     keep = placement.get("keep_clearance", False)
     if not isinstance(keep, bool):
         raise r.fail("placement.keep_clearance", "true or false", keep)
 
-    task = _parse_task(r, names, r.table(data, "task", "", _TASK_KEYS))
+    task = _parse_task(r, spec, r.table(data, "task", "", _TASK_KEYS))
     imitation = r.table(data, "imitation", "", {"markers", "absorbing"})
     markers = r.names(imitation, "markers", "imitation.", None)
     absorbing = imitation.get("absorbing", bool(task.healthy))
@@ -397,7 +504,7 @@ def _load_mjcf(r: _Reader, data: dict[str, Any], mjcf: str | None) -> tuple[Path
 
 
 def _parse_limbs(
-    r: _Reader, names: dict[str, set[str]], table: dict
+    r: _Reader, spec: mujoco.MjSpec, table: dict
 ) -> tuple[tuple[str, tuple[tuple[str, str], ...]], ...]:
     """Each ``[limbs.NAME]`` table as ``(NAME, ((marker, reference), ...))``, base first."""
     if not table:
@@ -407,7 +514,7 @@ def _parse_limbs(
         if not isinstance(markers, dict) or len(markers) < 2:
             raise r.fail(f"limbs.{lname}", "a table of at least two markers, the base first")
         refs = tuple(
-            (m, _parse_ref(r, names, ref, f"limbs.{lname}.{m}")) for m, ref in markers.items()
+            (m, _parse_ref(r, spec, ref, f"limbs.{lname}.{m}")) for m, ref in markers.items()
         )
         limbs.append((lname, refs))
     return tuple(limbs)
@@ -426,10 +533,33 @@ def _parse_mass(r: _Reader, mass: dict) -> tuple[str, float | str | None]:
     return rule, total
 
 
+def _parse_move(
+    r: _Reader, spec: mujoco.MjSpec, p: dict, where: str, geoms: tuple[str, ...]
+) -> tuple[tuple[str, ...], ...]:
+    """Per geom, the canonical addresses of the bodies that follow it: its body's children
+    (every child, or those ``move`` lists; each listed body must be a child of one of them)."""
+    explicit = r.names(p, "move", where, None)
+    children = [find_element(spec, "geom", g).parent.bodies for g in geoms]
+    if explicit is None:
+        return tuple(tuple(element_address(c, "body") for c in kids) for kids in children)
+    chosen = [
+        find_element(spec, "body", _check_name(r, spec, "body", b, f"{where}move"))
+        for b in explicit
+    ]
+    for b, body in zip(explicit, chosen, strict=True):
+        if not any(body in kids for kids in children):
+            there = _listing([c for kids in children for c in kids], "body")
+            raise r.fail(
+                f"{where}move", f"child bodies of the bodies of {list(geoms)} ({there})", b
+            )
+    return tuple(
+        tuple(element_address(b, "body") for b in chosen if b in kids) for kids in children
+    )
+
+
 def _parse_parameter(
     r: _Reader,
     spec: mujoco.MjSpec,
-    names: dict[str, set[str]],
     pname: str,
     p: Any,
     edited: dict[str, str],
@@ -444,33 +574,20 @@ def _parse_parameter(
     if len(kinds) != 1:
         raise r.fail(f"parameters.{pname}", "exactly one of 'lengthen' or 'scale' (geom names)")
     kind = kinds[0]
-    geoms = r.names(p, kind, where)
+    geoms = tuple(
+        _check_name(r, spec, "geom", g, f"{where}{kind}") for g in r.names(p, kind, where)
+    )
     for g in geoms:
-        _check_name(r, names, "geom", g, f"{where}{kind}")
         if g in edited:
             raise r.fail(f"{where}{kind}", f"a geom no other parameter edits ({edited[g]} does)", g)
         edited[g] = pname
-        if kind == "lengthen" and int(spec.geom(g).type) not in _LENGTH_TYPES:
+        if kind == "lengthen" and int(find_element(spec, "geom", g).type) not in _LENGTH_TYPES:
             raise r.fail(f"{where}lengthen", "capsule or cylinder geoms", g)
-    explicit = r.names(p, "move", where, None)
-    move = []
-    for g in geoms:
-        body = spec.geom(g).parent
-        children = {c.name for c in body.bodies}
-        if explicit is None:
-            move.append(tuple(sorted(children)))
-            continue
-        for b in explicit:
-            _check_name(r, names, "body", b, f"{where}move")
-        move.append(tuple(b for b in explicit if b in children))
-    missing = [] if explicit is None else [b for b in explicit if not any(b in m for m in move)]
-    if missing:
-        raise r.fail(f"{where}move", f"child bodies of the bodies of {list(geoms)}", missing[0])
+    move = _parse_move(r, spec, p, where, geoms)
     lower, upper = r.pair(p, "bounds", where)
     if kind == "lengthen":
         model = spec.compile()
-        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, geoms[0])
-        natural = 2.0 * float(model.geom_size[gid, 1])
+        natural = 2.0 * float(model.geom_size[find_element(spec, "geom", geoms[0]).id, 1])
         if lower <= 0:
             raise r.fail(f"{where}bounds", "a positive lower bound (a length)", [lower, upper])
     else:
@@ -484,9 +601,9 @@ def _parse_parameter(
     return Parameter(pname, kind, geoms, tuple(move), lower, upper, default, unit)
 
 
-def _parse_task(r: _Reader, names: dict[str, set[str]], t: dict) -> TaskSpec:
+def _parse_task(r: _Reader, spec: mujoco.MjSpec, t: dict) -> TaskSpec:
     joint = r.string(t, "forward_joint", "task.")
-    _check_name(r, names, "joint", joint, "task.forward_joint")
+    joint = _check_name(r, spec, "joint", joint, "task.forward_joint")
     healthy = []
     entries = t.get("healthy", [])
     if not isinstance(entries, list):
@@ -496,7 +613,7 @@ def _parse_task(r: _Reader, names: dict[str, set[str]], t: dict) -> TaskSpec:
         if not isinstance(h, dict) or set(h) - {"joint", "range", "scale_with_height"}:
             raise r.fail(f"task.healthy[{i}]", "a table of joint, range, [scale_with_height]")
         name = r.string(h, "joint", where)
-        _check_name(r, names, "joint", name, f"{where}joint")
+        name = _check_name(r, spec, "joint", name, f"{where}joint")
         low, high = r.pair(h, "range", where)
         scale = h.get("scale_with_height", False)
         if not isinstance(scale, bool):
@@ -556,9 +673,11 @@ class MjcfRobot(Robot):
             head_site=None if body.head is None else "torso/head",
         )
         self._template = mujoco.MjSpec.from_file(body.mjcf_file)
-        reference = self._template.copy().compile()
+        indexed = self._template.copy()
+        reference = indexed.compile()
         self._reference = reference
-        self._far = self._far_directions(reference)
+        self._far = self._far_directions(indexed, reference)
+        self._marked: mujoco.MjSpec | None = None  # the default body's compiled spec, for ids
         self._default_total = float(reference.body_mass.sum())
         data = mujoco.MjData(reference)
         mujoco.mj_kinematics(reference, data)
@@ -572,19 +691,29 @@ class MjcfRobot(Robot):
         """The robot of body file ``body`` on MJCF ``mjcf`` (default: the file's ``mjcf``)."""
         return cls(load_body(body, mjcf=mjcf))
 
-    def _far_directions(self, model: mujoco.MjModel) -> dict[str, np.ndarray]:
-        """Unit vector from the near to the far end of every capsule, in its body's frame.
+    def element_id(self, kind: str, address: str) -> int:
+        """The id, in every model this robot builds, of the element at canonical ``address``
+        (as the body spec holds it). The same for every ξ: edits move elements, never add,
+        remove or reorder them, and the marker sites are added the same way each time."""
+        if self._marked is None:
+            self._marked = self.spec(self.space.default)
+            self._marked.compile()
+        return int(find_element(self._marked, kind, address).id)
+
+    @staticmethod
+    def _far_directions(spec: mujoco.MjSpec, model: mujoco.MjModel) -> dict[str, np.ndarray]:
+        """Unit vector from the near to the far end of every capsule, in its body's frame, by
+        geom address (``model`` is ``spec`` compiled).
 
         The near end is the one closer to the body's first joint anchor (its origin when the
         body has no joint): the end the segment hangs from.
         """
         out = {}
-        for g in range(model.ngeom):
+        for geom in spec.geoms:
+            g = geom.id
             if int(model.geom_type[g]) not in _LENGTH_TYPES:
                 continue
-            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
-            if not name:
-                continue
+            name = element_address(geom, "geom")
             body = model.geom_bodyid[g]
             anchor = (
                 model.jnt_pos[model.body_jntadr[body]]
@@ -611,18 +740,19 @@ class MjcfRobot(Robot):
 
     def _end(self, geom: mujoco.MjsGeom, which: str) -> np.ndarray:
         centre, half = self._centre_half(geom)
-        if geom.name not in self._far:
+        address = element_address(geom, "geom")
+        if address not in self._far:
             raise BodyFileError(
-                f"{self.body.body_file}: geom {geom.name!r} is not a capsule or cylinder; "
-                f"expected one for geom:{geom.name}:{which}"
+                f"{self.body.body_file}: geom {address!r} is not a capsule or cylinder; "
+                f"expected one for geom:{address}:{which}"
             )
         sign = 1.0 if which == "end" else -1.0
-        return centre + sign * half * self._far[geom.name]
+        return centre + sign * half * self._far[address]
 
     def _lengthen(self, spec: mujoco.MjSpec, p: Parameter, value: float) -> None:
         s = value / p.default
-        for name, moved in zip(p.geoms, p.move, strict=True):
-            geom = spec.geom(name)
+        for address, moved in zip(p.geoms, p.move, strict=True):
+            geom = find_element(spec, "geom", address)
             near, far = self._end(geom, "start"), self._end(geom, "end")
             gained = (far - near) * (s - 1.0)
             new_far = far + gained
@@ -638,33 +768,30 @@ class MjcfRobot(Robot):
                 size[1] = np.linalg.norm(new_far - near) / 2
                 geom.size = size
             for body in moved:
-                child = spec.body(body)
+                child = find_element(spec, "body", body)
                 child.pos = np.asarray(child.pos) + gained
 
     @staticmethod
     def _scale(spec: mujoco.MjSpec, p: Parameter, value: float) -> None:
-        for name, moved in zip(p.geoms, p.move, strict=True):
-            geom = spec.geom(name)
+        for address, moved in zip(p.geoms, p.move, strict=True):
+            geom = find_element(spec, "geom", address)
             geom.size = np.asarray(geom.size) * value
             geom.pos = np.asarray(geom.pos) * value
             ft = np.asarray(geom.fromto, dtype=np.float64)
             if not np.isnan(ft[0]):
                 geom.fromto = ft * value
             for body in moved:
-                child = spec.body(body)
+                child = find_element(spec, "body", body)
                 child.pos = np.asarray(child.pos) * value
 
     def _marker_pos(self, spec: mujoco.MjSpec, ref: str) -> tuple[mujoco.MjsBody, np.ndarray]:
-        kind, name, *end = ref.split(":")
+        kind, address, *end = ref.split(":")
+        element = find_element(spec, kind, address)
         if kind == "body":
-            return spec.body(name), np.zeros(3)
-        if kind == "joint":
-            joint = spec.joint(name)
-            return joint.parent, np.asarray(joint.pos, dtype=np.float64).copy()
-        if kind == "site":
-            site = spec.site(name)
-            return site.parent, np.asarray(site.pos, dtype=np.float64).copy()
-        geom = spec.geom(name)
+            return element, np.zeros(3)
+        if kind in ("joint", "site"):
+            return element.parent, np.asarray(element.pos, dtype=np.float64).copy()
+        geom = element
         pos = self._centre_half(geom)[0] if not end else self._end(geom, end[0])
         return geom.parent, pos
 
@@ -681,7 +808,9 @@ class MjcfRobot(Robot):
             for marker, ref in markers:
                 body, pos = self._marker_pos(spec, ref)
                 body.add_site(name=f"{limb}/{marker}", pos=pos, size=[MARKER_SIZE])
-        spec.body(self.body.root).add_site(name="torso/root", pos=[0, 0, 0], size=[MARKER_SIZE])
+        find_element(spec, "body", self.body.root).add_site(
+            name="torso/root", pos=[0, 0, 0], size=[MARKER_SIZE]
+        )
         if self.body.head is not None:
             body, pos = self._marker_pos(spec, self.body.head)
             body.add_site(name="torso/head", pos=pos, size=[MARKER_SIZE])
@@ -706,7 +835,7 @@ class MjcfRobot(Robot):
     def _raise_root(self, spec: mujoco.MjSpec, dz: float) -> None:
         """Move the root body up by ``dz``; a vertical slide joint's reference moves with it,
         so its coordinate still reads the root's height."""
-        root = spec.body(self.body.root)
+        root = find_element(spec, "body", self.body.root)
         while root.parent is not None and root.parent.name != "world":
             root = root.parent
         root.pos = np.asarray(root.pos) + [0.0, 0.0, dz]
@@ -726,7 +855,7 @@ class MjcfRobot(Robot):
         """Height of the root body's origin above the body's lowest point at ``qpos0``."""
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
-        root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, self.body.root)
+        root = self.element_id("body", self.body.root)
         return float(data.xpos[root, 2] - _lowest_point(model, data))
 
     def height_ratio(self, model: mujoco.MjModel) -> float:
