@@ -128,3 +128,28 @@ def test_cheetah_demonstrator_is_replayed_from_its_shipped_expert(run, tmp_path)
     assert frames.shape == (6, 96, 192, 3) and frames[:, :, 96:].std() > 10
     with pytest.raises(ValueError, match="not recorded by a shipped expert"):
         render_video(run[0], tmp_path / "x", frames=1, demos=run[1], demonstrator="body")
+
+
+COMMITTED_HUMANOID = Path(__file__).resolve().parents[1] / "docs" / "results" / "humanoid-jog"
+
+
+def test_a_committed_humanoid_run_renders_from_a_copy_outside_the_repository(tmp_path, capsys):
+    """A fresh clone elsewhere: the committed run's manifest names its demonstrations relative
+    to the package (``package:demos/cmu_jog.npz``), not a path of the machine that made it, so
+    ``coil video`` needs no ``--demos``."""
+    problem = _renderer_problem()
+    if problem:
+        pytest.skip(problem)
+    clone = tmp_path / "elsewhere" / "coil-s0"
+    shutil.copytree(COMMITTED_HUMANOID / "coil-s0", clone)
+    assert not clone.resolve().is_relative_to(COMMITTED_HUMANOID.parents[2])
+    out = tmp_path / "jog"
+    argv = ["video", str(clone), "-o", str(out), "--frames", "6", "--size", "96"]
+    assert main([*argv, "--formats", "mp4"]) == 0
+    assert "note" not in capsys.readouterr().err  # the recorded file itself, no fallback
+    frames = np.stack(list(imageio.v3.imiter(out.with_suffix(".mp4"))))
+    assert frames.shape == (6, 96, 192, 3)
+    left, right = frames[:, :, :96].astype(int), frames[:, :, 96:].astype(int)
+    assert left.std() > 10 and right.std() > 10  # the humanoid and the mocap figure, not blank
+    assert np.abs(np.diff(left, axis=0)).max() > 0  # the imitator moves
+    assert np.abs(np.diff(right, axis=0)).max() > 0  # the demonstrator moves
