@@ -42,18 +42,33 @@ Body file keys (``[...]`` optional)::
     keep_clearance = true               # [raise or lower the root so the lowest point keeps
                                         #  the reference body's height above the floor]
 
-    [task]                              # Gymnasium's planar locomotion reward:
-    forward_joint = "rootx"             # slide (or free) joint whose x is the forward motion
-    [forward_reward_weight = 1.0]       # r = w_f · v_x + w_h · healthy − w_c · ‖a‖²
-    [ctrl_cost_weight = 1e-3]
+    [task]                              # Gymnasium's locomotion reward (2-D and 3-D):
+    forward_joint = "rootx"             # a slide joint (its coordinate) or a free joint (its
+                                        #  x) whose change is the forward motion; or
+    [forward_body = "torso"]            # [instead: a body whose position's x change is (the
+                                        #  position MuJoCo leaves after the step, as Ant-v5)]
+    [forward_reward_weight = 1.0]       # r = w_f · v_x + w_h · healthy − (w_c · ‖a‖² +
+    [ctrl_cost_weight = 1e-3]           #     w_k · Σ clip(cfrc_ext, contact_force_range)²)
     [healthy_reward = 0.0]
-    [reset_noise_scale = 5e-3]          # uniform noise on qpos and qvel at reset
+    [contact_cost_weight = 0.0]         # w_k (Ant-v5: 5e-4)
+    [contact_force_range = [-1.0, 1.0]] # [default: no clip]
+    [reset_noise_scale = 5e-3]          # noise on qpos and qvel at reset:
+    [reset_noise_qpos = "uniform"]      #  "uniform" (± scale) or "normal" (scale × N(0, 1))
+    [reset_noise_qvel = "uniform"]      #  (Ant-v5: uniform on qpos, normal on qvel)
     [exclude_qpos = 1]                  # leading qpos entries left out of the observation
     [clip_qvel = 10.0]                  # observation's velocities clipped to ± this
+    [contact_forces_in_observation = false]  # append the clipped cfrc_ext of every body but
+                                        #  the world (Ant-v5's 78 of 105)
     [[task.healthy]]                    # the episode ends when a joint leaves its open range
     joint = "rootz"
     range = [0.8, 2.0]
+    [coordinate = 2]                    # [the qpos entry of the joint: needed for a free
+                                        #  joint (x y z qw qx qy qz: 2 is its height) or ball]
+    [closed = true]                     # [the range includes its ends (Ant-v5's z range)]
     [scale_with_height = true]          # range × standing height(ξ) / standing height(ξ₀)
+    [task.healthy_state]                # [every (qpos, qvel) entry after the first skip in
+    range = [-100.0, 100.0]             #  the open range: Hopper-v5's state range; Ant-v5's
+    [skip = 2]                          #  finite-state check is range = [-inf, inf]]
 
     [imitation]
     [markers = ["knee", "toe"]]         # markers φ uses (default: all); see FeatureSelection
@@ -123,7 +138,23 @@ _TASK_KEYS = {
     "exclude_qpos",
     "clip_qvel",
     "healthy",
+    "forward_body",
+    "contact_cost_weight",
+    "contact_force_range",
+    "contact_forces_in_observation",
+    "reset_noise_qpos",
+    "reset_noise_qvel",
+    "healthy_state",
 }
+_HEALTHY_KEYS = {"joint", "coordinate", "range", "closed", "scale_with_height"}
+# qpos and qvel entries of each joint type (a free joint's qpos: x y z qw qx qy qz)
+_JOINT_SIZES = {
+    int(mujoco.mjtJoint.mjJNT_FREE): (7, 6),
+    int(mujoco.mjtJoint.mjJNT_BALL): (4, 3),
+    int(mujoco.mjtJoint.mjJNT_SLIDE): (1, 1),
+    int(mujoco.mjtJoint.mjJNT_HINGE): (1, 1),
+}
+RESET_NOISE = ("uniform", "normal")
 _LENGTH_TYPES = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER))
 
 
@@ -148,17 +179,27 @@ class Parameter:
 
 @dataclass(frozen=True)
 class HealthyRange:
+    """Coordinate ``coordinate`` of ``joint``'s qpos must stay in (low, high), or [low, high]
+    when ``closed``."""
+
     joint: str
     low: float
     high: float
     scale_with_height: bool = False
+    coordinate: int = 0
+    closed: bool = False
 
 
 @dataclass(frozen=True)
 class TaskSpec:
-    """The locomotion task of a body file (see the module docstring)."""
+    """The locomotion task of a body file (see the module docstring).
 
-    forward_joint: str
+    Exactly one of ``forward_joint`` and ``forward_body`` is set. ``healthy_state`` is
+    ``(low, high, skip)``: every entry of ``(qpos, qvel)`` after the first ``skip`` in the open
+    range (Hopper-v5's state range; Ant-v5's finite-state check is ``(-inf, inf)``).
+    """
+
+    forward_joint: str | None
     forward_reward_weight: float = 1.0
     ctrl_cost_weight: float = 1e-3
     healthy_reward: float = 0.0
@@ -166,6 +207,13 @@ class TaskSpec:
     exclude_qpos: int = 1
     clip_qvel: float | None = None
     healthy: tuple[HealthyRange, ...] = ()
+    forward_body: str | None = None
+    contact_cost_weight: float = 0.0
+    contact_force_range: tuple[float, float] = (-np.inf, np.inf)
+    contact_forces_in_observation: bool = False
+    reset_noise_qpos: str = "uniform"
+    reset_noise_qvel: str = "uniform"
+    healthy_state: tuple[float, float, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -601,24 +649,121 @@ def _parse_parameter(
     return Parameter(pname, kind, geoms, tuple(move), lower, upper, default, unit)
 
 
+def _joint_kind(spec: mujoco.MjSpec, address: str) -> tuple[int, str]:
+    """The type of the joint at ``address``: an int and a word (free, ball, slide, hinge)."""
+    kind = int(find_element(spec, "joint", address).type)
+    return kind, mujoco.mjtJoint(kind).name.removeprefix("mjJNT_").lower()
+
+
+def _parse_forward(r: _Reader, spec: mujoco.MjSpec, t: dict) -> tuple[str | None, str | None]:
+    """``(forward_joint, forward_body)``, exactly one given: a slide joint (its coordinate is
+    the forward motion) or a free joint (its x), or a body (its position's x)."""
+    given = [k for k in ("forward_joint", "forward_body") if k in t]
+    if len(given) != 1:
+        raise r.fail(
+            "task.forward_joint",
+            "exactly one of forward_joint (a slide or free joint) and forward_body (a body)",
+            given or None,
+        )
+    if given[0] == "forward_body":
+        body = r.string(t, "forward_body", "task.")
+        return None, _check_name(r, spec, "body", body, "task.forward_body")
+    joint = _check_name(
+        r, spec, "joint", r.string(t, "forward_joint", "task."), "task.forward_joint"
+    )
+    kind, word = _joint_kind(spec, joint)
+    if kind not in (int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_FREE)):
+        raise r.fail(
+            "task.forward_joint",
+            f"a slide or free joint (the forward motion is its coordinate, or a free joint's x; "
+            f"{joint!r} is a {word} joint; or give forward_body)",
+            joint,
+        )
+    return joint, None
+
+
+def _parse_healthy(r: _Reader, spec: mujoco.MjSpec, i: int, h: Any) -> HealthyRange:
+    """One ``[[task.healthy]]`` entry; a joint with several coordinates (free: x y z qw qx qy
+    qz, ball: qw qx qy qz) needs ``coordinate``, the index of the one checked."""
+    where = f"task.healthy[{i}]."
+    if not isinstance(h, dict) or set(h) - _HEALTHY_KEYS:
+        raise r.fail(
+            f"task.healthy[{i}]",
+            "a table of joint, range, [coordinate], [closed], [scale_with_height]",
+        )
+    name = _check_name(r, spec, "joint", r.string(h, "joint", where), f"{where}joint")
+    kind, word = _joint_kind(spec, name)
+    size = _JOINT_SIZES[kind][0]
+    if size > 1 and "coordinate" not in h:
+        raise r.fail(
+            f"{where}coordinate",
+            f"the index 0 to {size - 1} of the coordinate checked ({name!r} is a {word} joint "
+            f"with {size} qpos coordinates; a free joint's height is 2)",
+        )
+    coordinate = r.integer(h, "coordinate", where, 0, minimum=0)
+    if coordinate >= size:
+        raise r.fail(
+            f"{where}coordinate",
+            f"an integer 0 to {size - 1} ({name!r} is a {word} joint with {size} qpos coordinates)",
+            coordinate,
+        )
+    low, high = r.pair(h, "range", where)
+    flags = {k: h.get(k, False) for k in ("closed", "scale_with_height")}
+    for key, value in flags.items():
+        if not isinstance(value, bool):
+            raise r.fail(f"{where}{key}", "true or false", value)
+    return HealthyRange(name, low, high, flags["scale_with_height"], coordinate, flags["closed"])
+
+
+def _parse_healthy_state(
+    r: _Reader, spec: mujoco.MjSpec, t: dict
+) -> tuple[float, float, int] | None:
+    """``[task.healthy_state]`` as ``(low, high, skip)``, or ``None`` when absent."""
+    if "healthy_state" not in t:
+        return None
+    table = r.table(t, "healthy_state", "task.", {"range", "skip"})
+    low, high = r.pair(table, "range", "task.healthy_state.")
+    skip = r.integer(table, "skip", "task.healthy_state.", 0, minimum=0)
+    size = sum(sum(_JOINT_SIZES[int(j.type)]) for j in spec.joints)
+    if skip >= size:
+        raise r.fail(
+            "task.healthy_state.skip",
+            f"an integer below {size} (the model's qpos and qvel entries)",
+            skip,
+        )
+    return low, high, skip
+
+
+def _parse_noise(r: _Reader, t: dict) -> dict[str, str]:
+    """``reset_noise_qpos`` and ``reset_noise_qvel``: each ``uniform`` (the default) or
+    ``normal``."""
+    noise = {
+        k: r.string(t, k, "task.", "uniform") for k in ("reset_noise_qpos", "reset_noise_qvel")
+    }
+    for key, value in noise.items():
+        if value not in RESET_NOISE:
+            raise r.fail(
+                f"task.{key}",
+                "'uniform' (± reset_noise_scale) or 'normal' (reset_noise_scale × N(0, 1))",
+                value,
+            )
+    return noise
+
+
 def _parse_task(r: _Reader, spec: mujoco.MjSpec, t: dict) -> TaskSpec:
-    joint = r.string(t, "forward_joint", "task.")
-    joint = _check_name(r, spec, "joint", joint, "task.forward_joint")
-    healthy = []
+    joint, body = _parse_forward(r, spec, t)
     entries = t.get("healthy", [])
     if not isinstance(entries, list):
         raise r.fail("task.healthy", "[[task.healthy]] tables", entries)
-    for i, h in enumerate(entries):
-        where = f"task.healthy[{i}]."
-        if not isinstance(h, dict) or set(h) - {"joint", "range", "scale_with_height"}:
-            raise r.fail(f"task.healthy[{i}]", "a table of joint, range, [scale_with_height]")
-        name = r.string(h, "joint", where)
-        name = _check_name(r, spec, "joint", name, f"{where}joint")
-        low, high = r.pair(h, "range", where)
-        scale = h.get("scale_with_height", False)
-        if not isinstance(scale, bool):
-            raise r.fail(f"{where}scale_with_height", "true or false", scale)
-        healthy.append(HealthyRange(name, low, high, scale))
+    observe = t.get("contact_forces_in_observation", False)
+    if not isinstance(observe, bool):
+        raise r.fail("task.contact_forces_in_observation", "true or false", observe)
+    forces = (
+        r.pair(t, "contact_force_range", "task.")
+        if "contact_force_range" in t
+        else (-np.inf, np.inf)
+    )
+    noise = _parse_noise(r, t)
     clip = t.get("clip_qvel")
     return TaskSpec(
         forward_joint=joint,
@@ -628,7 +773,14 @@ def _parse_task(r: _Reader, spec: mujoco.MjSpec, t: dict) -> TaskSpec:
         reset_noise_scale=r.number(t, "reset_noise_scale", "task.", 5e-3),
         exclude_qpos=r.integer(t, "exclude_qpos", "task.", 1, minimum=0),
         clip_qvel=None if clip is None else r.number(t, "clip_qvel", "task.", positive=True),
-        healthy=tuple(healthy),
+        healthy=tuple(_parse_healthy(r, spec, i, h) for i, h in enumerate(entries)),
+        forward_body=body,
+        contact_cost_weight=r.number(t, "contact_cost_weight", "task.", 0.0),
+        contact_force_range=forces,
+        contact_forces_in_observation=observe,
+        reset_noise_qpos=noise["reset_noise_qpos"],
+        reset_noise_qvel=noise["reset_noise_qvel"],
+        healthy_state=_parse_healthy_state(r, spec, t),
     )
 
 
