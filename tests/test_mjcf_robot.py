@@ -13,7 +13,13 @@ import pytest
 from coil.envs import make
 from coil.markers import FeatureSelection
 from coil.robots import get_robot
-from coil.robots.mjcf import BodyFileError, load_body, resolve_mjcf
+from coil.robots.mjcf import (
+    BodyFileError,
+    element_address,
+    find_element,
+    load_body,
+    resolve_mjcf,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 WALKER = ROOT / "examples" / "walker" / "walker.toml"
@@ -224,3 +230,169 @@ def test_missing_mjcf_and_bad_toml_are_named(tmp_path):
         load_body(path)
     with pytest.raises(BodyFileError, match="no such body file"):
         load_body(tmp_path / "missing.toml")
+
+
+# ------------------------------------------------------------- addresses of unnamed elements
+# A leg whose bodies, geoms, joints and sites have no names but the root's.
+CHAIN_XML = """<mujoco>
+  <worldbody>
+    <geom name="floor" type="plane" size="5 5 0.1"/>
+    <body name="base" pos="0 0 1">
+      <joint name="slide" type="slide" axis="1 0 0"/>
+      <geom type="sphere" size="0.1"/>
+      <body pos="0.3 0 0">
+        <joint type="hinge" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0.4 0 0" size="0.05"/>
+        <site pos="0.2 0 0" size="0.01"/>
+        <body pos="0.4 0 0">
+          <joint type="hinge" axis="0 1 0"/>
+          <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.04"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+CHAIN_TOML = """name = "chain"
+mjcf = "chain.xml"
+frame_skip = 2
+max_episode_steps = 100
+root = "world/0"
+
+[parameters.upper]
+lengthen = ["base/0#0"]
+move = ["base/0/0"]
+bounds = [0.2, 0.8]
+
+[parameters.lower]
+lengthen = ["base/0/0#0"]
+bounds = [0.1, 0.6]
+
+[limbs.leg]
+hip = "joint:base/0#0"
+mid = "site:base/0#0"
+knee = "joint:base/0/0#0"
+toe = "geom:base/0/0#0:end"
+
+[task]
+forward_joint = "slide"
+[[task.healthy]]
+joint = "base/0#0"
+range = [-1.0, 1.0]
+"""
+
+
+def _chain(tmp_path: Path, toml: str = CHAIN_TOML, xml: str = CHAIN_XML) -> Path:
+    (tmp_path / "chain.xml").write_text(xml)
+    path = tmp_path / "chain.toml"
+    path.write_text(toml)
+    return path
+
+
+@pytest.mark.parametrize("model", ["chain", "gymnasium:ant.xml", WALKER_XML])
+def test_every_element_is_found_again_at_its_one_address(tmp_path, model):
+    """Named or not, each body, geom, joint and site has an address that leads back to it and
+    to nothing else."""
+    xml = _chain(tmp_path).with_name("chain.xml") if model == "chain" else resolve_mjcf(model)
+    spec = mujoco.MjSpec.from_file(str(xml))
+    for kind, elements in (
+        ("body", spec.bodies),
+        ("geom", spec.geoms),
+        ("joint", spec.joints),
+        ("site", spec.sites),
+    ):
+        addresses = [element_address(e, kind) for e in elements]
+        assert len(set(addresses)) == len(addresses)
+        for element, address in zip(elements, addresses, strict=True):
+            assert find_element(spec, kind, address) == element
+    if model == "chain":
+        assert [element_address(b, "body") for b in spec.bodies] == [
+            "world",
+            "base",
+            "base/0",
+            "base/0/0",
+        ]
+        assert [element_address(j, "joint") for j in spec.joints] == [
+            "slide",
+            "base/0#0",
+            "base/0/0#0",
+        ]
+
+
+def test_a_body_file_edits_and_marks_unnamed_elements(tmp_path):
+    """Unnamed capsules get their lengths, the unnamed body below follows, markers sit on the
+    unnamed joints, site and capsule end, and the task finds its unnamed joint."""
+    path = _chain(tmp_path)
+    body = load_body(path)
+    assert body.root == "base"  # canonical: world/0 is the body named base
+    assert dict(body.limbs[0][1])["toe"] == "geom:base/0/0#0:end"
+    assert body.task.healthy[0].joint == "base/0#0"
+    assert [p.move for p in body.parameters] == [(("base/0/0",),), ((),)]
+    robot = get_robot(str(path))
+    assert robot.space.default.tolist() == [0.4, 0.3]
+    model = robot.build(np.array([0.7, 0.15]))
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    hip, mid, knee, toe = (_site(model, data, f"leg/{m}") for m in ("hip", "mid", "knee", "toe"))
+    assert np.linalg.norm(knee - hip) == pytest.approx(0.7, abs=1e-12)
+    assert np.linalg.norm(toe - knee) == pytest.approx(0.15, abs=1e-12)
+    np.testing.assert_allclose(mid, hip + [0.2, 0, 0], atol=1e-12)  # the site stays put
+    np.testing.assert_allclose(model.geom_size[2:4, 1], [0.35, 0.075], atol=1e-12)
+    assert [robot.element_id("joint", a) for a in ("slide", "base/0#0", "base/0/0#0")] == [0, 1, 2]
+    site = robot.element_id("site", "base/0#0")  # after the marker added to the base
+    assert mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SITE, site) is None
+    assert model.site_bodyid[site] == 2 and model.site_pos[site].tolist() == [0.2, 0, 0]
+    env = make(path)
+    assert env.unwrapped._healthy_ranges[0][0] == model.jnt_qposadr[1]
+
+
+AMBIGUOUS_XML = CHAIN_XML.replace(
+    "    </body>\n  </worldbody>",
+    '      <body name="base/1"/>\n      <body name="base/0"/>\n    </body>\n  </worldbody>',
+)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "expected"),
+    [
+        ('lengthen = ["base/0#0"]', 'lengthen = ["base/0#3"]', "its 1 geoms: base/0#0"),
+        ('lengthen = ["base/0#0"]', 'lengthen = ["base#0"]', "capsule or cylinder geoms"),
+        ('move = ["base/0/0"]', 'move = ["base/0/5"]', "its 1 child bodies: base/0/0"),
+        ('move = ["base/0/0"]', 'move = ["base"]', "bodies of ['base/0#0'] (base/0/0)"),
+        ('move = ["base/0/0"]', 'move = ["leg"]', "body addresses: world, base, base/0, "),
+        ('root = "world/0"', 'root = "nobody/0"', "no body named 'nobody'; named bodies: "),
+        ('hip = "joint:base/0#0"', 'hip = "joint:base/2#0"', "its 1 child bodies: base/0"),
+        ('hip = "joint:base/0#0"', 'hip = "joint:base/0#1"', "its 1 joints: base/0#0"),
+        ('mid = "site:base/0#0"', 'mid = "site:base/0/0#0"', "its 0 sites: none"),
+        ('toe = "geom:base/0/0#0:end"', 'toe = "geom:base#0:end"', "capsule or cylinder"),
+        ('forward_joint = "slide"', 'forward_joint = "slid"', "slide, base/0#0, base/0/0#0"),
+        ('joint = "base/0#0"', 'joint = "base/0#"', "joint addresses: slide, base/0#0"),
+    ],
+)
+def test_a_reference_to_nothing_is_an_error_naming_what_is_there(tmp_path, old, new, expected):
+    assert old in CHAIN_TOML
+    path = _chain(tmp_path, CHAIN_TOML.replace(old, new, 1))
+    with pytest.raises(BodyFileError) as err:
+        load_body(path)
+    keys = {"lengthen": "parameters.upper.lengthen", "move": "parameters.upper.move"}
+    key = keys.get(old.split(" ")[0])
+    message = str(err.value)
+    assert message.startswith(f"{path}: ") and expected in message, message
+    assert key is None or f": {key}: " in message, message
+
+
+def test_a_name_that_is_another_elements_path_is_ambiguous(tmp_path):
+    """``base/0`` names the base's third child and is the path of its first: an error; a name
+    that is no valid path (``base/1``: the base's second child) is just a name."""
+    spec = mujoco.MjSpec.from_string(AMBIGUOUS_XML)
+    assert element_address(find_element(spec, "body", "base/1"), "body") == "base/1"
+    path = _chain(
+        tmp_path, CHAIN_TOML.replace('root = "world/0"', 'root = "base/1"'), AMBIGUOUS_XML
+    )
+    with pytest.raises(
+        BodyFileError, match="parameters.upper.lengthen: expected one body, not two"
+    ):
+        load_body(path)
+    path.write_text(CHAIN_TOML.replace('root = "world/0"', 'root = "base/0"'))
+    with pytest.raises(BodyFileError, match=r"root: expected one body, not two.*got 'base/0'"):
+        load_body(path)
