@@ -61,7 +61,9 @@ def test_registry_drives_env_ids_tasks_and_cli_choices():
     expert = parser._subparsers._group_actions[0].choices["expert"]
     train = expert._subparsers._group_actions[0].choices["train"]
     body = next(a for a in train._actions if a.dest == "body")
-    assert list(body.choices) == expert_bodies()
+    assert [name for name in ROBOTS if name in expert_bodies()] == expert_bodies()
+    assert all(body.type(name) == name for name in expert_bodies())  # or a body file
+    assert ", ".join(expert_bodies()) in body.help
     with pytest.raises(ValueError, match="unknown robot 'dog'"):
         get_robot("dog")
 

@@ -114,16 +114,22 @@ def rollout(
 
 
 def random_rollout_report(
-    robot: str | os.PathLike | None, steps: int = 200, seed: int = 0, body: str | None = None
+    robot: str | os.PathLike | None,
+    steps: int = 200,
+    seed: int = 0,
+    body: str | None = None,
+    morphology: np.ndarray | None = None,
 ) -> str:
-    """Roll out uniform random actions at a random morphology; return a readable report.
+    """Roll out uniform random actions at a random morphology (or at ``morphology``: a body to
+    look at, such as a demonstrator's); return a readable report.
 
     ``robot``: a registered name, or an MJCF file with ``body`` (``None``: the body file's own
     MJCF); see :func:`coil.envs.make`.
     """
     env = make(robot if robot is not None else body, body=body if robot is not None else None)
     base = env.unwrapped
-    xi = base.robot.space.sample(np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)
+    xi = base.robot.space.sample(rng) if morphology is None else morphology
     env.action_space.seed(seed)
     frames, episodes, start = [], 0, time.perf_counter()
     walk = rollout(env, lambda obs: env.action_space.sample(), None, seed, morphology=xi)

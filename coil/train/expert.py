@@ -1,7 +1,10 @@
 """Expert demonstrators: SAC on a body's running reward, then deterministic recordings.
 
 The cheetah tasks imitate a demonstrator of another body; its demonstrations come from an expert
-trained here with the usual HalfCheetah reward at the body's default morphology.
+trained here with the usual HalfCheetah reward at the body's default morphology. Any robot a body
+file describes (``walker.toml``) trains and records the same way, on its body file's task reward,
+at its default morphology or at a body ξ of its own (``coil expert train --body walker.toml
+--morphology thigh_right=0.6``): demonstrations on any body, no Python.
 
 Why this shape: expert training is coil's one plain-SAC trainer (there is no other).
 :class:`ExpertTraining` runs episodes of the package's one rollout
@@ -53,7 +56,7 @@ from coil.io import (
 )
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC, SACConfig
-from coil.robots import expert_bodies
+from coil.robots import expert_bodies, is_body_file
 from coil.runs.lock import RunLock
 from coil.train.callbacks import Callbacks, Checkpoints, ProgressBar, RunFiles
 
@@ -84,6 +87,8 @@ class ExpertRun:
     returns: list[float] = field(default_factory=list)
     sac: dict = field(default_factory=dict)
     start_steps: int = 10_000
+    morphology: list[float] | None = None  # ξ the expert trains on (None: a run before coil
+    # recorded it, or an environment without a body)
 
 
 class ExpertTraining:
@@ -109,8 +114,10 @@ class ExpertTraining:
     ) -> None:
         self.env, self.body, self.dir, self.device = env, body, Path(out), device
         self.config = config or expert_sac_config(device, seed)
+        xi = getattr(env.unwrapped, "morphology", None)
         self.state = ExpertRun(body, total_steps, seed, sac=self.config.to_dict(),
-                               start_steps=start_steps)  # fmt: skip
+                               start_steps=start_steps,
+                               morphology=None if xi is None else xi.tolist())  # fmt: skip
         self.checkpoint_every = checkpoint_every
         bar = ProgressBar(progress, headline="return")
         self.callbacks = Callbacks([RunFiles(), Checkpoints(), bar])
@@ -151,7 +158,8 @@ class ExpertTraining:
         self.replay = ReplayBuffer(st.total_steps, self.obs_dim, self.act_dim, seed=st.seed)
         self.rng = np.random.default_rng(st.seed)
         settings = {"body": st.body, "total_steps": st.total_steps, "seed": st.seed,
-                    "start_steps": st.start_steps, "sac": st.sac,
+                    "start_steps": st.start_steps, "sac": st.sac, "morphology": st.morphology,
+                    "body_file": getattr(self.env.unwrapped, "body_file", None),
                     "tool_version": coil.version.__version__}  # fmt: skip
         write_bytes_atomic(self.dir / "config.json", json_bytes(settings))
 
@@ -169,6 +177,11 @@ class ExpertTraining:
             raise IntegrityError(f"{path}: not an expert run's state ({one_line(exc)})") from exc
         if run.body != self.body:
             raise ValueError(f"{self.dir} trains body {run.body!r}, not {self.body!r}")
+        if run.morphology is not None and run.morphology != self.state.morphology:
+            raise ValueError(
+                f"{self.dir} trains {run.body} at morphology {run.morphology}, not at "
+                f"{self.state.morphology}; resume with the run's --morphology"
+            )
         run.total_steps = max(run.total_steps, self.state.total_steps)
         self.agent = SAC.from_state_dict(load_torch(self.dir / "agent.pt", self.device),
                                          self.device)  # fmt: skip
@@ -224,15 +237,27 @@ class ExpertTraining:
         self.callbacks.on_checkpoint(self)
 
 
-def expert_env(body: str) -> gym.Env:
-    """The body's environment, acting in [-1, 1] (SAC's range; the cheetahs' own box)."""
-    if body not in expert_bodies():
-        raise ValueError(f"unknown expert body {body!r}; expected one of {expert_bodies()}")
-    return unit_actions(make(body))
+def expert_env(body: str | os.PathLike, morphology: np.ndarray | None = None) -> gym.Env:
+    """The environment of ``body`` (an expert robot's name or a body file, ``.toml``) at
+    ``morphology`` (``None``: its default), acting in [-1, 1] (SAC's range; the cheetahs' and
+    the walker's own box)."""
+    if not is_body_file(body) and body not in expert_bodies():
+        raise ValueError(
+            f"unknown expert body {os.fspath(body)!r}; expected one of {expert_bodies()} or a "
+            "body file (.toml)"
+        )
+    if morphology is None:
+        return unit_actions(make(body))  # as the shipped experts were trained and recorded
+    return unit_actions(make(body, morphology=morphology))
+
+
+def expert_name(env: gym.Env) -> str:
+    """The name a run of ``env``'s expert goes by (its files ``expert_NAME.pt``): the robot's."""
+    return env.unwrapped.robot.name
 
 
 def train_expert(
-    body: str,
+    body: str | os.PathLike,
     out: str | os.PathLike,
     total_steps: int = 300_000,
     seed: int = 0,
@@ -242,20 +267,25 @@ def train_expert(
     start_steps: int = 10_000,
     config: SACConfig | None = None,
     progress: bool = True,
+    morphology: np.ndarray | None = None,
 ) -> ExpertRun:
-    """Train SAC on ``body``'s running reward at its default morphology (the policy:
-    ``OUT/expert_BODY.pt``); returns the run's counters. See :class:`ExpertTraining`."""
+    """Train SAC on ``body``'s running reward (an expert robot or a body file) at its default
+    morphology or at ``morphology`` (the policy: ``OUT/expert_ROBOT.pt``); returns the run's
+    counters. See :class:`ExpertTraining`."""
+    env = expert_env(body, morphology)
     training = ExpertTraining(
-        expert_env(body), body, out, total_steps, seed, device, config, start_steps,
+        env, expert_name(env), out, total_steps, seed, device, config, start_steps,
         checkpoint_every, progress,
     )  # fmt: skip
     return training.run(resume)
 
 
-def record_expert(body: str, policy_path: str | os.PathLike, *, episodes: int = 10, seed: int = 0,
-                  device: str = "cpu", progress: bool = True) -> Demonstrations:  # fmt: skip
-    """Roll the expert out deterministically at its body's default morphology."""
-    env = expert_env(body)
+def record_expert(body: str | os.PathLike, policy_path: str | os.PathLike, *, episodes: int = 10,
+                  seed: int = 0, device: str = "cpu", progress: bool = True,
+                  morphology: np.ndarray | None = None) -> Demonstrations:  # fmt: skip
+    """Roll the expert out deterministically on ``body`` (an expert robot or a body file) at its
+    default morphology or at ``morphology``; the provenance names the robot and its body."""
+    env = expert_env(body, morphology)
     agent = SAC.load(policy_path, device=device)
     if (
         agent.obs_dim != env.observation_space.shape[0]
@@ -263,7 +293,7 @@ def record_expert(body: str, policy_path: str | os.PathLike, *, episodes: int = 
     ):
         raise ValueError(
             f"{policy_path} is a policy for obs_dim={agent.obs_dim}, act_dim={agent.act_dim}; "
-            f"{body} has obs_dim={env.observation_space.shape[0]}, "
+            f"{expert_name(env)} has obs_dim={env.observation_space.shape[0]}, "
             f"act_dim={env.action_space.shape[0]}"
         )
 
