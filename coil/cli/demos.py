@@ -11,6 +11,13 @@ directory) are raised as ``ValueError``/``FileNotFoundError`` and reported by ``
 - ``demos baseline FILE [--ground ...] [--positions ...]``: mean exact Wasserstein distance
   between pairs of the file's episodes, on marker positions (default ``pos_norm``, the paper
   authors' default position flavour; ground ``euclidean`` = W₁, the paper's definition).
+- ``demos export FILE --minari NAME``: a recorded file (observations, actions, rewards) as the
+  local Minari dataset NAME (under ``$MINARI_DATASETS_PATH``); needs ``coil-coimitation[minari]``.
+- ``demos import NAME -o OUT.npz [--robot R [--morphology ...]] [--from-states]``: a local
+  Minari dataset as demonstrations; features from its infos, or rebuilt from its states
+  (rules: :mod:`coil.demos.minari`).
+- ``demos import-qpos FILE... --robot R [--fps F] [--map A=B,...] -o OUT.npz``: joint-angle
+  (qpos) trajectories, one episode per file, onto a coil robot (rules: :mod:`coil.demos.qpos`).
 """
 
 from __future__ import annotations
@@ -18,13 +25,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from coil.cli.args import add_morphology
 from coil.demos.format import Demonstrations
 from coil.demos.mocap.presets import ENV_VAR, PRESETS, build_preset, find_preset_files, from_files
 from coil.demos.mocap.resample import DEFAULT_CUTOFF_HZ
+from coil.errors import CoilError
 from coil.metrics.wasserstein import GROUNDS, demonstrations_baseline
+from coil.robots import get_robot
 
-# The plotting module (matplotlib) is imported only by ``demos show``: ``coil --help`` builds
-# every parser and needs none of it.
+# The plotting module (matplotlib) is imported only by ``demos show``, the Minari and qpos
+# converters only by their commands: ``coil --help`` builds every parser and needs none of them.
 
 
 def _wrote(output: str, demos: Demonstrations, what: str) -> None:
@@ -96,6 +106,79 @@ def _baseline(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from coil.demos.minari import export_minari
+
+    demos = Demonstrations.load(args.file)
+    dataset = export_minari(demos, args.minari, description=args.description, author=args.author)
+    print(
+        f"wrote Minari dataset {args.minari} ({dataset.storage.data_path}): "
+        f"{dataset.total_episodes} episodes, {dataset.total_steps} steps"
+    )
+    return 0
+
+
+def _morphology(args: argparse.Namespace):
+    """The body ``--morphology`` names, parsed by ``--robot``'s space (``None`` without it)."""
+    if args.morphology is None:
+        return None
+    if args.robot is None:
+        raise CoilError("--morphology needs --robot NAME (the robot whose parameters it names)")
+    return get_robot(args.robot).space.parse(args.morphology, "--morphology")
+
+
+def _output(path: str) -> None:
+    """``-o`` must be a file path in an existing folder (checked before any work)."""
+    out = Path(path)
+    if out.is_dir() or not out.parent.is_dir():
+        raise CoilError(f"-o {out}: expected a .npz path in an existing directory")
+
+
+def _import(args: argparse.Namespace) -> int:
+    from coil.demos.minari import import_minari
+
+    _output(args.output)
+    xi = _morphology(args)
+    demos = import_minari(args.name, robot=args.robot, morphology=xi, from_states=args.from_states)
+    demos.save(args.output)
+    how = demos.provenance.get("features_from", ["the dataset's coil metadata"])
+    skipped = demos.provenance.get("skipped_episodes", [])
+    _wrote(args.output, demos, f"; features from {', '.join(how)}")
+    if skipped:
+        print(f"  skipped episodes {skipped}: fewer than 2 frames before they diverged")
+    return 0
+
+
+def _joint_map(text: str | None) -> dict[str, str]:
+    """``--map FILE_JOINT=ROBOT_JOINT,...`` as a dictionary."""
+    if not text:
+        return {}
+    pairs = [p.split("=") for p in text.split(",") if p.strip()]
+    if any(len(p) != 2 or not p[0].strip() or not p[1].strip() for p in pairs):
+        raise CoilError(f"--map {text!r}: expected FILE_JOINT=ROBOT_JOINT,...")
+    return {a.strip(): b.strip() for a, b in pairs}
+
+
+def _import_qpos(args: argparse.Namespace) -> int:
+    from coil.demos.qpos import import_qpos
+
+    _output(args.output)
+    demos = import_qpos(
+        args.files, args.robot, morphology=_morphology(args), fps=args.fps,
+        joint_map=_joint_map(args.map), fill_missing=args.fill_missing, degrees=args.degrees,
+    )  # fmt: skip
+    demos.save(args.output)
+    notes = demos.provenance["files"]
+    _wrote(args.output, demos, f" on {demos.provenance['body']}")
+    for note, episode in zip(notes, demos.episodes, strict=True):
+        filled = note["filled_at_initial_pose"]
+        print(
+            f"  {note['file']}: {len(episode)} frames from {note['fps']:g} fps, velocities from "
+            f"{note['velocities']}" + (f", held at the initial pose: {filled}" if filled else "")
+        )
+    return 0
+
+
 def add_demos_parser(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``demos`` command group to ``subparsers``."""
     demos = subparsers.add_parser(
@@ -108,6 +191,8 @@ def add_demos_parser(subparsers: argparse._SubParsersAction) -> None:
     _add_build_parsers(commands)
     _add_show_parser(commands)
     _add_baseline_parser(commands)
+    _add_minari_parsers(commands)
+    _add_qpos_parser(commands)
 
 
 def _add_build_parsers(commands: argparse._SubParsersAction) -> None:
@@ -174,3 +259,52 @@ def _add_baseline_parser(commands: argparse._SubParsersAction) -> None:
         help="position flavour compared (default norm)",
     )
     baseline.set_defaults(func=_baseline)
+
+
+def _add_minari_parsers(commands: argparse._SubParsersAction) -> None:
+    """``demos export --minari`` and ``demos import``: Minari datasets."""
+    export = commands.add_parser("export", help="a recorded .npz → a local Minari dataset")
+    export.add_argument("file", help="demonstrations .npz holding observations and actions")
+    export.add_argument(
+        "--minari", required=True, metavar="NAME", help="dataset id, e.g. coil/cheetah3-expert-v0"
+    )
+    export.add_argument("--description", default=None, help="the dataset's description")
+    export.add_argument("--author", default=None, help="the dataset's author")
+    export.set_defaults(func=_export)
+
+    imp = commands.add_parser("import", help="a local Minari dataset → demonstrations .npz")
+    imp.add_argument("name", help="dataset id (under $MINARI_DATASETS_PATH)")
+    imp.add_argument("-o", "--output", required=True, help="output .npz")
+    imp.add_argument(
+        "--robot",
+        default=None,
+        help="coil robot name or body file to read it on (default: the dataset's coil env)",
+    )
+    add_morphology(imp, "the body to read it on (with --robot; default: the dataset's)")
+    imp.add_argument(
+        "--from-states",
+        action="store_true",
+        help="rebuild the features from the states even where the dataset holds features",
+    )
+    imp.set_defaults(func=_import)
+
+
+def _add_qpos_parser(commands: argparse._SubParsersAction) -> None:
+    qpos = commands.add_parser(
+        "import-qpos", help="joint-angle (qpos) files → demonstrations .npz on a coil robot"
+    )
+    qpos.add_argument("files", nargs="+", help="joint-angle .npz or .csv files, one episode each")
+    qpos.add_argument("--robot", required=True, help="coil robot name or body file")
+    add_morphology(qpos, "the body (default: the robot's default)")
+    qpos.add_argument("--fps", type=float, default=None, help="frame rate (default: the file's)")
+    qpos.add_argument(
+        "--map", default=None, metavar="FILE=ROBOT,...", help="file joint names → robot joints"
+    )
+    qpos.add_argument(
+        "--fill-missing",
+        action="store_true",
+        help="hold robot coordinates the file lacks at the robot's initial pose",
+    )
+    qpos.add_argument("--degrees", action="store_true", help="hinge angles are in degrees")
+    qpos.add_argument("-o", "--output", required=True, help="output .npz")
+    qpos.set_defaults(func=_import_qpos)

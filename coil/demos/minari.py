@@ -12,8 +12,10 @@ them) cannot be exported: a Minari episode needs both.
 dataset (a ``DataCollector`` on a coil env, or a foreign one given ``robot``) is read on a coil
 robot: the body from ``morphology``, else the episodes' ``infos["morphology"]``, else the
 environment spec's, else the default. Features come from ``infos["features"]`` when it has the
-robot's width; otherwise they are rebuilt by replaying each state through the robot's model
-(:func:`~coil.demos.recorder.features_of_states`). The state is ``infos["qpos"]`` and
+robot's width and, where the infos name a body, that body is the one read on; otherwise they are
+rebuilt by replaying each state through the robot's model
+(:func:`~coil.demos.recorder.features_of_states`): a state sequence replayed on another body is
+its joint-space retargeting onto that body. The state is ``infos["qpos"]`` and
 ``infos["qvel"]`` when present; otherwise the observation must begin with ``qpos[k:]`` then
 ``qvel``, as the coil robot's own observation does (``k`` leading root coordinates left out: 1 for
 the cheetahs, 2 for the humanoid, found from the robot's reset observation), and the left-out
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import os
 import warnings
+from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -40,7 +43,7 @@ from coil.errors import CoilError, require_module
 PIP = '"coil-coimitation[minari]"'
 #: The key of a dataset's metadata holding what coil needs to read its episodes back.
 METADATA_KEY = "coil"
-#: Infos an export writes from the file's recorded arrays (name in infos → name in the file).
+#: Recorded arrays an export writes into the episodes' infos (under the same names).
 STATE_INFOS = ("qpos", "qvel")
 
 
@@ -133,12 +136,6 @@ def _env_spec(demos: Demonstrations) -> gym.envs.registration.EnvSpec | None:
     kwargs = dict(spec.kwargs)
     if "morphology" in demos.provenance:
         kwargs["morphology"] = [float(x) for x in demos.provenance["morphology"]]
-    return spec.copy() if not kwargs else _with_kwargs(spec, kwargs)
-
-
-def _with_kwargs(spec: gym.envs.registration.EnvSpec, kwargs: dict[str, Any]) -> Any:
-    from dataclasses import replace
-
     return replace(spec, kwargs=kwargs)
 
 
@@ -187,6 +184,8 @@ def _from_export(dataset_id: str, dataset: Any, meta: dict[str, Any]) -> Demonst
         raise CoilError(f"Minari dataset {dataset_id!r}: metadata.{METADATA_KEY} is not coil's")
     episodes, recorded = [], {k: [] for k in meta.get("recorded", [])}
     for ep in dataset.iterate_episodes():
+        if "features" not in (ep.infos or {}):
+            raise CoilError(f"Minari dataset {dataset_id!r}, episode {ep.id}: no infos 'features'")
         episodes.append(np.asarray(ep.infos["features"]))
         sources = {"observations": ep.observations, "actions": ep.actions}
         sources.update(rewards=ep.rewards, **{k: ep.infos.get(k) for k in STATE_INFOS})
@@ -205,7 +204,7 @@ def _from_states(
     dataset_id: str, dataset: Any, robot: str | None, morphology: Any, from_states: bool
 ) -> Demonstrations:
     """Any other dataset, on a coil robot: features from infos or replayed states."""
-    episodes = list(dataset.iterate_episodes())
+    episodes = [replace(ep, infos=ep.infos or {}) for ep in dataset.iterate_episodes()]
     env = _import_env(dataset_id, dataset, robot, morphology, episodes)
     base = env.unwrapped
     layout = _observed_state(env)
@@ -301,10 +300,12 @@ def _episode(
             frames[key] = value[:size]
     frames["rewards"] = np.asarray(ep.rewards[: cut - 1], dtype=np.float64)
     features = ep.infos.get("features")
-    usable = (
+    body = ep.infos.get("morphology")
+    usable = (  # the dataset's features, where they are this body's
         not from_states
         and isinstance(features, np.ndarray)
         and features.shape[1:] == (len(base.feature_names),)
+        and (body is None or np.array_equal(body[0], base.morphology))
     )
     states = _states(dataset_id, ep, base, skip, required=not usable)
     if states is not None:
