@@ -1,4 +1,6 @@
-"""``coil plot``: figures from tiny runs carry the expected axes, lines and labels."""
+"""``coil plot`` and the reproduction's figures: figures from tiny runs carry the expected
+axes, lines and labels, in words (no code names), laid out for the number of parameters, one
+colour per method in every figure; TensorBoard holds the run's hyper-parameters."""
 
 from __future__ import annotations
 
@@ -11,18 +13,32 @@ import pytest
 from matplotlib.collections import PolyCollection
 
 from coil.cli import main
+from coil.config.keys import flatten
 from coil.errors import IntegrityError
+from coil.reproduce.figures import diagnostics_figure, morphology_best_figure
 from coil.results.plots import (
     distance_figure,
     find_runs,
     load_runs,
     mean_std_over_seeds,
-    method_colour,
     morphology_figure,
+    panel_grid,
+    parameter_panels,
     plot_runs,
 )
+from coil.results.style import method_colour, task_title
+from coil.robots.morphology import MorphologySpace
 from coil.runs.manifest import Manifest
-from coil.tasks import METHODS
+from coil.tasks import METHODS, body_task_name, task_space
+
+CHEETAH3_WORDS = (
+    "back thigh",
+    "back shin",
+    "back foot",
+    "front thigh",
+    "front shin",
+    "front foot",
+)
 
 pytestmark = pytest.mark.xdist_group("tiny_runs")
 
@@ -71,45 +87,185 @@ def test_coil_plot_writes_png_and_pdf(runs, tmp_path, capsys):
     assert (prefix.parent / "tiny_distance.pdf").read_bytes().startswith(b"%PDF")
 
 
+def _texts(fig) -> list[str]:
+    """Every title, axis label, tick label and legend entry of ``fig`` (drawn first)."""
+    fig.canvas.draw()
+    out = [t.get_text() for t in fig.texts]
+    for legend in fig.legends:
+        out += [t.get_text() for t in legend.get_texts()]
+    for ax in fig.axes:
+        out += [ax.get_title(), ax.get_xlabel(), ax.get_ylabel()]
+        out += [t.get_text() for t in ax.get_xticklabels() + ax.get_yticklabels()]
+        if ax.get_legend() is not None:
+            out += [t.get_text() for t in ax.get_legend().get_texts()]
+    return [t for t in out if t]
+
+
+def _no_code_names(fig) -> None:
+    """No feature flavour, parameter code name or run status in any text of ``fig``."""
+    codes = ("pos_", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot", "finished", "(s)")
+    for text in _texts(fig):
+        assert not any(code in text for code in codes), text
+
+
+def _step_ticks(ax) -> list[str]:
+    """The visible environment-steps tick labels of ``ax`` (drawn)."""
+    ax.figure.canvas.draw()
+    return [t.get_text() for t in ax.get_xticklabels() if t.get_visible() and t.get_text()]
+
+
 def test_distance_figure_groups_seeds_by_method(runs):
     fig = distance_figure(load_runs([runs]))
     (ax,) = fig.axes
     assert ax.get_xlabel() == "environment steps"
-    assert "Wasserstein distance W₁" in ax.get_ylabel()
-    assert "Euclidean ground cost" in ax.get_ylabel()  # the runs' metric.ground
+    assert ax.get_ylabel() == "W₁ to the demonstrations\n(marker positions, normalised)"
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert labels == ["coil-rs (2 seeds)", "sail (1 seed)", "demonstrations (between episodes)"]
-    assert "cheetah-2to3" in ax.get_title()
+    assert labels == [
+        "coil-rs (mean ± std of 2 seeds)",
+        "sail (1 seed)",
+        "W₁ between demonstration episodes",
+    ]
+    assert ax.get_title() == (
+        "cheetah-2to3: distance to the demonstrations (all evaluation frames stacked)"
+    )
+    _no_code_names(fig)
     lines = {line.get_label(): line for line in ax.get_lines()}
     a, b = _evaluations(runs / "coil-rs" / "s0"), _evaluations(runs / "coil-rs" / "s1")
-    np.testing.assert_allclose(lines["coil-rs (2 seeds)"].get_xdata(), a["steps"])
+    coil = lines["coil-rs (mean ± std of 2 seeds)"]
+    np.testing.assert_allclose(coil.get_xdata(), a["steps"])
     np.testing.assert_allclose(
-        lines["coil-rs (2 seeds)"].get_ydata(), (a["distance_stacked"] + b["distance_stacked"]) / 2
+        coil.get_ydata(), (a["distance_stacked"] + b["distance_stacked"]) / 2
     )
     baseline = json.loads((runs / "coil-rs" / "s0" / "summary.json").read_text())
-    np.testing.assert_allclose(
-        lines["demonstrations (between episodes)"].get_ydata(),
-        baseline["demonstrations_baseline"],
-        rtol=1e-9,
-    )
-    assert lines["demonstrations (between episodes)"].get_linestyle() == "--"
+    demos = lines["W₁ between demonstration episodes"]
+    np.testing.assert_allclose(demos.get_ydata(), baseline["demonstrations_baseline"], rtol=1e-9)
+    assert demos.get_linestyle() == "--"
     bands = [c for c in ax.collections if isinstance(c, PolyCollection)]
     assert len(bands) == 1  # ± std for the method with two seeds only
+    assert ax.xaxis.get_major_formatter()(20000) == "20k"  # as every figure's, not 20000
 
 
-def test_morphology_figure_has_a_panel_per_parameter_with_units(runs):
+def test_one_seed_per_method_draws_no_band_and_says_one_seed(runs):
+    fig = distance_figure(load_runs([runs / "coil-rs" / "s0", runs / "sail"]))
+    (ax,) = fig.axes
+    assert not [c for c in ax.collections if isinstance(c, PolyCollection)]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[:2] == ["coil-rs (1 seed)", "sail (1 seed)"]
+    assert not any("mean" in t or "std" in t for t in _texts(fig))
+
+
+def test_morphology_figure_has_a_panel_per_parameter_in_words(runs):
     coil_runs = load_runs([runs / "coil-rs"])
     fig = morphology_figure(coil_runs)
-    panels = [ax for ax in fig.axes if ax.get_visible()]
-    names = ("bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot")  # cheetah3's ξ
-    assert [ax.get_ylabel() for ax in panels] == [f"{n} (m)" for n in names]
-    assert all(ax.get_xlabel() == "environment steps" for ax in panels[3:])
+    panels = fig.axes
+    assert len(panels) == 6  # cheetah3's ξ, no empty panel
+    assert [ax.get_ylabel() for ax in panels] == [f"{w} half-length (m)" for w in CHEETAH3_WORDS]
+    assert [ax.get_xlabel() for ax in panels] == [""] * 3 + ["environment steps"] * 3
+    assert [bool(_step_ticks(ax)) for ax in panels] == [False] * 3 + [True] * 3
+    assert fig.texts[0].get_text() == (
+        "cheetah-2to3: morphology parameters over training (one line per seed)"
+    )
+    _no_code_names(fig)
     for ax in panels:
         seeds = [line for line in ax.get_lines() if line.get_label().startswith("coil-rs s")]
         assert len(seeds) == 2  # one line per seed
     morph = np.genfromtxt(runs / "coil-rs" / "s1" / "morphologies.csv", delimiter=",", names=True)
     line = next(li for li in panels[0].get_lines() if li.get_label() == "coil-rs s1")
     np.testing.assert_allclose(line.get_ydata()[1:], morph["xi_bthigh"])
+
+
+def test_morphology_figures_mark_the_demonstrators_body(runs):
+    """cheetah-2to3's demonstrator is cheetah2 (its shipped demonstrations' body: HalfCheetah's
+    thigh and foot lengths, no shins): its line sits there, the shins at their lower bound."""
+    coil_runs = load_runs([runs / "coil-rs"])
+    expected = [0.145, 1e-6, 0.094, 0.133, 1e-6, 0.07]
+    for fig in (morphology_figure(coil_runs), morphology_best_figure(coil_runs, "cheetah-2to3")):
+        for ax, value in zip(fig.axes, expected, strict=True):
+            (line,) = [li for li in ax.get_lines() if li.get_label().startswith("demonstrator")]
+            assert line.get_label() == "demonstrator's body (cheetah2; segments it lacks at 0)"
+            np.testing.assert_allclose(line.get_ydata(), [value, value])
+
+
+def test_panels_fit_the_number_of_parameters():
+    """cheetah-3to2's 4 parameters on 2 × 2 (not 2 × 3 with two empty panels); 5 on 2 × 3,
+    the top-right panel, with nothing below it, carries the steps ticks and label."""
+    assert [panel_grid(n) for n in (1, 2, 3, 4, 5, 6, 7, 8, 9)] == [
+        (1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (2, 3), (2, 4), (2, 4), (3, 3),
+    ]  # fmt: skip
+    space = task_space("cheetah-3to2")
+    fig, axes = parameter_panels(space, (3.0, 2.0), 0.4)
+    assert len(fig.axes) == len(axes) == space.dim == 4
+    words = ("back thigh", "back foot", "front thigh", "front foot")
+    assert [ax.get_ylabel() for ax in axes] == [f"{w} half-length (m)" for w in words]
+    assert [ax.get_subplotspec().get_geometry()[:2] for ax in axes] == [(2, 2)] * 4
+    five = MorphologySpace(
+        ("a_b", "c", "d", "e", "f"), (1.0,) * 5, (0.0,) * 5, (2.0,) * 5, ("m", "x", "m", "m", "m")
+    )
+    fig, axes = parameter_panels(five, (3.0, 2.0), 0.4)
+    assert len(fig.axes) == 5
+    assert (
+        axes[0].get_ylabel() == "a b length (m)" and axes[1].get_ylabel() == "c scale (× default)"
+    )
+    for ax in axes:
+        ax.plot([0, 20000, 40000], [1, 1, 1])
+    assert [ax.get_xlabel() for ax in axes] == ["", "", "environment steps"] * 1 + [
+        "environment steps"
+    ] * 2
+    assert _step_ticks(axes[2]) and _step_ticks(axes[3]) and not _step_ticks(axes[0])
+    assert "20k" in _step_ticks(axes[4])
+
+
+def test_reproduction_figures_share_colours_ticks_and_words(runs):
+    """Fig. 8 and the checks figure use ``coil plot``'s colours (a method's, its first seed's),
+    its 20k ticks and its words; no code names, no run status."""
+    records = load_runs([runs])
+    distance = {
+        li.get_label().split(" (")[0]: li.get_color()
+        for li in distance_figure(records).axes[0].get_lines()
+    }
+    fig8 = morphology_best_figure([r for r in records if r.method == "coil-rs"], "cheetah-2to3")
+    _no_code_names(fig8)
+    first = next(
+        li for li in fig8.axes[0].get_lines() if li.get_label() == "coil-rs s0, best so far"
+    )
+    assert first.get_color() == distance["coil-rs"] == method_colour("coil-rs")
+    assert all(ax.xaxis.get_major_formatter()(20000) == "20k" for ax in fig8.axes)
+    checks = diagnostics_figure(records, "cheetah-2to3", None)
+    _no_code_names(checks)
+    sail = next(li for li in checks.axes[2].get_lines() if li.get_label() == "sail s0")
+    assert sail.get_color() == distance["sail"] == method_colour("sail")
+    assert checks.axes[0].get_ylabel().startswith("W₁ to the demonstrations")
+
+
+def test_titles_name_a_robot_given_by_files_by_its_name(tmp_path):
+    walker = Path(__file__).resolve().parents[1] / "examples" / "walker" / "walker.toml"
+    assert task_title(body_task_name(walker)) == "walker"
+    assert task_title("cheetah-2to3") == "cheetah-2to3"
+    assert task_title(f"::{tmp_path / 'moved' / 'hopper.toml'}") == "hopper"  # file gone: stem
+
+
+def test_tensorboard_holds_the_runs_hyper_parameters(runs):
+    """The event file has the run's flattened config.json as hyper-parameters and its
+    evaluation W₁ as their metric (TensorBoard's HPARAMS tab), read back as TensorBoard does."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    run = runs / "coil-rs" / "s1"
+    events = EventAccumulator(str(run / "tensorboard"))
+    events.Reload()
+    content = events.PluginTagToContent("hparams")
+    experiment = plugin_data_pb2.HParamsPluginData.FromString(content["_hparams_/experiment"])
+    start = plugin_data_pb2.HParamsPluginData.FromString(content["_hparams_/session_start_info"])
+    assert [m.name.tag for m in experiment.experiment.metric_infos] == ["eval/distance_stacked"]
+    config = flatten(json.loads((run / "config.json").read_text()))
+    stored = start.session_start_info.hparams
+    assert set(stored) == set(config)
+    assert stored["method"].string_value == "coil-rs" and stored["seed"].number_value == 1
+    assert stored["sac.lr"].number_value == pytest.approx(config["sac.lr"])
+    last = events.Scalars("eval/distance_stacked")[-1]
+    final = _evaluations(run)
+    assert last.step == final["steps"][-1]
+    assert last.value == pytest.approx(final["distance_stacked"][-1], rel=1e-5)
 
 
 def test_plot_runs_finds_runs_in_folders_and_skips_fixed_bodies(runs, tmp_path):
@@ -148,13 +304,18 @@ def test_a_changed_config_json_is_refused(runs, tmp_path):
         plot_runs([other], tmp_path / "changed")
 
 
-def test_method_colours_follow_the_registry():
-    """A colour per named method, all different, stable across figures; a rewarder+optimiser
-    pair gets one from the places of its parts in their registries; an unknown name still gets
-    one (from its name)."""
+def test_method_colours_are_fixed_per_method():
+    """A colour per named method, all different, the paper's three fixed (coil blue, sail
+    orange, gail green: tab10's first three, whatever the registry's order); a
+    rewarder+optimiser pair gets one from the places of its parts in their registries; an
+    unknown name still gets one (from its name)."""
     colours = [method_colour(m) for m in METHODS]
     assert len(set(colours)) == len(METHODS)
-    assert method_colour("coil") == colours[0]
+    from matplotlib import colormaps
+
+    assert [method_colour(m) for m in ("coil", "sail", "gail")] == [
+        colormaps["tab10"](i) for i in range(3)
+    ]
     assert method_colour("my-method") == method_colour("my-method")
     pairs = {method_colour("gail+cmaes"), method_colour("pwil+random")}  # from the two registries
     assert len(pairs) == 2 and not pairs & set(colours)

@@ -1,4 +1,4 @@
-"""Run metrics: CSV tables (one per kind of row) and TensorBoard scalars.
+"""Run metrics: CSV tables (one per kind of row), TensorBoard scalars and hyper-parameters.
 
 Rows carry the episode they belong to, so a resumed run can cut every table back to its last
 checkpoint and continue without lost or duplicated episodes. Every rewrite (the cut, a table's
@@ -6,20 +6,28 @@ header) goes to a temporary file renamed over the table, so a kill at any moment
 table or the new one; rows are appended to a table opened without following links, and a table
 with another hard link is copied first (the other name keeps its content). A row cut short by a
 kill is dropped when the table is read or cut.
+
+On close, TensorBoard also gets the run's hyper-parameters (its ``config.json``, flattened to
+``section.key``) with the evaluation distance as their metric (``eval/distance_stacked``, whose
+last value the HPARAMS tab shows), so runs of a sweep can be compared by their settings.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import json
+import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from coil.io import NO_SPACE, write_bytes_atomic
+from coil.config.keys import flatten
+from coil.io import NO_SPACE, read_json_object, write_bytes_atomic
 
 TABLES = ("episodes", "morphologies", "evaluations", "losses")
+HPARAMS_METRIC = "eval/distance_stacked"  # the scalar TensorBoard's HPARAMS tab reports
 
 
 class RunLogger:
@@ -30,6 +38,7 @@ class RunLogger:
         self.dir.mkdir(parents=True, exist_ok=True)
         self._columns: dict[str, list[str]] = {}
         self._tb = None
+        self._metric_step: int | None = None  # the step of this session's last HPARAMS_METRIC
         if tensorboard:
             try:  # optional, and slow to import: only when TensorBoard scalars are asked for
                 from torch.utils.tensorboard import SummaryWriter
@@ -66,6 +75,8 @@ class RunLogger:
             return
         for key, value in values.items():
             self._tb.add_scalar(f"{prefix}/{key}", value, step)
+            if f"{prefix}/{key}" == HPARAMS_METRIC:
+                self._metric_step = step
 
     def truncate_after(self, episode: int) -> None:
         """Drop rows of episodes after ``episode`` (work lost to an interruption)."""
@@ -91,9 +102,27 @@ class RunLogger:
         write_bytes_atomic(path, _csv_bytes([header, *kept]))  # the old table until renamed
 
     def close(self) -> None:
+        """Write the hyper-parameters (where this session evaluated and the run has its
+        ``config.json``), flush and close TensorBoard."""
         if self._tb is not None:
+            config = self.dir / "config.json"
+            if self._metric_step is not None and config.exists():
+                self.hparams(read_json_object(config, "run config"), self._metric_step)
             self._tb.flush()
             self._tb.close()
+
+    def hparams(self, config: Mapping[str, Any], step: int) -> None:
+        """``config`` flattened as TensorBoard hyper-parameters of this run, at ``step``, with
+        :data:`HPARAMS_METRIC` as their metric; in the run's own event file (SummaryWriter's
+        ``add_hparams`` would start a second run beside it)."""
+        if self._tb is None:
+            return
+        from torch.utils.tensorboard.summary import hparams
+
+        values = {k: _hparam_value(v) for k, v in flatten(dict(config)).items()}
+        writer = self._tb.file_writer
+        for summary in hparams(values, {HPARAMS_METRIC: math.nan}):
+            writer.add_summary(summary, step)
 
 
 def read_table(path: Path) -> list[dict[str, str]]:
@@ -139,6 +168,14 @@ def _append(path: Path, data: bytes) -> None:
     finally:
         if fd >= 0:
             os.close(fd)
+
+
+def _hparam_value(value: Any) -> bool | int | float | str:
+    """A config value as TensorBoard takes a hyper-parameter: numbers, booleans and strings
+    as they are, anything else (a list, ``None``) as its JSON text."""
+    if isinstance(value, bool | int | float | str):
+        return value
+    return json.dumps(value)
 
 
 def _fmt(value: Any) -> Any:
