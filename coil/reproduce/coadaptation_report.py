@@ -108,7 +108,7 @@ def study_figures(
         chosen = [r for r in runs if r.method in labels]
         if not chosen:
             continue
-        fig = distance_figure(chosen, title=f"{title} (mean ± std over seeds)")
+        fig = distance_figure(chosen, title=title)  # the legend says how many seeds
         ax = fig.axes[0]
         ceiling_text = f"ceiling: sail on the demonstrator-like body at 60k (n={ceiling.n})"
         reference_line(ax, ceiling.mean if ceiling.n else None, "-.", ceiling_text)
