@@ -596,6 +596,6 @@ def test_show_draws_cheetah_and_rel_only(tmp_path):
     assert Path(show(cheetah, tmp_path / "c.png")).read_bytes()[:4] == b"\x89PNG"
     rel_only = cheetah.select([n for n in cheetah.feature_names if "/pos_abs/" not in n])
     fig = draw(rel_only, episode=1, every=5)
-    assert "pos_rel" in fig.axes[0].get_title()
+    assert "relative to each limb's base" in fig.axes[0].get_title()  # pos_rel, in words
     with pytest.raises(ValueError, match="episode 2 out of range"):
         draw(rel_only, episode=2)

@@ -128,12 +128,13 @@ def draw(
         _draw_frame(strip, limb_chains, groups, colours, head, t, shift, label, legend=i == 0)
     strip.set_aspect("equal", adjustable="datalim")
     strip.set_xlabel(f"x (m, forward; figures also offset by {spacing:.2f} m each)")
-    strip.set_ylabel("z (m)" if flavour == "pos_abs" else "z rel. base (m)")
+    above = "" if flavour == "pos_abs" else " above the limb's base"
+    strip.set_ylabel(f"height z{above} (m)")
     strip.legend(loc="upper right", fontsize=8, ncols=len(limb_chains))
     strip.set_title(title or _title(demos, episode, flavour, every))
     _draw_heights(heights, np.arange(frames) * demos.dt, demos, limb_chains, colours)
     heights.set_xlabel("time (s)")
-    heights.set_ylabel(f"marker z ({flavour}, m)")
+    heights.set_ylabel(f"marker height z{above} (m)")
     heights.legend(fontsize=7, ncols=4, loc="upper right")
     heights.grid(alpha=0.3)
     return fig
@@ -215,12 +216,19 @@ def _draw_heights(
                 color=colours[limb],
                 lw=1.2,
                 ls=("-", "--", ":", "-.")[(k - 1) % 4],
-                label=f"{limb}/{marker}",
+                label=f"{limb} {marker}",
             )
 
 
 def _strip_top(limb_chains: dict[str, np.ndarray], t: int) -> float:
     return float(max(c[t, :, 2].max() for c in limb_chains.values())) + 0.05
+
+
+#: What a figure calls the position flavour it draws (words, not the feature's code name).
+FLAVOUR_WORDS = {
+    "pos_abs": "absolute marker positions",
+    "pos_rel": "marker positions relative to each limb's base",
+}
 
 
 def _title(demos: Demonstrations, episode: int, flavour: str, every: int) -> str:
@@ -230,7 +238,7 @@ def _title(demos: Demonstrations, episode: int, flavour: str, every: int) -> str
     source = prov.get("source", "demonstrations")
     return (
         f"{source} {name} episode {episode}: {len(demos.episodes[episode])} frames at "
-        f"dt={demos.dt:g}s ({flavour}, every {every} frames)"
+        f"dt={demos.dt:g}s ({FLAVOUR_WORDS[flavour]}, every {every} frames)"
     )
 
 
