@@ -66,14 +66,17 @@ class Task:
             env.close()
 
     def selection(
-        self, positions: str = "norm", velocities: str | None = "rel"
+        self, positions: str = "norm", velocities: str | None = "rel", frame: str = "world"
     ) -> FeatureSelection:
+        """φ of this task with the position and velocity flavours and the frame a run sets
+        (``metric.*``; the environment must compute its table in ``frame``)."""
         return FeatureSelection(
             markers=self.markers,
             positions=positions,
             velocities=velocities,
             torso_velocity=self.torso_velocity,
             head=self.head,
+            frame=frame,
         )
 
 

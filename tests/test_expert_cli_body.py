@@ -76,6 +76,23 @@ def test_expert_record_writes_demonstrations_of_the_robot_and_body(
         assert episode[0, knee_z] == pytest.approx(-thigh, abs=0.01)
 
 
+def test_expert_record_in_the_heading_frame(walker_expert, tmp_path):
+    """``--frame heading``: the heading table (a run with ``metric.frame=heading`` reads it); the
+    walker pitches about y only, so its relative columns are the world recording's."""
+    policy = str(walker_expert / "agent.pt")
+    files = {frame: tmp_path / f"{frame}.npz" for frame in ("world", "heading")}
+    for frame, output in files.items():
+        argv = ["expert", "record", "--body", WALKER, "--policy", policy, "--episodes", "1"]
+        assert main([*argv, "--frame", frame, "-o", str(output)]) == 0
+    world, heading = (Demonstrations.load(files[f]) for f in ("world", "heading"))
+    assert heading.feature_names == make(WALKER, feature_frame="heading").unwrapped.feature_names
+    assert heading.feature_names == tuple(
+        f"{n.rsplit('/', 1)[0]}/h{n.rsplit('/', 1)[1]}" for n in world.feature_names
+    )
+    rel = [i for i, n in enumerate(world.feature_names) if "_rel/" in n or "_norm/" in n]
+    np.testing.assert_allclose(heading.episodes[0][:, rel], world.episodes[0][:, rel], atol=1e-12)
+
+
 def test_a_resume_on_another_body_is_refused(walker_expert, capsys):
     argv = ["expert", "train", "--body", WALKER, "--steps", "2100", "--out", str(walker_expert)]
     line = one_error_line(capsys, [*argv, "--resume", "--morphology", "thigh_right=0.6"])

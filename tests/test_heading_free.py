@@ -127,3 +127,32 @@ def test_the_selection_names_its_frame_and_a_table_of_the_other_frame_lacks_them
         FeatureSelection(frame="yaw")
     with pytest.raises(ValueError, match="^feature frame 'body' is not one of"):
         make("cheetah2", feature_frame="body")
+
+
+def test_a_run_compares_heading_features_when_its_config_says_so(tmp_path):
+    """``metric.frame=heading``: the run's environments compute the heading table and φ names its
+    columns; demonstrations recorded in the world frame are refused, naming what they lack."""
+    from coil.config import RunConfig
+    from coil.demos.format import DemonstrationFormatError
+    from coil.demos.recorder import record
+    from coil.train.problem import Problem
+
+    env = make("cheetah2", feature_frame="heading", max_episode_steps=20)
+    heading_demos = record(env, lambda obs: np.zeros(4), 2)
+    world_demos = record(make("cheetah2", max_episode_steps=20), lambda obs: np.zeros(4), 2)
+    settings = {"task": "cheetah-2to3", "method": "sail", "schedule.max_episode_steps": 20}
+    config = RunConfig().with_overrides({**settings, "metric.frame": "heading"})
+    problem = Problem(config, heading_demos)
+    assert problem.eval_env.unwrapped.feature_frame == "heading"
+    assert problem.make_env().unwrapped.feature_frame == "heading"
+    assert problem.phi_names[:3] == ("back/knee/pos_norm/hx", "back/knee/pos_norm/hy",
+                                     "back/knee/pos_norm/hz")  # fmt: skip
+    assert problem.baseline > 0
+    with pytest.raises(DemonstrationFormatError, match="back/knee/pos_norm/hx"):
+        Problem(config, world_demos)
+    world = Problem(RunConfig().with_overrides(settings), world_demos)
+    assert world.eval_env.unwrapped.feature_frame == "world"
+    assert "feature_frame" not in world.eval_env.spec.kwargs  # the default env, as before
+    assert world.phi_names == tuple(n.replace("/h", "/") for n in problem.phi_names)
+    with pytest.raises(ValueError, match=r"^metric\.frame = 'yaw' is not allowed; expected one of"):
+        RunConfig().with_overrides({"metric.frame": "yaw"})

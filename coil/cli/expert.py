@@ -12,6 +12,7 @@ from coil.cli.args import add_device, add_morphology, keywords, positive_int, se
 from coil.config import check_device
 from coil.errors import CoilError
 from coil.io import load_torch
+from coil.markers import FRAMES, frame_axes
 from coil.robots import expert_bodies, get_robot, is_body_file
 
 # Torch and the expert trainer are imported only by the actions that use them: ``coil --help``
@@ -84,6 +85,13 @@ def add_expert_parser(subparsers) -> None:
     r.add_argument("--episodes", type=positive_int, default=10)
     r.add_argument("--seed", type=seed_int, default=0)
     r.add_argument("-o", "--output", required=True, help="output .npz")
+    r.add_argument(
+        "--frame",
+        choices=FRAMES,
+        default="world",
+        help="frame of the recorded features: world (default) or heading (the root's yaw frame, "
+        "for runs with metric.frame=heading)",
+    )
     add_device(r, default="cpu")
     r.set_defaults(func=_record)
 
@@ -128,11 +136,11 @@ def _record(args: argparse.Namespace) -> int:
         raise CoilError(f"-o {output}: expected a .npz path in an existing directory")
     demo = record_expert(
         args.body, args.policy, episodes=args.episodes, seed=args.seed, device=args.device,
-        morphology=xi,
+        morphology=xi, feature_frame=args.frame,
     )  # fmt: skip
     demo.save(args.output)
     returns = demo.provenance["episode_returns"]
-    col = demo.feature_names.index("torso/root/vel_abs/x")
+    col = demo.feature_names.index("torso/root/vel_abs/" + frame_axes(args.frame)[0])
     speed = float(np.mean([ep[1:, col].mean() for ep in demo.episodes]))
     print(
         f"wrote {args.output}: {demo.provenance['body']} at "

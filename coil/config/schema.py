@@ -174,6 +174,13 @@ class MetricSettings:
     velocities: str = setting(
         "rel", one_of("rel", "abs", optional=True), "velocity features: rel, abs or none."
     )
+    frame: str = setting(
+        "world",
+        one_of("world", "heading"),
+        "frame of the features: world (x, y, z) or heading (the root's yaw frame: a robot that "
+        "turns is compared on its gait, not its heading; demonstrations recorded with --frame "
+        "heading).",
+    )
 
 
 @dataclass(frozen=True)

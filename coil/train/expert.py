@@ -237,18 +237,21 @@ class ExpertTraining:
         self.callbacks.on_checkpoint(self)
 
 
-def expert_env(body: str | os.PathLike, morphology: np.ndarray | None = None) -> gym.Env:
+def expert_env(
+    body: str | os.PathLike, morphology: np.ndarray | None = None, feature_frame: str = "world"
+) -> gym.Env:
     """The environment of ``body`` (an expert robot's name or a body file, ``.toml``) at
     ``morphology`` (``None``: its default), acting in [-1, 1] (SAC's range; the cheetahs' and
-    the walker's own box)."""
+    the walker's own box), its features in ``feature_frame`` (:mod:`coil.markers`)."""
     if not is_body_file(body) and body not in expert_bodies():
         raise ValueError(
             f"unknown expert body {os.fspath(body)!r}; expected one of {expert_bodies()} or a "
             "body file (.toml)"
         )
-    if morphology is None:
-        return unit_actions(make(body))  # as the shipped experts were trained and recorded
-    return unit_actions(make(body, morphology=morphology))
+    options: dict[str, Any] = {} if morphology is None else {"morphology": morphology}
+    if feature_frame != "world":  # the world frame: the environment's default
+        options["feature_frame"] = feature_frame
+    return unit_actions(make(body, **options))
 
 
 def expert_name(env: gym.Env) -> str:
@@ -282,10 +285,12 @@ def train_expert(
 
 def record_expert(body: str | os.PathLike, policy_path: str | os.PathLike, *, episodes: int = 10,
                   seed: int = 0, device: str = "cpu", progress: bool = True,
-                  morphology: np.ndarray | None = None) -> Demonstrations:  # fmt: skip
+                  morphology: np.ndarray | None = None,
+                  feature_frame: str = "world") -> Demonstrations:  # fmt: skip
     """Roll the expert out deterministically on ``body`` (an expert robot or a body file) at its
-    default morphology or at ``morphology``; the provenance names the robot and its body."""
-    env = expert_env(body, morphology)
+    default morphology or at ``morphology``, its features in ``feature_frame``; the provenance
+    names the robot and its body."""
+    env = expert_env(body, morphology, feature_frame)
     agent = SAC.load(policy_path, device=device)
     if (
         agent.obs_dim != env.observation_space.shape[0]

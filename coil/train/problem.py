@@ -86,7 +86,8 @@ class Problem:
             if config.morphology is None
             else self.space.parse(config.morphology, "morphology")
         )
-        selection = self.task.selection(config.metric.positions, config.metric.velocities)
+        metric = config.metric
+        selection = self.task.selection(metric.positions, metric.velocities, metric.frame)
         self.phi_names = selection.names(base.robot.layout)
         self.phi_idx = column_indices(base.feature_names, self.phi_names)
         self.pos_cols = np.array([i for i, n in enumerate(self.phi_names) if is_position(n)])
@@ -180,6 +181,8 @@ class Problem:
         kwargs = {}
         if self.config.schedule.max_episode_steps is not None:
             kwargs["max_episode_steps"] = self.config.schedule.max_episode_steps
+        if self.config.metric.frame != "world":  # the world frame: the env's own default
+            kwargs["feature_frame"] = self.config.metric.frame
         return UnitActions(self.task.make_env(**kwargs))
 
     # ------------------------------------------------------------------ features
