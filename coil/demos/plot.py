@@ -237,7 +237,8 @@ def _title(demos: Demonstrations, episode: int, flavour: str, every: int) -> str
     name = trials[episode] if isinstance(trials, list) and episode < len(trials) else ""
     source = prov.get("source", "demonstrations")
     return (
-        f"{source} {name} episode {episode}: {len(demos.episodes[episode])} frames at "
+        f"{' '.join(w for w in (source, name) if w)} episode {episode}: "
+        f"{len(demos.episodes[episode])} frames at "
         f"dt={demos.dt:g}s ({FLAVOUR_WORDS[flavour]}, every {every} frames)"
     )
 
