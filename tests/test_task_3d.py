@@ -84,6 +84,9 @@ def _run_both(body: Path, env_id: str, steps: int = 1000) -> dict[str, float]:
         assert (t1, u1) == (t2, u2), f"step {step}: ended {t1, u1}, Gymnasium {t2, u2}"
         out["obs"] = max(out["obs"], float(np.abs(o1 - o2).max()))
         out["reward"] = max(out["reward"], abs(r1 - r2))
+        for key in ("x_position", "y_position", "x_velocity", "y_velocity"):
+            if key in i2:
+                assert i1[key] == pytest.approx(i2[key], abs=1e-12), key
         if "reward_contact" in i2:
             out["contact"] = max(out["contact"], abs(i1["reward_contact"] - i2["reward_contact"]))
             assert i2["reward_contact"] == 0 or i1["reward_contact"] != 0

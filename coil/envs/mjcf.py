@@ -124,17 +124,29 @@ class MjcfEnv(MorphologyEnv):
 
     def _reward(self, state_before, action):
         task = self.task
-        terms = {}
+        qpos = self.data.qpos
         if self._forward_body is not None:
+            # Ant-v5's terms: velocities from the body, positions the root's qpos[0] and qpos[1]
+            # (what a reader of recorded infos puts back before qpos[exclude_qpos:])
             x_after, y_after = (float(v) for v in self._xy)
-            terms["y_position"] = y_after
-            terms["y_velocity"] = (y_after - state_before["y"]) / self.dt
+            terms = {
+                "x_position": float(qpos[0]),
+                "y_position": float(qpos[min(1, qpos.size - 1)]),
+                "y_velocity": (y_after - state_before["y"]) / self.dt,
+            }
         else:
-            x_after = float(self.data.qpos[self._forward_adr])
+            x_after = float(qpos[self._forward_adr])
+            terms = {"x_position": x_after}
         x_velocity = (x_after - state_before["x"]) / self.dt
         forward = task.forward_reward_weight * x_velocity
         healthy = task.healthy_reward * self.is_healthy
         ctrl_cost = task.ctrl_cost_weight * float(np.sum(np.square(action)))
+        terms.update(
+            x_velocity=x_velocity,
+            reward_forward=forward,
+            reward_ctrl=-ctrl_cost,
+            reward_survive=healthy,
+        )
         costs = ctrl_cost
         if task.contact_cost_weight != 0:
             contact_cost = task.contact_cost_weight * float(
@@ -142,14 +154,7 @@ class MjcfEnv(MorphologyEnv):
             )
             terms["reward_contact"] = -contact_cost
             costs = ctrl_cost + contact_cost
-        return forward + healthy - costs, {
-            "x_position": x_after,
-            "x_velocity": x_velocity,
-            "reward_forward": forward,
-            "reward_ctrl": -ctrl_cost,
-            "reward_survive": healthy,
-            **terms,
-        }
+        return forward + healthy - costs, terms
 
     def _terminated(self) -> bool:
         return (bool(self._healthy_ranges) or self.task.healthy_state is not None) and (
