@@ -78,6 +78,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         f"baseline {baseline_text(baseline)} (W, {config.metric.ground}); return "
         f"{ev['return_mean']:.1f}"
     )
+    rule = problem.distance_rule()
+    print(f"  distance rule: {rule}")
     report = {"run": str(run.path), **ev, "baseline": baseline, "xi": np.asarray(xi).tolist()}
+    report["distance_rule"] = rule
     print(json.dumps(strict(report), allow_nan=False))
     return 0

@@ -2,7 +2,10 @@
 
 from coil.metrics.wasserstein import (
     GROUNDS,
+    PLAIN_RULE,
+    EarlyEnd,
     NotConvergedError,
+    absorbing_cost,
     cost_matrix,
     demonstrations_baseline,
     episode_distances,
@@ -13,7 +16,10 @@ from coil.metrics.wasserstein import (
 
 __all__ = [
     "GROUNDS",
+    "EarlyEnd",
+    "PLAIN_RULE",
     "NotConvergedError",
+    "absorbing_cost",
     "cost_matrix",
     "demonstrations_baseline",
     "episode_distances",

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from coil.metrics.wasserstein import Ground, episode_distances
+from coil.metrics.wasserstein import EarlyEnd, Ground, episode_distances
 
 
 class EpisodeDistances:
@@ -23,14 +23,21 @@ class EpisodeDistances:
 
     ``record`` is whatever the caller wants back with the distance (its log row); an episode with
     no positions to measure (diverged) is queued with ``positions=None`` and comes back with NaN.
-    ``background=False`` computes each distance at ``submit`` (the inline reference).
+    ``background=False`` computes each distance at ``submit`` (the inline reference);
+    ``early_end``: how an episode that ends early is scored (terminating tasks, see
+    :class:`~coil.metrics.wasserstein.EarlyEnd`).
     """
 
     def __init__(
-        self, demo_positions: list[np.ndarray], ground: Ground, background: bool = True
+        self,
+        demo_positions: list[np.ndarray],
+        ground: Ground,
+        background: bool = True,
+        early_end: EarlyEnd | None = None,
     ) -> None:
         self.demo_positions = demo_positions
         self.ground = ground
+        self.early_end = early_end
         self._pool = (
             ThreadPoolExecutor(1, thread_name_prefix="coil-distance") if background else None
         )
@@ -74,7 +81,10 @@ class EpisodeDistances:
         self._queue.clear()
 
     def _distance(self, positions: np.ndarray) -> float:
-        return float(episode_distances([positions], self.demo_positions, self.ground)[0])
+        distances = episode_distances(
+            [positions], self.demo_positions, self.ground, early_end=self.early_end
+        )
+        return float(distances[0])
 
 
 class BackgroundScores:

@@ -14,13 +14,21 @@ Feature selection: arrays are ``(N, F)``; with ``feature_names`` the default kee
 features (:func:`coil.markers.is_position`: ``limb/marker/pos_*/axis``, e.g.
 ``back/knee/pos_norm/x``), because the paper computes the distance on positions, so no scale
 between positions and velocities is needed. Without names every column is used.
+
+Episodes that end early (:class:`EarlyEnd`, terminating tasks only): an episode scores its
+frames *and* the frames it did not live, each of the missing ones the absorbing state of DAC
+(Kostrikov et al. 2019), a point at the largest cost any frame can have from any demonstration
+frame. Without that, a robot that falls at step 20 near its start pose is scored on a few
+frames close to the demonstrations' average pose and beats one that stays up and moves.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from functools import partial
 from itertools import combinations
 from typing import Any, Literal
@@ -119,16 +127,16 @@ def cost_matrix(a: np.ndarray, b: np.ndarray, ground: Ground = "euclidean") -> n
     return cdist(a, b, metric=ground)
 
 
-def _emd2(m: np.ndarray, num_iter_max: int) -> float:
-    """Exact OT cost with uniform weights; raises unless the solver certifies optimality.
+def _emd2(m: np.ndarray, num_iter_max: int, rows: np.ndarray | None = None) -> float:
+    """Exact OT cost, uniform weights (or ``rows``' on the rows); raises unless the solver
+    certifies optimality.
 
     No orientation trick: which side as rows runs faster depends on the data (1.4x either way
     in measurements on Gaussian vs gait-like samples), so the caller's layout is kept.
     """
     n, k = m.shape
-    cost, log = ot.emd2(
-        np.full(n, 1.0 / n), np.full(k, 1.0 / k), m, numItermax=num_iter_max, log=True
-    )
+    a = np.full(n, 1.0 / n) if rows is None else rows
+    cost, log = ot.emd2(a, np.full(k, 1.0 / k), m, numItermax=num_iter_max, log=True)
     if log["result_code"] != _OPTIMAL:
         raise NotConvergedError(
             f"ot.emd2 did not reach optimality on a {n}x{k} problem "
@@ -147,6 +155,76 @@ def default_num_iter_max(n: int, k: int) -> int:
     return max(10_000_000, 100 * n * k)
 
 
+#: The rule of a task that never ends episodes early, in words (results record the rule).
+PLAIN_RULE = "every lived frame weighs the same (the task does not end episodes early)"
+
+
+@dataclass(frozen=True)
+class EarlyEnd:
+    """How an episode that ends before its step limit is scored, on a task whose episodes end
+    when the robot falls: as ``frames`` frames, the ones it did not live spent in the absorbing
+    state, which is at ground cost ``cost`` from every demonstration frame.
+
+    With ``cost`` at least the largest cost between any frame and any demonstration frame
+    (:func:`absorbing_cost`), putting a lived frame in place of an absorbing one never raises
+    the distance (the same transport plan costs no more): an episode that falls at step t is
+    never closer than any episode that lives on past t, and in particular than one that stays
+    up. The distance splits exactly: every unit of absorbing mass costs ``cost`` wherever it
+    goes, so an episode with ``missing`` frames scores ``cost · missing / frames`` plus the
+    cheapest match of its lived frames to the rest of the demonstrations' mass.
+
+    The alternatives fail that test. Scoring the lived frames alone (uniform weights: the plain
+    distance) lets 20 frames near the start pose, close to the demonstrations' average pose,
+    beat a whole episode that moves; repeating the last frame for the missing steps scores a
+    robot lying still near that pose as a statue there, which can still win.
+    """
+
+    frames: int
+    cost: float
+
+    def missing(self, n_frames: int) -> int:
+        """Absorbing frames added to an episode of ``n_frames`` lived frames."""
+        return max(0, self.frames - n_frames)
+
+    def describe(self) -> str:
+        """The rule in words, as results record it."""
+        return (
+            f"an episode that ends early is padded to {self.frames} frames with the absorbing "
+            f"state, at cost {self.cost:.6g} from every demonstration frame"
+        )
+
+
+def absorbing_cost(n_markers: int, ground: Ground = "euclidean") -> float:
+    """The absorbing state's cost: the diameter of the compared space of ``n_markers`` markers.
+
+    Each compared marker lies within the unit ball about its reference point: ``pos_norm`` is
+    its position from the limb base over the limb's reach (the cumulative segment length), and
+    the humanoid's head (``pos_rel``, metres) sits 0.2–0.3 m from the torso. Two frames are
+    then at most ``2·√M`` apart (W₁), ``4·M`` in W₂². A frame outside (other position
+    features) still cannot undercut the rule: a solve takes the larger of this and the largest
+    cost it meets.
+    """
+    _check_ground(ground)
+    if n_markers < 1:
+        raise ValueError(f"absorbing_cost needs at least one marker, got {n_markers}")
+    return 2.0 * math.sqrt(n_markers) if ground == "euclidean" else 4.0 * n_markers
+
+
+def _padded(
+    frames: np.ndarray, demo: np.ndarray, ground: str, absorbed: int, cost: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cost matrix and row weights of ``frames`` followed by ``absorbed`` absorbing frames
+    (one row, their weight) against ``demo``; the absorbing row costs at least every real one."""
+    n = len(frames)
+    m = np.empty((n + 1, len(demo)))
+    cdist(frames, demo, metric=ground, out=m[:n])
+    m[n] = max(cost, float(m[:n].max()))
+    total = n + absorbed
+    rows = np.full(n + 1, 1.0 / total)
+    rows[n] = absorbed / total
+    return m, rows
+
+
 def wasserstein(
     a: np.ndarray,
     b: np.ndarray,
@@ -155,16 +233,26 @@ def wasserstein(
     feature_names: Sequence[str] | None = None,
     select: Select = None,
     num_iter_max: int | None = None,
+    absorbed: int = 0,
+    absorbing_cost: float = 0.0,
 ) -> float:
     """Exact Wasserstein distance between two uniformly weighted sample sets of shape (N, F).
 
-    Returns W₁ for ``ground="euclidean"`` and W₂² for ``"sqeuclidean"``.
+    Returns W₁ for ``ground="euclidean"`` and W₂² for ``"sqeuclidean"``. ``absorbed``: ``a``
+    is followed by that many frames of the absorbing state at ``absorbing_cost`` from every
+    frame of ``b`` (:class:`EarlyEnd`).
     """
     a = _as_samples(a, "a")
     b = _as_samples(b, "b")
     if a.shape[1] != b.shape[1]:
         raise ValueError(f"feature dimensions differ: a has {a.shape[1]}, b has {b.shape[1]}")
     cols = feature_columns(a.shape[1], feature_names, select)
+    if absorbed < 0:
+        raise ValueError(f"absorbed must be a number of frames ≥ 0, got {absorbed}")
+    if absorbed:
+        _check_ground(ground)
+        m, rows = _padded(a[:, cols], b[:, cols], ground, absorbed, absorbing_cost)
+        return _emd2(m, num_iter_max or default_num_iter_max(*m.shape), rows)
     m = cost_matrix(a[:, cols], b[:, cols], ground)
     return _emd2(m, num_iter_max or default_num_iter_max(*m.shape))
 
@@ -186,12 +274,18 @@ def _workers(workers: int | None, n_jobs: int) -> int:
     return max(1, min(int(workers), n_jobs))
 
 
-def _solve_all(costs: list[Callable[[], np.ndarray]], workers: int | None) -> list[float]:
-    """Solve each problem (built lazily, so only ``workers`` cost matrices live at once)."""
+Build = Callable[[], np.ndarray | tuple[np.ndarray, np.ndarray]]
 
-    def solve(build: Callable[[], np.ndarray]) -> float:
-        m = build()
-        return _emd2(m, default_num_iter_max(*m.shape))
+
+def _solve_all(costs: list[Build], workers: int | None) -> list[float]:
+    """Solve each problem (built lazily, so only ``workers`` cost matrices live at once); a
+    builder gives a cost matrix, or one and its row weights."""
+
+    def solve(build: Build) -> float:
+        m, rows = build(), None
+        if isinstance(m, tuple):
+            m, rows = m
+        return _emd2(m, default_num_iter_max(*m.shape), rows)
 
     n = _workers(workers, len(costs))
     if n == 1:
@@ -233,8 +327,10 @@ def episode_distances(
     feature_names: Sequence[str] | None = None,
     select: Select = None,
     workers: int | None = 1,
+    early_end: EarlyEnd | None = None,
 ) -> np.ndarray:
-    """Distance of each episode to all demonstration frames stacked (one value per episode)."""
+    """Distance of each episode to all demonstration frames stacked (one value per episode);
+    with ``early_end``, an episode shorter than its ``frames`` is padded (:class:`EarlyEnd`)."""
     _check_ground(ground)
     eps = _episodes(episodes, "episodes")
     demos = _episodes(demo_episodes, "demo_episodes")
@@ -246,8 +342,14 @@ def episode_distances(
     cols = feature_columns(eps[0].shape[1], feature_names, select)
     # Reuse: the stacked demonstrations are selected and laid out once for every episode.
     demo = np.ascontiguousarray(np.concatenate(demos)[:, cols])
-    # Demonstrations as rows, as POT is usually called (and measured faster on gait-like data).
-    jobs = [partial(cost_matrix, demo, np.ascontiguousarray(e[:, cols]), ground) for e in eps]
+    jobs: list[Build] = []
+    for e in eps:
+        frames = np.ascontiguousarray(e[:, cols])
+        missing = 0 if early_end is None else early_end.missing(len(e))
+        if missing:  # the episode as rows: its absorbing row is appended without a copy
+            jobs.append(partial(_padded, frames, demo, ground, missing, early_end.cost))
+        else:  # demonstrations as rows, as POT is usually called (faster on gait-like data)
+            jobs.append(partial(cost_matrix, demo, frames, ground))
     return np.asarray(_solve_all(jobs, workers))
 
 
@@ -258,5 +360,6 @@ def morphology_distance(
     **options: Any,
 ) -> float:
     """The paper's BO target y(ξ): mean over ξ's episodes of distance(episode, all demo frames);
-    ``options`` are :func:`episode_distances`' (``feature_names``, ``select``, ``workers``)."""
+    ``options`` are :func:`episode_distances`' (``feature_names``, ``select``, ``workers``,
+    ``early_end``)."""
     return float(np.mean(episode_distances(episodes, demo_episodes, ground, **options)))

@@ -30,7 +30,7 @@ from coil.config import RunConfig
 from coil.envs.rollout import EVAL_SEED
 from coil.errors import RunDirectoryError
 from coil.io import read_json_object, sha256_file, write_bytes_atomic
-from coil.metrics.wasserstein import demonstrations_baseline
+from coil.metrics.wasserstein import PLAIN_RULE, demonstrations_baseline
 from coil.morpho import OPTIMIZERS
 from coil.morpho.bo import BayesianOptimizer
 from coil.reproduce.spec import EVAL_EPISODES, GROUNDS
@@ -250,6 +250,7 @@ def evaluate_recommendations(
     bodies = bodies if bodies is not None else recommended_bodies(run_dir, source)
     run = PolicyOnProblem.load(run_dir, policy)
     history, where = read_history(run_dir, source)
+    rule = {key: run.problem.distance_rule(ground) for key, ground in GROUNDS.items()}
     result: dict[str, Any] = {
         "format": "coil-recommendation",
         "format_version": 1,
@@ -261,6 +262,7 @@ def evaluate_recommendations(
         "history": where,
         "episodes": episodes,
         "eval_seed": EVAL_SEED,
+        "distance_rule": rule,
         "summary_sha256": sha256_file(run_dir / "summary.json"),
         "baseline": {
             key: float(demonstrations_baseline(run.demo_positions, ground))
@@ -276,6 +278,8 @@ def evaluate_recommendations(
     same = cached is not None and all(
         cached.get(k) == result[k] for k in ("policy_sha256", "episodes", "eval_seed")
     )
+    if same:  # a file from before the rule was recorded was made by the plain rule
+        same = cached.get("distance_rule", dict.fromkeys(GROUNDS, PLAIN_RULE)) == rule
     kept = cached["bodies"] if same else {}
     for label, body in bodies.items():
         result["bodies"][label] = _body_entry(label, body, run, episodes, kept.get(label))

@@ -470,7 +470,9 @@ class CoImitation:
         self._prepare(resume)
         st, sched = self.state, self.config.schedule
         self._started = time.perf_counter() - st.wall_s
-        distances = EpisodeDistances(self.demo_positions, self.config.metric.ground)
+        distances = EpisodeDistances(
+            self.demo_positions, self.config.metric.ground, early_end=self.problem.early_end()
+        )
         self._scores = BackgroundScores()
         try:
             self.callbacks.on_run_start(self)
@@ -672,6 +674,7 @@ class CoImitation:
             "demonstrations_baseline": self.baseline,
             "ground": self.config.metric.ground,
             "position_features": self.config.metric.positions,
+            "distance_rule": self.problem.distance_rule(),
             "wall_s": round(st.wall_s, 1),
             "tool_version": coil.version.__version__,
             "versions": coil.version.versions(),  # coil, torch, mujoco, gymnasium, numpy, POT, …

@@ -10,6 +10,11 @@ refused, not resampled), they must hold the features the task compares (the erro
 file), and every exact distance the run will solve must fit :data:`MAX_COST_CELLS` (the
 network simplex needs a dense cost matrix: time and memory grow with its cells). With one
 demonstration episode there is no baseline (``nan`` here, ``null`` in JSON files).
+
+On a task whose episodes end when the robot falls (absorbing states), every distance of an
+imitator's episode — evaluations, ``coil evaluate``, the reproduction's scores, y(ξ), probes —
+counts the frames an episode did not live as the absorbing state (:meth:`Problem.early_end`,
+:class:`coil.metrics.EarlyEnd`), so falling early is never closer than staying up.
 """
 
 from __future__ import annotations
@@ -28,7 +33,14 @@ from coil.demos.format import DemonstrationFormatError, Demonstrations
 from coil.envs.rollout import EVAL_SEED, UnitActions, rollout
 from coil.errors import ConfigError
 from coil.markers import column_indices, is_position
-from coil.metrics.wasserstein import demonstrations_baseline, episode_distances, wasserstein
+from coil.metrics.wasserstein import (
+    PLAIN_RULE,
+    EarlyEnd,
+    absorbing_cost,
+    demonstrations_baseline,
+    episode_distances,
+    wasserstein,
+)
 from coil.tasks import Task, get_task
 
 #: The largest exact distance a run solves, in cost-matrix cells (rows × columns), unless the
@@ -92,6 +104,8 @@ class Problem:
         self.phi_idx = column_indices(base.feature_names, self.phi_names)
         self.pos_cols = np.array([i for i, n in enumerate(self.phi_names) if is_position(n)])
         self.absorbing = self.task.absorbing
+        #: markers the distance compares (``limb/marker`` with a position among φ's columns)
+        self.markers = len({self.phi_names[i].rsplit("/", 2)[0] for i in self.pos_cols})
         self.feat_dim = len(self.phi_names) + int(self.absorbing)
         given = demos if demos is not None else self.task.demos()
         self.check_dt(given, base.dt)
@@ -185,6 +199,27 @@ class Problem:
             kwargs["feature_frame"] = self.config.metric.frame
         return UnitActions(self.task.make_env(**kwargs))
 
+    def early_end(self, ground: str | None = None) -> EarlyEnd | None:
+        """How an episode that ends before the step limit is scored in ``ground`` (the run's by
+        default): on a task whose episodes end when the robot falls, padded with the absorbing
+        state (:class:`EarlyEnd`) — the distance's counterpart of the rewarder's DAC absorbing
+        states; ``None`` (every frame as lived) on a task that never ends early."""
+        if not self.absorbing:
+            return None
+        frames = self.episode_frames()
+        if frames is None:
+            raise ConfigError(
+                f"task {self.config.task} ends an episode when the robot falls, but its "
+                "environment sets no step limit to score a fall against; set "
+                "schedule.max_episode_steps"
+            )
+        return EarlyEnd(frames, absorbing_cost(self.markers, ground or self.ground))
+
+    def distance_rule(self, ground: str | None = None) -> str:
+        """The rule that made this problem's distances, in words (results record it)."""
+        early = self.early_end(ground)
+        return PLAIN_RULE if early is None else early.describe()
+
     # ------------------------------------------------------------------ features
     def phi(self, full: np.ndarray, absorbing: bool = False) -> np.ndarray:
         """φ(s) from the env's full feature vector; ``absorbing``: the DAC state s_abs."""
@@ -248,11 +283,18 @@ class Problem:
     def score(
         self, runs: list[np.ndarray], returns: list[float], ground: str | None = None
     ) -> dict[str, Any]:
-        """Distances of evaluation episodes to the demonstrations: per episode, and stacked;
-        in the run's ground cost unless ``ground`` names another."""
+        """Distances of evaluation episodes to the demonstrations: per episode, and stacked
+        (an episode that ended early padded, :meth:`early_end`); in the run's ground cost
+        unless ``ground`` names another."""
         ground = ground or self.ground
-        per_episode = episode_distances(runs, self.demo_positions, ground)
-        stacked = wasserstein(np.concatenate(runs), np.concatenate(self.demo_positions), ground)
+        early = self.early_end(ground)
+        per_episode = episode_distances(runs, self.demo_positions, ground, early_end=early)
+        absorbed = {} if early is None else {
+            "absorbed": sum(early.missing(len(r)) for r in runs), "absorbing_cost": early.cost,
+        }  # fmt: skip
+        stacked = wasserstein(
+            np.concatenate(runs), np.concatenate(self.demo_positions), ground, **absorbed
+        )
         return {
             "distance_mean": float(per_episode.mean()),
             "distance_std": float(per_episode.std()),
