@@ -110,7 +110,7 @@ def test_default_ant_steps_like_ant_v5():
 def test_default_hopper_steps_like_hopper_v5():
     seen = _run_both(HOPPER, "Hopper-v5")
     assert seen["obs"] <= 1e-12 and seen["reward"] <= 1e-12
-    assert seen["terminations"] >= 10  # falls end episodes (43 with these seeds)
+    assert seen["terminations"] >= 10  # falls end episodes (44 with these seeds)
 
 
 def test_ant_reset_noise_is_uniform_on_qpos_and_normal_on_qvel():
