@@ -259,3 +259,19 @@ def test_without_minari_the_commands_name_the_extra(tmp_path, capsys, monkeypatc
         _one_line_error(
             capsys, argv, "needs the package 'minari'", 'pip install "coil-coimitation[minari]"'
         )
+
+
+def test_a_heading_frame_recording_comes_back_in_its_frame(datasets):
+    from coil.demos.minari import export_minari, import_minari
+
+    env = make("cheetah3", max_episode_steps=STEPS, feature_frame="heading")
+    original = record(env, _replaying(_actions(1)), 1, seed=5)
+    assert original.feature_names[0].endswith("/hx")
+    dataset = export_minari(original, "coil/heading-v0")
+    assert dataset.recover_environment().unwrapped.feature_frame == "heading"
+    _assert_same(original, import_minari("coil/heading-v0", from_states=True))
+    world = import_minari("coil/heading-v0", frame="world")  # rebuilt from states, in world
+    assert world.feature_names == make("cheetah3").unwrapped.feature_names
+    assert world.provenance["features_from"] == ["states"]
+    on_world = record(make("cheetah3", max_episode_steps=STEPS), _replaying(_actions(1)), 1, 5)
+    np.testing.assert_array_equal(world.episodes[0], on_world.episodes[0])

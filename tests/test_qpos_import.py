@@ -241,3 +241,13 @@ def test_malformed_inputs_are_one_line(tmp_path, capsys):
         capsys, run("ok.npz", "--morphology", "bthigh=9"), "bthigh"
     )  # out of its bounds: the morphology space's line
     assert math.isfinite(demos.dt)
+
+
+def test_the_heading_frame_is_the_recording_frame(tmp_path):
+    env = make("cheetah3", max_episode_steps=10, feature_frame="heading")
+    demos = record(env, lambda obs: np.full(6, 0.3), 1, seed=1)
+    qpos, qvel = demos.recorded["qpos"][0], demos.recorded["qvel"][0]
+    np.savez(tmp_path / "run.npz", fps=20.0, **_columns("cheetah3", qpos, qvel))
+    imported = import_qpos([tmp_path / "run.npz"], "cheetah3", frame="heading")
+    assert imported.feature_names == demos.feature_names
+    np.testing.assert_array_equal(imported.episodes[0], demos.episodes[0])

@@ -30,6 +30,7 @@ from coil.demos.format import Demonstrations
 from coil.demos.mocap.presets import ENV_VAR, PRESETS, build_preset, find_preset_files, from_files
 from coil.demos.mocap.resample import DEFAULT_CUTOFF_HZ
 from coil.errors import CoilError
+from coil.markers import FRAMES
 from coil.metrics.wasserstein import GROUNDS, demonstrations_baseline
 from coil.robots import get_robot
 
@@ -139,7 +140,9 @@ def _import(args: argparse.Namespace) -> int:
 
     _output(args.output)
     xi = _morphology(args)
-    demos = import_minari(args.name, robot=args.robot, morphology=xi, from_states=args.from_states)
+    demos = import_minari(
+        args.name, robot=args.robot, morphology=xi, from_states=args.from_states, frame=args.frame
+    )
     demos.save(args.output)
     how = demos.provenance.get("features_from", ["the dataset's coil metadata"])
     skipped = demos.provenance.get("skipped_episodes", [])
@@ -166,6 +169,7 @@ def _import_qpos(args: argparse.Namespace) -> int:
     demos = import_qpos(
         args.files, args.robot, morphology=_morphology(args), fps=args.fps,
         joint_map=_joint_map(args.map), fill_missing=args.fill_missing, degrees=args.degrees,
+        frame=args.frame or "world",
     )  # fmt: skip
     demos.save(args.output)
     notes = demos.provenance["files"]
@@ -286,6 +290,7 @@ def _add_minari_parsers(commands: argparse._SubParsersAction) -> None:
         action="store_true",
         help="rebuild the features from the states even where the dataset holds features",
     )
+    _add_frame(imp, "default: the dataset's coil env's, else world")
     imp.set_defaults(func=_import)
 
 
@@ -306,5 +311,10 @@ def _add_qpos_parser(commands: argparse._SubParsersAction) -> None:
         help="hold robot coordinates the file lacks at the robot's initial pose",
     )
     qpos.add_argument("--degrees", action="store_true", help="hinge angles are in degrees")
+    _add_frame(qpos, "default world")
     qpos.add_argument("-o", "--output", required=True, help="output .npz")
     qpos.set_defaults(func=_import_qpos)
+
+
+def _add_frame(p: argparse.ArgumentParser, default: str) -> None:
+    p.add_argument("--frame", choices=FRAMES, default=None, help=f"the features' frame ({default})")

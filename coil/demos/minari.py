@@ -39,6 +39,7 @@ from coil.demos.format import FORMAT, FORMAT_VERSION, Demonstrations, jsonable
 from coil.demos.recorder import features_of_states
 from coil.envs import make
 from coil.errors import CoilError, require_module
+from coil.markers import HEADING_AXES
 
 PIP = '"coil-coimitation[minari]"'
 #: The key of a dataset's metadata holding what coil needs to read its episodes back.
@@ -127,7 +128,7 @@ def _buffer(minari: Any, demos: Demonstrations, i: int) -> Any:
 
 
 def _env_spec(demos: Demonstrations) -> gym.envs.registration.EnvSpec | None:
-    """The recording's Gymnasium spec with its body as a keyword (so Minari's
+    """The recording's Gymnasium spec with its body and feature frame as keywords (so Minari's
     ``recover_environment`` builds it), or ``None`` where the file names no registered env."""
     env_id = demos.provenance.get("env_id")
     if not isinstance(env_id, str) or env_id not in gym.registry:
@@ -136,6 +137,8 @@ def _env_spec(demos: Demonstrations) -> gym.envs.registration.EnvSpec | None:
     kwargs = dict(spec.kwargs)
     if "morphology" in demos.provenance:
         kwargs["morphology"] = [float(x) for x in demos.provenance["morphology"]]
+    if any(name.rsplit("/", 1)[-1] in HEADING_AXES for name in demos.feature_names):
+        kwargs["feature_frame"] = "heading"  # the frame the table was recorded in
     return replace(spec, kwargs=kwargs)
 
 
@@ -157,12 +160,14 @@ def import_minari(
     robot: str | None = None,
     morphology: Any = None,
     from_states: bool = False,
+    frame: str | None = None,
 ) -> Demonstrations:
     """The local Minari dataset ``dataset_id`` as coil demonstrations (rules: module docstring).
 
     ``robot`` (a coil robot name or body file) is needed where the dataset was not recorded on
     a coil environment; ``from_states`` rebuilds the features from the states even where the
-    dataset holds some (a check that they agree).
+    dataset holds some (a check that they agree); ``frame`` is the feature table's frame
+    (default: the dataset's coil env's, else ``world``).
     """
     minari = _minari("coil demos import")
     if dataset_id not in minari.list_local_datasets():
@@ -173,9 +178,12 @@ def import_minari(
         )
     dataset = minari.load_dataset(dataset_id)
     coil_meta = dataset.storage.metadata.get(METADATA_KEY)
-    if coil_meta is not None and robot is None and morphology is None and not from_states:
+    as_exported = robot is None and morphology is None and frame is None and not from_states
+    if coil_meta is not None and as_exported:
         return _from_export(dataset_id, dataset, coil_meta)
-    return _from_states(dataset_id, dataset, robot, morphology, from_states)
+    episodes = _episodes(dataset)
+    env = _import_env(dataset_id, dataset, robot, morphology, frame, episodes)
+    return _from_states(dataset_id, dataset, env, from_states, episodes)
 
 
 def _from_export(dataset_id: str, dataset: Any, meta: dict[str, Any]) -> Demonstrations:
@@ -200,14 +208,19 @@ def _from_export(dataset_id: str, dataset: Any, meta: dict[str, Any]) -> Demonst
     )  # fmt: skip
 
 
+def _episodes(dataset: Any) -> list[Any]:
+    """The dataset's episodes, each with an infos dictionary (Minari gives ``None`` for none)."""
+    return [replace(ep, infos=ep.infos or {}) for ep in dataset.iterate_episodes()]
+
+
 def _from_states(
-    dataset_id: str, dataset: Any, robot: str | None, morphology: Any, from_states: bool
+    dataset_id: str, dataset: Any, env: gym.Env, from_states: bool, episodes: list[Any]
 ) -> Demonstrations:
     """Any other dataset, on a coil robot: features from infos or replayed states."""
-    episodes = [replace(ep, infos=ep.infos or {}) for ep in dataset.iterate_episodes()]
-    env = _import_env(dataset_id, dataset, robot, morphology, episodes)
     base = env.unwrapped
     layout = _observed_state(env)
+    # the dataset's features are in the frame it was recorded in: usable only in that frame
+    from_states = from_states or _recorded_frame(dataset) != base.feature_frame
     kept: list[dict[str, np.ndarray]] = []
     skipped, how = [], set()
     for ep in episodes:
@@ -238,10 +251,16 @@ def _from_states(
 
 
 def _import_env(
-    dataset_id: str, dataset: Any, robot: str | None, morphology: Any, episodes: list[Any]
+    dataset_id: str,
+    dataset: Any,
+    robot: str | None,
+    morphology: Any,
+    frame: str | None,
+    episodes: list[Any],
 ) -> gym.Env:
     """The coil environment the episodes are read on, at their body."""
     spec = dataset.spec.env_spec
+    chosen = {} if frame is None else {"feature_frame": frame}
     if robot is None:
         if spec is None or not spec.id.startswith("coil/"):
             where = spec.id if spec is not None else "no environment"
@@ -250,9 +269,9 @@ def _import_env(
                 "environment: name the coil robot to read it on (--robot)"
             )
         kwargs = {k: v for k, v in spec.kwargs.items() if k != "morphology"}
-        env = gym.make(spec.id, **kwargs)
+        env = gym.make(spec.id, **{**kwargs, **chosen})
     else:
-        env = make(robot)
+        env = make(robot, **chosen)
     if morphology is None:
         bodies = [np.asarray(e.infos["morphology"][0]) for e in episodes if "morphology" in e.infos]
         if any(not np.array_equal(b, bodies[0]) for b in bodies):
@@ -266,6 +285,17 @@ def _import_env(
         env.unwrapped.set_morphology(morphology)  # a bad body: ValueError naming the parameter
         env.reset(seed=0)
     return env
+
+
+def _recorded_frame(dataset: Any) -> str:
+    """The frame of the dataset's ``infos["features"]``: its coil export's feature names', else
+    its coil environment's ``feature_frame`` (world by default)."""
+    meta = dataset.storage.metadata.get(METADATA_KEY) or {}
+    names = meta.get("feature_names") or []
+    if names:
+        return "heading" if str(names[0]).rsplit("/", 1)[-1] in HEADING_AXES else "world"
+    spec = dataset.spec.env_spec
+    return spec.kwargs.get("feature_frame", "world") if spec is not None else "world"
 
 
 def _observed_state(env: gym.Env) -> int | None:

@@ -269,10 +269,13 @@ def import_qpos(
     joint_map: dict[str, str] | None = None,
     fill_missing: bool = False,
     degrees: bool = False,
+    frame: str = "world",
 ) -> Demonstrations:
     """Joint-angle files (one episode each) on ``robot`` at ``morphology`` (default: its default
-    body), by the module's retargeting rule; ``fps`` overrides the files' own."""
-    env = make(robot) if morphology is None else make(robot, morphology=morphology)
+    body), by the module's retargeting rule; ``fps`` overrides the files' own; ``frame`` is the
+    feature table's frame (:data:`coil.markers.FRAMES`)."""
+    kwargs = {} if morphology is None else {"morphology": morphology}
+    env = make(robot, feature_frame=frame, **kwargs)
     base = env.unwrapped
     model, joints = base.model, robot_joints(base.model)
     episodes, recorded, notes = [], {"qpos": [], "qvel": []}, []
