@@ -1,11 +1,21 @@
-"""The progress bar draws only where it can redraw: tqdm on a terminal, plain lines elsewhere."""
+"""Progress draws only where it can redraw: a run's tqdm bar and a sweep's block on a terminal,
+plain lines elsewhere (a log, a pipe); ``coil reproduce`` and ``coil sweep`` fail in one line
+where there is nothing to do or a package is missing."""
 
 from __future__ import annotations
 
 import io
+import os
+import sys
+import time
+from pathlib import Path
 from types import SimpleNamespace
 
+import pytest
+
+from coil.cli import main
 from coil.train.callbacks import ProgressBar
+from coil.train.sweep import RunProgress, SweepProgress, plan, run_progress, run_sweep
 
 
 class Terminal(io.StringIO):
@@ -114,3 +124,152 @@ def test_disabled_writes_nothing_anywhere():
         bar.on_episode(loop, {"episode": 1, "distance": 0.5})
         bar.on_close(loop)
         assert stream.getvalue() == ""
+
+
+# ----------------------------------------------------------------------- sweeps and reproduce
+def _sweep_specs(out: Path):
+    """Three planned runs of 1000 steps (nothing trained: the tests write their tables)."""
+    return plan(["cheetah-2to3"], ["sail", "coil"], [0], out, steps=1000) + plan(
+        ["cheetah-2to3"], ["coil-rs"], [0], out, steps=1000
+    )
+
+
+def _write_tables(run: Path, steps: list[int], distances: list[float]) -> None:
+    """``episodes.csv`` and ``evaluations.csv`` as a live run appends them, and its start line
+    in ``sweep.log``."""
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "sweep.log").write_text("[…] new: cheetah-2to3\n")
+    rows = "".join(f"{i + 1},{s},0,0.9,1.0\n" for i, s in enumerate(steps))
+    (run / "episodes.csv").write_text("episode,steps,morphology,distance,env_return\n" + rows)
+    evals = "".join(f"{5 * (i + 1)},{100 * (i + 1)},{d}\n" for i, d in enumerate(distances))
+    (run / "evaluations.csv").write_text("episode,steps,distance_stacked\n" + evals)
+
+
+def test_sweep_progress_off_a_terminal_is_plain_lines_of_runs_steps_distance_and_eta(tmp_path):
+    specs = _sweep_specs(tmp_path / "out")
+    stream, clock = io.StringIO(), Clock()
+    progress = SweepProgress(specs, finished_before=1, stream=stream, interval_s=60, clock=clock)
+    progress.update()  # nothing started: no run running, no rate yet
+    _write_tables(specs[0].dir, [100, 200, 300], [0.812, 0.61234])
+    _write_tables(specs[1].dir, [50, 100], [])
+    clock.now = 30.0
+    progress.update()  # within the interval: no line
+    clock.now = 80.0
+    progress.update()
+    progress.ended(specs[0], ok=True)
+    clock.now = 100.0
+    progress.say(stream.write, "done: the first run\n")
+    text = stream.getvalue()
+    assert "\r" not in text and "\x1b" not in text
+    assert text.splitlines() == [
+        "sweep: 1 done, 0 running, 3 left of 4; ETA unknown (no steps yet)",
+        # 400 steps in 80 s: 5 steps/s; 700 + 900 + the third run's 1000 to go
+        "sweep: 1 done, 2 running, 1 left of 4; 5.0 steps/s, ETA 0:08:40",
+        "  cheetah-2to3/sail/s0: step 300/1000 (30.0 %), last W₁ 0.612",
+        "  cheetah-2to3/coil/s0: step 100/1000 (10.0 %), last W₁ none yet",
+        "done: the first run",
+        # the first run's 1000 steps and the second's 100 in 100 s: 11 steps/s, 1900 to go
+        "sweep: 2 done, 1 running, 1 left of 4; 11.0 steps/s, ETA 0:02:53",
+        "  cheetah-2to3/coil/s0: step 100/1000 (10.0 %), last W₁ none yet",
+    ]
+
+
+def test_a_resumed_run_counts_from_where_it_was_and_runs_only_once_it_writes(tmp_path):
+    """A run resumed from a checkpoint starts with steps done: they do not count as the
+    sweep's speed; its old sweep.log (an earlier sweep's) does not make it running."""
+    specs = _sweep_specs(tmp_path / "out")[:1]
+    _write_tables(specs[0].dir, [400, 500], [0.7])
+    os.utime(specs[0].dir / "sweep.log", (time.time() - 3600,) * 2)
+    stream, clock = io.StringIO(), Clock()
+    progress = SweepProgress(specs, stream=stream, interval_s=0, clock=clock)
+    clock.now = 10.0
+    progress.update()
+    assert stream.getvalue().splitlines() == [
+        "sweep: 0 done, 0 running, 1 left of 1; ETA unknown (no steps yet)"
+    ]
+    _write_tables(specs[0].dir, [400, 500, 600], [0.7])  # started: 100 steps in 20 s
+    clock.now = 20.0
+    progress.update()
+    assert stream.getvalue().splitlines()[1:] == [
+        "sweep: 0 done, 1 running, 0 left of 1; 5.0 steps/s, ETA 0:01:20",
+        "  cheetah-2to3/sail/s0: step 600/1000 (60.0 %), last W₁ 0.700",
+    ]
+
+
+def test_a_long_table_is_read_from_its_end(tmp_path):
+    """A run's episodes.csv grows to megabytes: the last row is read from the tail."""
+    spec = _sweep_specs(tmp_path / "out")[0]
+    _write_tables(spec.dir, list(range(1, 20_001)), [0.5] * 3000)
+    with (spec.dir / "episodes.csv").open("a") as f:
+        f.write("20001,20001,0,0.")  # a row the run is writing right now: not complete
+    assert (spec.dir / "episodes.csv").stat().st_size > 400_000
+    assert run_progress(spec) == RunProgress(steps=20_000, total=1000, distance=0.5)
+
+
+def test_sweep_progress_on_a_terminal_redraws_its_block(tmp_path):
+    specs = _sweep_specs(tmp_path / "out")
+    stream, clock = Terminal(), Clock()
+    progress = SweepProgress(specs, stream=stream, interval_s=60, clock=clock)
+    _write_tables(specs[0].dir, [100], [])
+    clock.now = 1.0
+    progress.update()  # two lines: the summary and the running run
+    progress.update()  # a terminal redraws at every poll, over the two lines
+    progress.say(stream.write, "a log line\n")
+    text = stream.getvalue()
+    assert text.count("\x1b[2F\x1b[J") == 2 and "a log line\n" in text
+    assert text.endswith("  cheetah-2to3/sail/s0: step 100/1000 (10.0 %), last W₁ none yet\n")
+
+
+def test_figures_only_without_finished_runs_is_an_error(tmp_path, capsys):
+    for out in (tmp_path / "nothing", tmp_path):  # missing, and a folder without runs
+        argv = ["reproduce", "cheetah", "--figures-only", "--out", str(out)]
+        assert main([*argv, "--docs", str(tmp_path / "docs")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and err.startswith("coil reproduce: error: ")
+        assert "--figures-only" in err and str(out) in err and "cheetah-2to3/coil/s0" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no table written
+
+
+@pytest.mark.parametrize(
+    ("module", "argv", "pip"),
+    [
+        ("ray", ["reproduce", "cheetah", "--out", "OUT"], 'pip install "coil-coimitation[ray]"'),
+        ("ray", ["sweep", "--tasks", "cheetah-2to3", "--methods", "sail", "--out", "OUT"],
+         'pip install "coil-coimitation[ray]"'),
+    ],
+)  # fmt: skip
+def test_a_missing_extra_is_one_line_with_its_pip_install(tmp_path, capsys, monkeypatch, module,
+                                                          argv, pip):  # fmt: skip
+    monkeypatch.setitem(sys.modules, module, None)  # as if not installed
+    argv = [str(tmp_path / "out") if a == "OUT" else a for a in argv]
+    assert main([*argv, *(["--docs", str(tmp_path / "d")] if argv[0] == "reproduce" else [])]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"needs the package {module!r}" in err
+    assert err.endswith(pip) and "internal error" not in err
+
+
+@pytest.mark.slow
+def test_a_tiny_sweep_shows_its_progress_and_its_runs_log_plain_lines(tmp_path):
+    pytest.importorskip("ray", reason="sweeps need the 'ray' extra")
+    from helpers import record_gait_demos, tiny_config
+
+    demos = record_gait_demos(tmp_path / "demos.npz")
+    task = "cheetah-2to3"
+    specs = plan([task], ["sail"], [0, 1], tmp_path / "out", base=tiny_config("sail"),
+                 demos={task: str(demos)})  # fmt: skip
+    stream = io.StringIO()
+    result = run_sweep(
+        specs, num_cpus=1, log=lambda t: print(t, file=stream), progress=stream,
+        progress_interval_s=0,
+    )  # fmt: skip
+    assert len(result["ran"]) == 2 and not result["failed"]
+    lines = stream.getvalue().splitlines()
+    total = specs[0].config["schedule"]["total_steps"]
+    assert [line for line in lines if line.startswith("sweep:")][-1] == (
+        "sweep: 2 done, 0 running, 0 left of 2; ETA 0:00:00"
+    )
+    running = [line for line in lines if line.startswith(f"  {task}/sail/s")]
+    assert any(f"/{total} (" in line for line in running)  # steps of a running run were shown
+    for spec in specs:
+        log = (spec.dir / "sweep.log").read_text()
+        assert "\r" not in log and f"step {total}/{total} (100.0 %)" in log

@@ -480,8 +480,16 @@ def test_a_single_episode_file_gives_strict_json(copy, capsys):
 @pytest.mark.parametrize(
     ("module", "argv", "pip"),
     [
-        ("imageio_ffmpeg", ["video", "run", "--frames", "2"], "pip install imageio-ffmpeg"),
-        ("ray", ["sweep", "--tasks", "cheetah-2to3", "--methods", "sail"], "pip install 'ray"),
+        (
+            "imageio_ffmpeg",
+            ["video", "run", "--frames", "2"],
+            'pip install "coil-coimitation[video]"',
+        ),
+        (
+            "ray",
+            ["sweep", "--tasks", "cheetah-2to3", "--methods", "sail"],
+            'pip install "coil-coimitation[ray]"',
+        ),
     ],
 )
 def test_a_missing_extra_names_its_pip_install(copy, capsys, monkeypatch, module, argv, pip):

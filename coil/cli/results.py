@@ -21,7 +21,7 @@ from coil.results.video import RendererUnavailable, render_video
 from coil.runs.manifest import run_demonstrations
 from coil.runs.rundir import RunDir
 from coil.tasks import METHODS, TASKS
-from coil.train.sweep import plan, run_sweep
+from coil.train.sweep import RAY_PIP, plan, run_sweep
 
 #: ``coil --help``'s line and the ``--help`` text of each command.
 PLOT = (
@@ -165,8 +165,7 @@ def _sweep_options(s: argparse.ArgumentParser) -> None:
 
 #: What ``coil video`` and ``coil sweep`` import beyond coil's own dependencies, and how to get it.
 VIDEO_PACKAGES = ("imageio_ffmpeg",)
-VIDEO_PIP = "imageio-ffmpeg (coil's [video] extra)"
-SWEEP_PIP = "'ray[default]' (coil's [ray] extra)"
+VIDEO_PIP = '"coil-coimitation[video]"'
 
 
 def _size(text: str) -> int:
@@ -243,7 +242,7 @@ def _sweep(args: argparse.Namespace) -> int:
         for spec in specs:
             print(f"{spec.status:7s} {spec.dir}")
         return 0
-    require_module("ray", "coil sweep", SWEEP_PIP)
+    require_module("ray", "coil sweep", RAY_PIP)
     try:
         result = run_sweep(
             specs, address=args.address, num_cpus=args.num_cpus, gpus_per_run=args.gpus_per_run,

@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from coil.errors import RunDirectoryError, require_module
 from coil.io import write_text_atomic
 from coil.reproduce.coadaptation_report import write_study_report
 from coil.reproduce.collect import collect_runs, source_of
@@ -30,7 +31,7 @@ from coil.reproduce.spec import (
     schedule,
 )
 from coil.tasks import task_space
-from coil.train.sweep import RunSpec, run_sweep
+from coil.train.sweep import RAY_PIP, RunSpec, run_sweep
 
 
 def reproduce(
@@ -49,9 +50,11 @@ def reproduce(
     ``figures_only``), then write the figures and the claims table (or the study's report)."""
     rep = get_reproduction(name)
     out, docs = Path(out or rep.out), Path(docs or rep.docs)
+    specs = plan_runs(rep, out)
+    if figures_only:
+        refuse_without_finished_runs(specs, out)
     sched = schedule(rep)
     log(describe_schedule(sched))
-    specs = plan_runs(rep, out)
     result: dict[str, Any] = {"ran": [], "failed": {}}
     if not figures_only:
         out.mkdir(parents=True, exist_ok=True)
@@ -60,6 +63,7 @@ def reproduce(
             result["collected"] = collect_and_evaluate(specs, collect, evaluate, log)
         todo = [s for s in specs if s.status != "done"]
         if todo and collect is None:
+            require_module("ray", f"coil reproduce {name} (it trains {len(todo)} runs)", RAY_PIP)
             swept = run_sweep(specs, address=address, num_cpus=num_cpus, log=log)
             result["ran"], result["failed"] = swept["ran"], swept["failed"]
         if evaluate:
@@ -70,6 +74,20 @@ def reproduce(
         report = write_report(rep, specs, sched, docs, log=log)
     result.update(report)
     return result
+
+
+def refuse_without_finished_runs(specs: Sequence[RunSpec], out: Path) -> None:
+    """``--figures-only`` on a folder without one finished run of the reproduction (a typo in
+    ``--out``, the wrong directory) is an error, not a report of every run missing."""
+    if any(s.status == "done" for s in specs):
+        return
+    where = "does not exist" if not out.exists() else "holds no finished run of it"
+    raise RunDirectoryError(
+        f"--figures-only: {out} {where} (expected "
+        f"TASK/METHOD/sSEED run directories with a summary.json, e.g. "
+        f"{specs[0].dir.relative_to(out)}); point --out at them, or leave --figures-only out "
+        "to train them"
+    )
 
 
 def collect_and_evaluate(

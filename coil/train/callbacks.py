@@ -218,7 +218,7 @@ class ProgressBar(Callback):
         if not self.enabled:
             return
         stream = self.stream if self.stream is not None else sys.stderr
-        if _interactive(stream):
+        if interactive(stream):
             self.bar = tqdm(
                 total=loop.total_steps,
                 initial=loop.state.steps,
@@ -257,7 +257,7 @@ class ProgressBar(Callback):
         self._last = now
         done = st.steps - self._first_step
         rate = done / (now - self._started) if now > self._started else 0.0
-        eta = _duration((total - st.steps) / rate) if rate > 0 else "unknown"
+        eta = duration((total - st.steps) / rate) if rate > 0 else "unknown"
         value = "none yet" if self._value is None else f"{self._value:.3f}"
         self._plain.write(
             f"{loop.title}: step {st.steps}/{total} ({100 * st.steps / total:.1f} %), "
@@ -267,7 +267,7 @@ class ProgressBar(Callback):
         self._plain.flush()
 
 
-def _interactive(stream: TextIO) -> bool:
+def interactive(stream: TextIO) -> bool:
     """Whether a progress bar can redraw on ``stream``: a terminal, or a Jupyter kernel's."""
     try:
         if stream.isatty():
@@ -277,7 +277,7 @@ def _interactive(stream: TextIO) -> bool:
     return "ipykernel" in sys.modules and stream is sys.stderr
 
 
-def _duration(seconds: float) -> str:
+def duration(seconds: float) -> str:
     """``seconds`` as ``H:MM:SS`` (an ETA)."""
     whole = max(0, round(seconds))
     return f"{whole // 3600}:{whole % 3600 // 60:02d}:{whole % 60:02d}"

@@ -29,27 +29,33 @@ import itertools
 import json
 import math
 import os
+import shutil
 import sys
 import time
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 import torch
 
 from coil.config import RunConfig
 from coil.demos.format import Demonstrations
+from coil.errors import require_module
 from coil.runs.lock import refuse_if_live
 from coil.runs.manifest import clear_run_files
 from coil.runs.rundir import RunDir
 from coil.tasks import get_method, get_task, task_space
+from coil.train.callbacks import duration, interactive
 from coil.train.loop import CoImitation
 
 #: Makes one task's figures from its run directories in a folder; returns the files written.
 Plot = Callable[[list[Path], Path], list[Path]]
+
+#: What to install for a sweep (coil sweep, coil reproduce): coil's [ray] extra.
+RAY_PIP = '"coil-coimitation[ray]"'
 
 WORKER_ENV = {
     "OMP_NUM_THREADS": "1",
@@ -144,7 +150,8 @@ def execute(spec: RunSpec) -> dict[str, Any]:
             flush=True,
         )
         try:
-            run = CoImitation(config, spec.dir, demos=demos, progress=False)
+            # progress on: stderr is sweep.log, not a terminal, so plain lines every minute
+            run = CoImitation(config, spec.dir, demos=demos, progress=True)
             return run.run(resume=status == "resume")
         except Exception:
             traceback.print_exc()  # into sweep.log, where the driver's message points
@@ -191,10 +198,16 @@ def run_sweep(
     log: Callable[[str], None] = print,
     gpus_per_run: float = 0.0,
     plot: Plot | None = None,
+    progress: TextIO | None = None,
+    progress_interval_s: float = 60.0,
 ) -> dict[str, Any]:
     """Run every unfinished spec on Ray, then write the results table and, with ``plot``, the
     figures of each task (``plot(run_dirs, folder)``; the CLI passes
     :func:`coil.results.plots.plot_runs`, which sits above this package).
+
+    While runs train, :class:`SweepProgress` shows them on ``progress`` (default: stdout when
+    the sweep starts): redrawn in place on a terminal, else plain lines every
+    ``progress_interval_s`` seconds and whenever a run ends.
 
     ``gpus_per_run`` (e.g. 0.25: four runs share a GPU) only tells Ray's scheduler; the runs use
     the GPU when their config says ``device=cuda``.
@@ -212,7 +225,10 @@ def run_sweep(
     skipped = [str(s.dir) for s in specs if s.status == "done"]
     for path in skipped:
         log(f"finished already: {path}")
-    ran, failed = run_on_ray(todo, address, num_cpus, gpus_per_run, log) if todo else ([], {})
+    ran, failed = [], {}
+    if todo:
+        shown = SweepProgress(todo, len(skipped), progress, progress_interval_s)
+        ran, failed = run_on_ray(todo, address, num_cpus, gpus_per_run, log, shown)
     table = write_results(specs, out)
     figures = write_figures(specs, out / "figures", plot, log) if plot is not None else []
     log(f"results: {table[0]} and {table[1]}")
@@ -240,12 +256,12 @@ def run_on_ray(
     num_cpus: int | None,
     gpus_per_run: float,
     log: Callable[[str], None],
+    progress: SweepProgress,
 ) -> tuple[list[str], dict[str, str]]:
     """Each spec as a Ray task (starting a local Ray unless one runs or ``address`` names a
-    cluster), logged as each ends; returns the directories that finished and
-    ``{directory: traceback}`` of those that failed."""
-    import ray  # optional, as above
-
+    cluster), logged as each ends, ``progress`` shown while they run; returns the directories
+    that finished and ``{directory: traceback}`` of those that failed."""
+    ray = require_module("ray", "running a sweep", RAY_PIP)
     started = _start_ray(address, num_cpus)
     try:
         remote = _remote_execute()
@@ -258,17 +274,178 @@ def run_on_ray(
         ran, failed = [], {}
         t0 = time.perf_counter()
         while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=POLL_S)
+            if not done:
+                progress.update()
+                continue
             spec, result = pending.pop(done[0]), ray.get(done[0])
-            log(_outcome(spec, result, (time.perf_counter() - t0) / 60))
+            progress.ended(spec, result["ok"])
+            progress.say(log, _outcome(spec, result, (time.perf_counter() - t0) / 60))
             if result["ok"]:
                 ran.append(str(spec.dir))
             else:
                 failed[str(spec.dir)] = result["error"]
         return ran, failed
     finally:
+        progress.close()
         if started:
             ray.shutdown()
+
+
+# ------------------------------------------------------------------------------- progress
+#: Seconds between looks at the running runs' tables (the terminal's redraw rate too).
+POLL_S = 5.0
+
+
+@dataclass
+class RunProgress:
+    """How far one run is, as its own tables say: steps done, of ``total``, and the distance
+    (W₁, all frames stacked) of its last evaluation (None before the first)."""
+
+    steps: int
+    total: int
+    distance: float | None
+
+
+def run_progress(spec: RunSpec) -> RunProgress:
+    """:class:`RunProgress` from the last rows of the run's ``episodes.csv`` and
+    ``evaluations.csv`` (appended row by row as the run goes, so a live run's are current)."""
+    steps = _last_cell(spec.dir / "episodes.csv", "steps")
+    distance = _last_cell(spec.dir / "evaluations.csv", "distance_stacked")
+    total = int(spec.config["schedule"]["total_steps"])
+    return RunProgress(int(steps) if steps is not None else 0, total, distance)
+
+
+def _last_cell(path: Path, column: str, tail: int = 16_384) -> float | None:
+    """``column`` of the last complete row of the CSV table ``path`` (its last ``tail`` bytes
+    only: a long run's table is megabytes); None without a row or a number there."""
+    try:
+        with path.open("rb") as f:
+            header = next(csv.reader([f.readline().decode()]), [])
+            rows_start = f.tell()
+            start = max(rows_start, f.seek(0, os.SEEK_END) - tail)
+            f.seek(start)
+            lines = f.read().decode(errors="replace").split("\n")[:-1]  # complete lines
+    except (FileNotFoundError, UnicodeDecodeError):
+        return None
+    for line in reversed(lines if start == rows_start else lines[1:]):  # no cut first line
+        row = next(csv.reader([line]), [])
+        if len(row) == len(header) and column in header:
+            try:
+                value = float(row[header.index(column)])
+            except ValueError:
+                return None
+            return value if math.isfinite(value) else None
+    return None
+
+
+class SweepProgress:
+    """What a sweep shows while its runs train: runs done, running and left, each running
+    run's steps and last W₁, and an ETA from the steps per second the sweep has made so far.
+
+    On a terminal the block is redrawn in place; anywhere else (a log file, a pipe) it is
+    written as plain lines at most every ``interval_s`` seconds and when a run ends, never a
+    redraw. A run counts as running once its ``sweep.log`` was written after the sweep began
+    (:func:`execute` writes its first line there as it starts): the driver needs nothing from
+    Ray's workers beyond the run directories, on a cluster too."""
+
+    def __init__(
+        self,
+        todo: Sequence[RunSpec],
+        finished_before: int = 0,
+        stream: TextIO | None = None,
+        interval_s: float = 60.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.todo, self.finished_before = list(todo), finished_before
+        self.stream = stream if stream is not None else sys.stdout
+        self.interval_s, self.clock = interval_s, clock
+        self.terminal = interactive(self.stream)
+        self.began, self.began_wall = clock(), time.time()
+        self.first = {s.dir: run_progress(s).steps for s in self.todo}  # resumed runs' start
+        self.outcome: dict[Path, bool] = {}  # ended runs: finished (True) or failed
+        self._drawn, self._last = 0, -math.inf
+
+    def ended(self, spec: RunSpec, ok: bool) -> None:
+        self.outcome[spec.dir] = ok
+
+    def running(self, spec: RunSpec) -> bool:
+        """Started in this sweep (its ``sweep.log`` written since) and not ended."""
+        if spec.dir in self.outcome:
+            return False
+        try:
+            return (spec.dir / "sweep.log").stat().st_mtime >= self.began_wall - 1.0
+        except FileNotFoundError:
+            return False
+
+    def lines(self) -> list[str]:
+        """The summary line and one line per running run."""
+        now = {s.dir: run_progress(s) for s in self.todo}
+        running = [s for s in self.todo if self.running(s)]
+        failed = sum(not ok for ok in self.outcome.values())
+        done = self.finished_before + len(self.outcome) - failed
+        left = len(self.todo) - len(self.outcome) - len(running)
+        head = f"sweep: {done} done, {len(running)} running, {left} left"
+        head += f" ({failed} failed)" if failed else ""
+        head += f" of {len(self.todo) + self.finished_before}; {self._eta(now)}"
+        return [head] + [f"  {_run_name(s)}: {_run_line(now[s.dir])}" for s in running]
+
+    def _eta(self, now: dict[Path, RunProgress]) -> str:
+        """The steps still to go over the steps per second made since the sweep began."""
+        gained = remaining = 0
+        for s in self.todo:
+            p = now[s.dir]
+            steps = p.total if self.outcome.get(s.dir) else p.steps
+            gained += max(steps - self.first[s.dir], 0)
+            remaining += 0 if s.dir in self.outcome else max(p.total - p.steps, 0)
+        elapsed = self.clock() - self.began
+        if remaining == 0:
+            return "ETA 0:00:00"
+        if gained == 0 or elapsed <= 0:
+            return "ETA unknown (no steps yet)"
+        rate = gained / elapsed
+        return f"{rate:.1f} steps/s, ETA {duration(remaining / rate)}"
+
+    def update(self, force: bool = False) -> None:
+        """Redraw (a terminal), or write the lines when ``interval_s`` has passed (``force``:
+        now)."""
+        if not self.terminal and not force and self.clock() - self._last < self.interval_s:
+            return
+        self._last = self.clock()
+        lines = self.lines()
+        if self.terminal:
+            width = max(shutil.get_terminal_size().columns - 1, 20)  # no wrap: redraw counts
+            lines = [line[:width] for line in lines]
+            self.clear()
+            self._drawn = len(lines)
+        self.stream.write("\n".join(lines) + "\n")
+        self.stream.flush()
+
+    def clear(self) -> None:
+        """Remove the block drawn on a terminal (before other output)."""
+        if self.terminal and self._drawn:
+            self.stream.write(f"\x1b[{self._drawn}F\x1b[J")
+            self._drawn = 0
+
+    def say(self, log: Callable[[str], None], text: str) -> None:
+        """``log(text)`` (a run ended) above the block, then the block as it is now."""
+        self.clear()
+        self.stream.flush()
+        log(text)
+        self.update(force=True)
+
+    def close(self) -> None:
+        """Leave the last block on a terminal as it is (it says how the sweep ended)."""
+        self._drawn = 0
+
+
+def _run_name(spec: RunSpec) -> str:
+    return f"{spec.task}/{spec.method}/s{spec.seed}"
+
+
+def _run_line(p: RunProgress) -> str:
+    distance = "none yet" if p.distance is None else f"{p.distance:.3f}"
+    return f"step {p.steps}/{p.total} ({100 * p.steps / max(p.total, 1):.1f} %), last W₁ {distance}"
 
 
 def _outcome(spec: RunSpec, result: dict[str, Any], minutes: float) -> str:
