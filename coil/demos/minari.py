@@ -67,9 +67,9 @@ def export_minari(
     missing = [k for k in ("observations", "actions", "rewards") if k not in demos.recorded]
     if missing:
         raise CoilError(
-            f"{_name(demos)} holds no {', '.join(missing)} (only features: from mocap, or "
-            "recorded before coil kept them); a Minari episode needs observations, actions and "
-            "rewards: record the policy again (coil expert record)"
+            f"{_name(demos)} holds no {', '.join(missing)} (built from mocap or joint angles, "
+            "or recorded before coil kept them); a Minari episode needs observations, actions "
+            "and rewards: record the policy again (coil expert record)"
         )
     if dataset_id in minari.list_local_datasets():
         raise FileExistsError(
