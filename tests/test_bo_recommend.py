@@ -1,20 +1,27 @@
 """BO's recommended body: the box minimiser of the GP mean, or the best tried body (issue 16).
 
 With a handful of observations the GP mean's minimiser over the box can lie in a corner no
-episode ever ran on; ``recommend="tried"`` picks among the bodies actually tried instead.
+episode ever ran on; ``recommend="tried"`` picks among the bodies actually tried instead. A refit
+of the recommendation from a run's files (``coil reproduce``) sees the history the run's GP saw,
+probe observations included (issue 23).
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
 import torch
+from test_experiment import EPISODE, tiny_config
 
+from coil.demos.format import Demonstrations
 from coil.morpho import make_optimizer
 from coil.morpho.bo import AUTO_PER_DIM, BayesianOptimizer
 from coil.morpho.synthetic import box
+from coil.reproduce import recommend
+from coil.train.loop import CoImitation
 
 FAST = {"num_restarts": 4, "raw_samples": 64}
 
@@ -119,3 +126,60 @@ def test_state_dict_keeps_the_rule_and_old_states_mean_box():
     old = BayesianOptimizer(space, recommend="tried", **FAST)
     old.load_state_dict(state)
     assert (old.recommend, old.auto_threshold) == ("box", None)
+
+
+# ------------------------------------------------------------- refits of a probe run (issue 23)
+def _same_history(a: list, b: list, rtol: float) -> None:
+    """Entry by entry: the same kind (block or probe) and ξ, y within ``rtol``."""
+    assert [len(e) for e in a] == [len(e) for e in b]
+    for left, right in zip(a, b, strict=True):
+        np.testing.assert_allclose(left[0], right[0], rtol=rtol, atol=0)
+        np.testing.assert_allclose(left[1], right[1], rtol=rtol, atol=0)
+        assert left[2:] == right[2:]
+
+
+@pytest.mark.slow
+def test_a_refit_from_a_probe_runs_files_has_the_live_gps_inputs(tmp_path, gait_demos, monkeypatch):
+    """A coil-probe run's recommendation, refitted from its files (the checkpoint's state.json,
+    or, as a committed run, morphologies.csv and probes.csv alone), is fitted on the inputs the
+    live run's GP had at its end: the probes in their places, with the kind flag."""
+    fitted = []
+    fit_kinds = BayesianOptimizer.fit_kinds
+
+    def spy(self, x, y, probe):
+        model = fit_kinds(self, x, y, probe)
+        fitted.append((model.train_inputs[0].clone(), model.train_targets.clone()))
+        return model
+
+    monkeypatch.setattr(BayesianOptimizer, "fit_kinds", spy)
+    config = tiny_config("coil-probe", 6 * EPISODE).with_overrides({"probe.bodies": 2})
+    run = tmp_path / "run"
+    loop = CoImitation(config, run, Demonstrations.load(gait_demos), progress=False)
+    summary = loop.run()
+    live, (live_x, live_y) = loop.optimizer_history(), fitted[-1]  # the reported body's fit
+    assert "".join("p" if len(e) == 3 else "b" for e in live) == "bbppbppbppb"
+
+    exact, where = recommend.read_history(run)
+    assert where == "checkpoint/state.json"
+    _same_history(exact, live, rtol=0)
+    committed = tmp_path / "committed"  # what a committed run keeps: no checkpoint
+    shutil.copytree(run, committed, ignore=shutil.ignore_patterns("checkpoint*", "tensorboard"))
+    tables, where = recommend.read_history(committed)
+    assert where == "morphologies.csv and probes.csv"
+    _same_history(tables, live, rtol=1e-5)  # 6 significant digits
+
+    for source in (run, committed):
+        fitted.clear()
+        bodies = recommend.recommended_bodies(source)
+        x, y = fitted[0]  # the refit's GP: blocks and probes, flag last
+        assert x.shape == live_x.shape == (len(live), SPACE_DIM + 1)
+        np.testing.assert_array_equal(x[:, -1].numpy(), [len(e) == 3 for e in live])
+        np.testing.assert_allclose(x.numpy(), live_x.numpy(), rtol=0, atol=1e-5)
+        np.testing.assert_allclose(y.numpy(), live_y.numpy(), rtol=0, atol=1e-4)
+    reported = np.array(list(summary["best_morphology"].values()))
+    assert bodies["tried"]["reported"] and np.array_equal(bodies["tried"]["xi"], reported)
+    np.testing.assert_allclose(bodies["tried"]["refit_xi"], reported, rtol=1e-5)
+    assert bodies["best_y"]["index"] - 1 in [i for i, e in enumerate(live) if len(e) == 2]
+
+
+SPACE_DIM = 6  # cheetah-2to3's ξ

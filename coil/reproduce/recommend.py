@@ -7,10 +7,11 @@ the figures and tables needs no policy and takes seconds; it belongs to the run'
 ``summary.json`` (its sha256), so a run done again is evaluated again.
 
 BO's bodies are refitted on the run's history as its optimiser saw it
-(:meth:`~coil.runs.rundir.RunDir.morphology_history`): exact from the checkpoint's
+(:meth:`~coil.runs.rundir.RunDir.morphology_history`, probe observations of a ``coil-probe`` run
+included, with their flag, where the loop placed them): exact from the checkpoint's
 ``state.json`` where the run (or the folder a collected run came from) still has one, else
-from ``morphologies.csv`` (6 significant digits: committed runs carry no checkpoint).
-``recommendation.json`` names which (``history``).
+from ``morphologies.csv`` and ``probes.csv`` (6 significant digits: committed runs carry no
+checkpoint). ``recommendation.json`` names which (``history``).
 """
 
 from __future__ import annotations
@@ -42,7 +43,8 @@ from coil.tasks import get_method, task_space
 from coil.train.problem import Problem, deterministic
 
 RECOMMENDATION = "recommendation.json"
-History = list[tuple[np.ndarray, float]]
+#: ``(ξ, y)`` of a block, ``(ξ, y, "probe")`` of a probe (:mod:`coil.morpho.base`).
+History = list[tuple]
 
 
 # ------------------------------------------------------------------------------- the bodies
@@ -139,6 +141,7 @@ def _bo_bodies(
     rule = BayesianOptimizer(space, seed=seed, **options).rule(len(history))
     x = np.stack([h[0] for h in history])
     y = np.array([h[1] for h in history])
+    probe = np.array([len(h) == 3 for h in history])
     bodies: dict[str, dict[str, Any]] = {}
     for name, text in (
         ("box", "GP-mean minimiser over the box"),
@@ -151,13 +154,16 @@ def _bo_bodies(
             body["refit_xi"] = xi
         if name == "tried":
             k = int(np.argmin(np.abs(x - xi).sum(axis=1)))
-            body.update(index=k + 1, y=float(y[k]))
+            body.update(index=k + 1, y=float(y[k]), **({"probe": True} if probe[k] else {}))
         bodies[name] = body
+    blocks = np.flatnonzero(~probe) if (~probe).any() else np.arange(len(y))
+    # (a probe's y is another quantity than a block's: the lowest among blocks)
+    k = int(blocks[np.argmin(y[blocks])])
     bodies["best_y"] = {
-        "xi": x[int(np.argmin(y))],
+        "xi": x[k],
         "rule": "tried body with the lowest observed y (not evaluated, for reference)",
-        "index": int(np.argmin(y)) + 1,
-        "y": float(y.min()),
+        "index": k + 1,
+        "y": float(y[k]),
     }
     return bodies
 

@@ -25,6 +25,7 @@ import numpy as np
 from coil.config import RunConfig
 from coil.errors import IntegrityError, RunDirectoryError
 from coil.io import load_torch, read_json_object, sha256_file
+from coil.morpho.base import PROBE
 from coil.rl.sac import SAC
 from coil.robots.morphology import MorphologySpace
 from coil.runs.checkpoint import decode
@@ -196,24 +197,25 @@ class RunDir:
         not written it yet."""
         return float_columns(self.table(name))
 
-    def morphology_history(
-        self, names: Sequence[str]
-    ) -> tuple[list[tuple[np.ndarray, float]], str]:
-        """The blocks' observations ``(ξ, y)`` the optimiser learnt from, in order (a block that
-        did not measure its body is left out, as the loop leaves it out; probe observations are
-        not blocks), and the file they were read from: the checkpoint's ``state.json`` (exact)
-        where it holds every block of ``morphologies.csv``, else that table (ξ and y to 6
-        significant digits: a committed run carries no checkpoint). ``names``: ξ's order."""
+    def morphology_history(self, names: Sequence[str]) -> tuple[list[tuple], str]:
+        """The optimiser's history as the loop handed it over (:func:`merged_history`): the
+        blocks that measured their body, ``(ξ, y)`` (a block that did not is left out, as the
+        loop leaves it out), each followed by the probes of the round after it,
+        ``(ξ, y, "probe")``; and the file it was read from: the checkpoint's ``state.json``
+        (exact) where it holds every block of ``morphologies.csv``, else that table and
+        ``probes.csv`` (its ``used`` rows, placed by ``round``; ξ and y to 6 significant digits:
+        a committed run carries no checkpoint). ``names``: ξ's order."""
         table = self.columns("morphologies")
         exact = self._checkpoint_history()
-        if exact is not None and len(exact) == len(table.get("index", ())):
-            return _measured(exact), "checkpoint/state.json"
-        return _measured(_table_history(table, names, self.path / "morphologies.csv")), (
-            "morphologies.csv"
-        )
+        if exact is not None and len(exact[0]) == len(table.get("index", ())):
+            return merged_history(*exact), "checkpoint/state.json"
+        blocks = _table_history(table, names, self.path / "morphologies.csv")
+        probes = _table_probes(self.columns("probes"), names, self.path / "probes.csv")
+        where = "morphologies.csv" + (" and probes.csv" if probes else "")
+        return merged_history(blocks, probes), where
 
-    def _checkpoint_history(self) -> list[tuple[np.ndarray, float, bool]] | None:
-        """Every block of the newest checkpoint's ``state.json`` (verified), or None."""
+    def _checkpoint_history(self) -> tuple[list[Block], list[Probe]] | None:
+        """Every block and probe of the newest checkpoint's ``state.json`` (verified), or None."""
         checkpoint = self.checkpoint
         if checkpoint is None:
             return None
@@ -222,23 +224,40 @@ class RunDir:
             manifest.verify("state.json", required=True)
         path = checkpoint / "state.json"
         try:
-            entries = decode(read_json_object(path, "checkpoint state"))["loop"]["history"]
+            loop = decode(read_json_object(path, "checkpoint state"))["loop"]
             # [xi, y, measured]; checkpoints from before the flag: [xi, y], every block measured
-            return [(np.asarray(x, dtype=float), float(y), bool(m[0]) if m else True)
-                    for x, y, *m in entries]  # fmt: skip
+            blocks = [(np.asarray(x, dtype=float), float(y), bool(m[0]) if m else True)
+                      for x, y, *m in loop["history"]]  # fmt: skip
+            probes = [(np.asarray(x, dtype=float), float(y), int(after))
+                      for x, y, after in loop.get("probes", [])]  # fmt: skip
+            return blocks, probes
         except (KeyError, TypeError, ValueError) as exc:
             raise IntegrityError(f"{path}: no optimiser history in it ({exc!r})") from exc
 
 
-def _measured(
-    blocks: list[tuple[np.ndarray, float, bool]],
-) -> list[tuple[np.ndarray, float]]:
-    return [(x, y) for x, y, measured in blocks if measured]
+#: A block of the loop's history, ``(ξ, y, measured)``, and a probe, ``(ξ, y, after)``: ``after``
+#: blocks (measured or not) came before the round that probed it.
+Block = tuple[np.ndarray, float, bool]
+Probe = tuple[np.ndarray, float, int]
 
 
-def _table_history(
-    table: dict[str, np.ndarray], names: Sequence[str], path: Path
-) -> list[tuple[np.ndarray, float, bool]]:
+def merged_history(blocks: Sequence[Block], probes: Sequence[Probe] = ()) -> list[tuple]:
+    """The history an optimiser learns from: each block that measured its body as ``(ξ, y)``,
+    and after the ``k``-th block the probes of the round that followed it, ``(ξ, y, "probe")``
+    (probes with ``after`` 0 first). The one place that order is made: the loop's live history
+    and every refit from a run's files (:meth:`RunDir.morphology_history`) go through it."""
+    after: dict[int, list[tuple]] = {}
+    for x, y, k in probes:
+        after.setdefault(int(k), []).append((np.asarray(x), float(y), PROBE))
+    out: list[tuple] = list(after.get(0, []))
+    for i, (x, y, measured) in enumerate(blocks):
+        if measured:
+            out.append((np.asarray(x), float(y)))
+        out += after.get(i + 1, [])
+    return out
+
+
+def _table_history(table: dict[str, np.ndarray], names: Sequence[str], path: Path) -> list[Block]:
     """The blocks of ``morphologies.csv`` (columns ``index, y, xi_*``, ``measured`` where the
     run wrote it) in their order."""
     if not table:
@@ -251,6 +270,20 @@ def _table_history(
     measured = table["measured"] == 1 if "measured" in table else np.ones(len(order), bool)
     x = np.stack([table[f"xi_{n}"] for n in names], axis=1)
     return [(x[i], float(table["y"][i]), bool(measured[i])) for i in order]
+
+
+def _table_probes(table: dict[str, np.ndarray], names: Sequence[str], path: Path) -> list[Probe]:
+    """The probes of ``probes.csv`` that joined the history (``used`` 1: a finite y), in their
+    order, each with its ``round`` (the blocks before it)."""
+    if not table:
+        return []
+    wanted = ["round", "y", "used", *(f"xi_{n}" for n in names)]
+    missing = [c for c in wanted if c not in table]
+    if missing:
+        raise RunDirectoryError(f"{path}: no column {missing[0]} (expected {', '.join(wanted)})")
+    x = np.stack([table[f"xi_{n}"] for n in names], axis=1)
+    used = np.flatnonzero(table["used"] == 1)
+    return [(x[i], float(table["y"][i]), int(table["round"][i])) for i in used]
 
 
 def float_columns(rows: list[dict[str, str]]) -> dict[str, np.ndarray]:

@@ -66,7 +66,6 @@ from coil.io import (
 )
 from coil.metrics.background import BackgroundScores, EpisodeDistances
 from coil.morpho import OptimizerContext, make_optimizer
-from coil.morpho.base import PROBE
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC
 from coil.runs.checkpoint import open_checkpoint, state_bytes, write_checkpoint
@@ -79,7 +78,7 @@ from coil.runs.manifest import (
     record_run_start,
     remove_stale_temporaries,
 )
-from coil.runs.rundir import RunDir
+from coil.runs.rundir import RunDir, merged_history
 from coil.tasks import Method, get_method
 from coil.train.callbacks import (
     Callback,
@@ -404,16 +403,11 @@ class CoImitation:
     # ------------------------------------------------------------------ morphology
     def _history(self) -> list[tuple]:
         """The optimiser's history: the blocks that measured their body (see the module doc),
-        ``(ξ, y)``, and after each block the probes that followed it, ``(ξ, y, "probe")``."""
-        probes: dict[int, list[tuple]] = {}
-        for x, y, after in self.state.probes:
-            probes.setdefault(int(after), []).append((np.asarray(x), float(y), PROBE))
-        out: list[tuple] = list(probes.get(0, []))
-        for i, (x, y, *measured) in enumerate(self.state.history):
-            if not measured or measured[0]:
-                out.append((np.asarray(x), float(y)))
-            out += probes.get(i + 1, [])
-        return out
+        ``(ξ, y)``, and after each block the probes that followed it, ``(ξ, y, "probe")``: in
+        the order :func:`~coil.runs.rundir.merged_history` makes, as a refit from the run's
+        files does."""
+        blocks = [(x, y, not m or bool(m[0])) for x, y, *m in self.state.history]
+        return merged_history(blocks, self.state.probes)
 
     # What the probe rounds (coil/train/probes.py) ask of the loop.
     optimizer_history = _history
