@@ -44,7 +44,8 @@ def record(
     base = env.unwrapped
     runs: list[dict[str, list]] = []
     terminated: list[bool] = []
-    bar = tqdm(total=episodes, desc="recording", disable=not progress, unit="ep")
+    # disable=None: tqdm draws only on a terminal (its redraws would pile up in a log file)
+    bar = tqdm(total=episodes, desc="recording", disable=None if progress else True, unit="ep")
     for step in rollout(env, policy, episodes, seed):
         if step.diverged:
             raise RuntimeError(
