@@ -16,6 +16,7 @@ import io
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 from collections.abc import Mapping
@@ -24,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from coil.errors import CoilError, IntegrityError, one_line
+from coil.errors import CoilError, IntegrityError, one_line, quote
 
 NO_SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 _UMASK = os.umask(0o022)
@@ -177,3 +178,37 @@ def load_npz(path: str | os.PathLike) -> dict[str, Any]:
         raise
     except Exception as exc:
         raise IntegrityError(f"{path}: not a readable .npz file ({one_line(exc)})") from exc
+
+
+# ------------------------------------------------------------------------------ TOML errors
+_TOML_AT = re.compile(r"(?s)(.*) \(at (?:line (\d+), column (\d+)|end of document)\)")
+
+
+def toml_error_text(exc: Exception, text: str) -> str:
+    """A TOML syntax error (:class:`tomllib.TOMLDecodeError` on ``text``) as one line: where
+    tomllib stopped (its line and column, the line's text quoted, so the number can be checked
+    at a glance), and, when it stopped at the first character of a line, the line of the
+    statement before it: a missing comma or bracket there is only found on the next line."""
+    found = _TOML_AT.fullmatch(str(exc))
+    if found is None:
+        return str(exc)
+    reason, lines = found.group(1), text.split("\n")
+    if found.group(2) is None:
+        last = _last_statement(lines, len(lines))
+        return f"{reason} at the end of the file (last statement: line {last})"
+    line, column = int(found.group(2)), int(found.group(3))
+    source = lines[line - 1] if line <= len(lines) else ""
+    message = f"line {line}, column {column}: {reason} (line {line}: {quote(source.strip())})"
+    if line > 1 and not source[: column - 1].strip():
+        before = _last_statement(lines, line - 1)
+        if before:
+            message += f", right after line {before}: {quote(lines[before - 1].strip())}"
+    return message
+
+
+def _last_statement(lines: list[str], end: int) -> int:
+    """The number of the last line up to ``end`` with more than blanks or a comment (0: none)."""
+    for number in range(end, 0, -1):
+        if lines[number - 1].split("#", 1)[0].strip():
+            return number
+    return 0

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from coil.tasks import get_method
+
 
 def print_report(summary: dict, out: str, wall: float) -> None:
     """The closing lines of a finished run: its size, best body, final distance and files."""
@@ -11,7 +13,7 @@ def print_report(summary: dict, out: str, wall: float) -> None:
     final = summary["final_distance"]
     print(
         f"\nrun finished in {wall / 60:.1f} min: {summary['steps']} steps, "
-        f"{summary['episodes']} episodes, {summary['morphologies']} morphologies"
+        f"{summary['episodes']} episodes, {bodies_text(summary)}"
     )
     print(f"best morphology: {morph}")
     if final is not None:
@@ -21,6 +23,15 @@ def print_report(summary: dict, out: str, wall: float) -> None:
             f"{baseline_text(summary['demonstrations_baseline'])})"
         )
     print(f"results: {out}/summary.json, metrics: {out}/*.csv, TensorBoard: {out}/tensorboard")
+
+
+def bodies_text(summary: dict) -> str:
+    """What the run scored: its bodies, or for a method that keeps one body its blocks on it
+    (``summary["morphologies"]`` counts scored blocks, one per body an adaptive method tries)."""
+    blocks = summary["morphologies"]
+    if get_method(summary["method"]).adapts_morphology:
+        return f"{blocks} morphologies scored"
+    return f"one body, fixed by method {summary['method']} ({blocks} blocks scored on it)"
 
 
 def baseline_text(baseline: float | None) -> str:

@@ -25,7 +25,7 @@ from coil.cli.settings import SETTINGS_EPILOG, SettingsHelp, build_config
 from coil.config import RunConfig
 from coil.demos.format import Demonstrations
 from coil.errors import RunDirectoryError
-from coil.robots.mjcf import load_body
+from coil.robots.mjcf import load_body, resolve_mjcf
 from coil.runs.lock import refuse_if_live
 from coil.runs.manifest import RUN_MARKERS, run_demonstrations
 from coil.tasks import BODY_TASK_SEPARATOR, METHODS, TASKS
@@ -101,6 +101,7 @@ def _body_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--robot",
         default=None,
+        type=mjcf_file,
         metavar="MJCF",
         help="the imitator's MJCF model (a .xml path or gymnasium:FILE.xml), with --body; "
         "default: the one the body file names",
@@ -117,6 +118,15 @@ def _body_options(p: argparse.ArgumentParser) -> None:
         "pin the body of a method without adaptation (sail, gail, pwil): the parameters named "
         "take these values, the others their default (recorded in config.json as 'morphology')",
     )
+
+
+def mjcf_file(text: str) -> str:
+    """``--robot``: an MJCF file that exists (a path, or ``gymnasium:FILE.xml``), so a missing
+    one is refused as the option, not as the body file's ``mjcf`` key it replaces."""
+    path = resolve_mjcf(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"no such MJCF file {text!r} ({path.absolute()})")
+    return text
 
 
 def _train(args: argparse.Namespace) -> int:

@@ -11,6 +11,7 @@ from typing import Any
 import yaml
 
 from coil.errors import ConfigError
+from coil.io import toml_error_text
 
 #: The largest ``--config`` file read: settings are a few KiB, so a bigger file is a mistake.
 MAX_CONFIG_BYTES = 1 << 20
@@ -47,7 +48,7 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
         try:
             return tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+            raise ConfigError(f"{path}: not valid TOML: {toml_error_text(exc, text)}") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

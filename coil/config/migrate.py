@@ -13,6 +13,7 @@ import json
 from collections.abc import Collection
 from typing import Any
 
+from coil.config.components import OPTIMIZER_SECTIONS
 from coil.errors import ConfigError
 from coil.tasks import get_method
 
@@ -30,15 +31,32 @@ def migrate(d: dict[str, Any], method: str, keys: Collection[str]) -> dict[str, 
         valid = _options(keys, name)
         for key, value in _json_object(d.pop("optimizer"), "optimizer").items():
             if key not in valid:
-                raise ConfigError(
-                    f"optimizer.{key} is not an option of the {name!r} optimiser; valid: "
-                    f"{', '.join(valid) or '(none)'} (set as {name}.<option>)"
-                )
+                raise ConfigError(_not_an_option(key, name, method, valid, keys))
             d.setdefault(name, {})[key] = value
     if isinstance(d.get("rewarder"), dict) and "extra" in d["rewarder"]:
         extra = _json_object(d["rewarder"].pop("extra"), "rewarder.extra")
         _move_rewarder_extra(d, extra, chosen.rewarder, keys)
     return d
+
+
+def _not_an_option(
+    key: str, name: str, method: str, valid: list[str], keys: Collection[str]
+) -> str:
+    """Why an old-format ``optimizer.KEY`` does not fit ``method``'s optimiser ``name``, and
+    the key that sets it for the optimisers that have it (read only by their methods, so one
+    file serves every method)."""
+    owners = [s for s in OPTIMIZER_SECTIONS if key in _options(keys, s)]
+    where = (
+        f"; it is an option of {', '.join(owners)}: write it as "
+        + " / ".join(f"{s}.{key}" for s in owners)
+        + ", which a method without that optimiser ignores"
+        if owners
+        else ""
+    )
+    return (
+        f"optimizer.{key} is not an option of the {name!r} optimiser of method {method!r}; "
+        f"valid: {', '.join(valid) or '(none)'}{where}"
+    )
 
 
 def _move_rewarder_extra(

@@ -109,6 +109,7 @@ import mujoco
 import numpy as np
 
 from coil.errors import CoilError
+from coil.io import toml_error_text
 from coil.robots.base import Limb, MarkerLayout, Robot, set_total_mass
 from coil.robots.morphology import MorphologySpace
 
@@ -524,10 +525,11 @@ def _load_body(path: str, _mtime: int, mjcf: str | None) -> BodySpec:
 
 def _read_toml(r: _Reader) -> dict[str, Any]:
     """The body file's TOML, with no key outside :data:`_TOP_KEYS`."""
+    text = r.path.read_text()
     try:
-        data = tomllib.loads(r.path.read_text())
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise BodyFileError(f"{r.path}: not valid TOML ({exc})") from None
+        raise BodyFileError(f"{r.path}: not valid TOML: {toml_error_text(exc, text)}") from None
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise r.fail(unknown[0], f"one of the keys {sorted(_TOP_KEYS)}")
@@ -542,6 +544,10 @@ def _load_mjcf(r: _Reader, data: dict[str, Any], mjcf: str | None) -> tuple[Path
     model_ref = mjcf if mjcf is not None else r.string(data, "mjcf", "")
     model_file = resolve_mjcf(model_ref, None if mjcf is not None else r.path.parent).resolve()
     if not model_file.is_file():
+        if mjcf is not None:  # given in place of the body file's key (coil's --robot)
+            raise BodyFileError(
+                f"no such MJCF file {model_ref!r} ({model_file}), given for body file {r.path}"
+            )
         raise r.fail("mjcf", "an MJCF file that exists", str(model_file))
     try:
         spec = mujoco.MjSpec.from_file(str(model_file))
