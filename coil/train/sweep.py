@@ -12,6 +12,10 @@ has nothing to resume, so the files it wrote are removed; other files there are 
 Re-running the same ``coil sweep`` command after an interruption therefore repeats no finished
 work.
 
+While runs train, the driver shows runs done, running and left, each running run's steps and
+last W₁ and an ETA (:class:`SweepProgress`, read from the run directories' tables): redrawn on a
+terminal, plain lines in a log; each run's own plain progress lines go to its ``sweep.log``.
+
 On a cluster (``address``), every node needs coil installed and ``OUT`` on a filesystem they
 all see; the driver only schedules and reads the run directories.
 
