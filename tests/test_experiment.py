@@ -173,6 +173,8 @@ def _tensorboard_scalars(directory: Path) -> dict[tuple[str, int], float]:
             if event.HasField("session_log") and event.session_log.status == 1:  # START
                 scalars = {k: v for k, v in scalars.items() if k[1] < event.step}
             for value in event.summary.value:
+                if value.metadata.plugin_data.plugin_name == "hparams":
+                    continue  # the run's hyper-parameters, not a scalar (tests/test_plots.py)
                 if not any(w in value.tag for w in WALL_COLUMNS):
                     number = (
                         float(make_ndarray(value.tensor))
