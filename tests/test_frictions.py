@@ -47,9 +47,8 @@ def test_an_old_optimizer_key_names_the_section_that_takes_it(tmp_path):
     with pytest.raises(ConfigError) as err:
         build_config(_args("--config", str(path), "--method", "sail"), "sail")
     text = str(err.value)
-    assert (
-        "optimizer.num_restarts is not an option of the 'fixed' optimiser of method 'sail'" in text
-    )
+    assert "optimizer.num_restarts is not an option of the 'fixed' optimiser" in text
+    assert "(the optimiser of method 'sail')" in text
     assert "bo.num_restarts" in text
     # the old key still means the method's optimiser where it has the option
     assert (

@@ -54,8 +54,8 @@ def _not_an_option(
         else ""
     )
     return (
-        f"optimizer.{key} is not an option of the {name!r} optimiser of method {method!r}; "
-        f"valid: {', '.join(valid) or '(none)'}{where}"
+        f"optimizer.{key} is not an option of the {name!r} optimiser; valid: "
+        f"{', '.join(valid) or '(none)'} (the optimiser of method {method!r}){where}"
     )
 
 
