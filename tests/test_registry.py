@@ -127,7 +127,8 @@ def test_train_cli_builds_a_task_from_a_robot_given_by_files(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(WALKER.read_text().replace('root = "torso"', 'root = "pelvis"'))
     assert main([*common, "--body", str(bad), "--demos", "x.npz"]) == 2
-    assert f"{bad}: root: expected the name of a body" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{bad}: root: expected a body" in err and "'pelvis'" in err
 
 
 def test_gym_make_still_works_after_register_envs():
