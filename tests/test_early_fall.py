@@ -4,9 +4,9 @@ On a terminating task the plain distance scores an episode on the frames it live
 that falls at step 20 near its start pose (close to the demonstrations' average pose) beat one
 that stays up (Hopper: 0.12 against 0.55). :class:`coil.metrics.EarlyEnd` pads an episode that
 ends early to the step limit with the absorbing state, at the largest cost any frame can have.
-Checked here on hopper-like features built directly (4 markers in the sagittal plane), on the
-walker example's real evaluation path (a gait that stays up against a policy that falls), and
-on which tasks the rule applies to.
+Checked here on hopper-like features built directly (4 markers in the sagittal plane), on
+Hopper-v5 (``examples/hopper/hopper.toml``) and the walker example through the real evaluation
+path (a policy that stays up against one that falls), and on which tasks the rule applies to.
 """
 
 from __future__ import annotations
@@ -125,6 +125,49 @@ def test_the_humanoid_tasks_pad_and_the_cheetah_does_not(task):
     assert "301 frames" in problem.distance_rule()
     cheetah = Problem(RunConfig())
     assert cheetah.early_end() is None and cheetah.distance_rule() == PLAIN_RULE
+
+
+def _hopper_swing(env, amplitude: float, hz: float, offset=(0.0, 0.0, 0.0)):
+    """A PD law on Hopper's thigh, leg and foot tracking a swing about the start pose (plus
+    ``offset``, rad); reads the simulator's time and joints, so it needs no observation layout
+    (and serves as ``act(obs, xi)`` too)."""
+    base = env.unwrapped
+    start, shape = base.init_qpos[3:6] + np.asarray(offset), np.array([1.0, -1.0, 0.5])
+
+    def policy(obs: np.ndarray, xi: np.ndarray | None = None) -> np.ndarray:
+        target = start + amplitude * np.sin(2 * np.pi * hz * base.data.time) * shape
+        return np.clip(5 * (target - base.data.qpos[3:6]) - 0.1 * base.data.qvel[3:6], -1, 1)
+
+    return policy
+
+
+def test_on_hopper_a_fall_at_step_16_no_longer_beats_staying_up():
+    """Hopper-v5 (``examples/hopper/hopper.toml``) through ``Problem.evaluate``: demonstrations
+    swing gently about the start pose; an imitator that swings hard falls at step 16 having
+    barely left that pose, one that stays up swings about a shifted pose."""
+    body = Path(__file__).resolve().parents[1] / "examples/hopper/hopper.toml"
+    env = make(body, max_episode_steps=100)
+    demos = record(env, _hopper_swing(env, 0.1, 1.0), 3, seed=0, source="gentle swing")
+    config = RunConfig().with_overrides(
+        {"task": body_task_name(body), "method": "sail", "schedule.max_episode_steps": 100}
+    )
+    problem = Problem(config, demos)
+    assert problem.early_end() == EarlyEnd(101, 2 * math.sqrt(3))  # thigh, leg, foot markers
+    xi, env = problem.space.default, problem.eval_env
+    acts = {
+        "up": _hopper_swing(env, 0.1, 1.0, offset=(0.2, -0.2, 0.1)),
+        "fall": _hopper_swing(env, 0.4, 2.0),
+    }
+    runs = {k: problem.evaluation_episodes(a, xi, 2)[0] for k, a in acts.items()}
+    assert [len(r) for r in runs["up"]] == [101, 101]
+    assert all(len(r) <= 21 for r in runs["fall"])  # fell by step 20
+    demo_frames = np.concatenate(problem.demo_positions)
+    plain = {k: wasserstein(np.concatenate(r), demo_frames) for k, r in runs.items()}
+    assert plain["fall"] < 0.8 * plain["up"]  # the exposure, as reported on Hopper
+    scores = {k: problem.evaluate(a, xi, 2) for k, a in acts.items()}
+    assert scores["up"]["distance_stacked"] == pytest.approx(plain["up"], abs=1e-12)
+    assert scores["fall"]["distance_stacked"] > 10 * scores["up"]["distance_stacked"]
+    assert scores["fall"]["distance_mean"] > 10 * scores["up"]["distance_mean"]
 
 
 def _walker_gait():
