@@ -62,7 +62,9 @@ def parse_settings(config: C, flat: dict[str, Any]) -> C:
         ns = parser.parse_object({"cfg": base})
         if argv:
             ns = parser.parse_args(argv, namespace=ns)
-        return parser.instantiate(ns).cfg
+        # jsonargparse before 4.49 (the floor is 4.40) names it instantiate_classes
+        instantiate = getattr(parser, "instantiate", None) or parser.instantiate_classes
+        return instantiate(ns).cfg
     except ArgumentError as exc:
         raise _type_error(str(exc), flat, known) from None
     except (TypeError, ValueError) as exc:  # a component config's own check

@@ -212,12 +212,14 @@ class _Cheetah(Robot):
                 _scale_segment(spec, segment, float(lengths[segment]), child)
             markers = self.layout.limbs[list(LEGS).index(leg)].markers
             # Base and joint markers sit at the origin of each segment's body; the tip at the
-            # far end of the last capsule.
+            # far end of the last capsule. Sizes are 3-vectors (MuJoCo 3.3-3.4 take no shorter).
             for marker, segment in zip(markers[:-1], segments, strict=True):
-                spec.body(segment).add_site(name=f"{leg}/{marker}", pos=[0, 0, 0], size=[0.02])
+                spec.body(segment).add_site(
+                    name=f"{leg}/{marker}", pos=[0, 0, 0], size=[0.02, 0, 0]
+                )
             last = segments[-1]
             spec.body(last).add_site(
-                name=f"{leg}/{markers[-1]}", pos=capsule_far_end(spec.geom(last)), size=[0.02]
+                name=f"{leg}/{markers[-1]}", pos=capsule_far_end(spec.geom(last)), size=[0.02, 0, 0]
             )
         return spec
 

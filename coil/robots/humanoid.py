@@ -67,7 +67,7 @@ ARM_SEGMENTS = (("upper_arm", "uarm1", "lower_arm", ()), ("lower_arm", "larm", N
 TRUNK_CAPSULES = ("torso1", "uwaist", "lwaist")  # radii follow ``torso``
 HEAD_RADIUS_OFFSET = 0.09  # head centre = 0.1·torso + 0.09 above the torso origin (0.19 at 1)
 FOOT_GEOMS = ("left_foot", "right_foot")
-MARKER_SIZE = 0.02
+MARKER_SIZE = 0.02  # sites get (MARKER_SIZE, 0, 0): MuJoCo 3.3-3.4 take no shorter size
 LEG_GAP = 0.01  # least gap between the legs at rest (m); Gymnasium's body has 0.03
 
 # marker -> (body, geom whose centre it marks or None for the body origin), per side.
@@ -277,8 +277,10 @@ class Humanoid(Robot):
                         else _geom_centre(spec.geom(geom.format(s=side)))
                     )
                     spec.body(body.format(s=side)).add_site(
-                        name=f"{limb}/{marker}", pos=pos, size=[MARKER_SIZE]
+                        name=f"{limb}/{marker}", pos=pos, size=[MARKER_SIZE, 0, 0]
                     )
         torso = spec.body("torso")
-        torso.add_site(name="torso/root", pos=[0, 0, 0], size=[MARKER_SIZE])
-        torso.add_site(name="torso/head", pos=_geom_centre(spec.geom("head")), size=[MARKER_SIZE])
+        torso.add_site(name="torso/root", pos=[0, 0, 0], size=[MARKER_SIZE, 0, 0])
+        torso.add_site(
+            name="torso/head", pos=_geom_centre(spec.geom("head")), size=[MARKER_SIZE, 0, 0]
+        )

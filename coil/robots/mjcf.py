@@ -114,7 +114,7 @@ from coil.robots.base import Limb, MarkerLayout, Robot, set_total_mass
 from coil.robots.morphology import MorphologySpace
 
 GYMNASIUM_PREFIX = "gymnasium:"
-MARKER_SIZE = 0.02
+MARKER_SIZE = 0.02  # sites get (MARKER_SIZE, 0, 0): MuJoCo 3.3-3.4 take no shorter size
 _TOP_KEYS = {
     "name",
     "mjcf",
@@ -965,13 +965,13 @@ class MjcfRobot(Robot):
         for limb, markers in self.body.limbs:
             for marker, ref in markers:
                 body, pos = self._marker_pos(spec, ref)
-                body.add_site(name=f"{limb}/{marker}", pos=pos, size=[MARKER_SIZE])
+                body.add_site(name=f"{limb}/{marker}", pos=pos, size=[MARKER_SIZE, 0, 0])
         find_element(spec, "body", self.body.root).add_site(
-            name="torso/root", pos=[0, 0, 0], size=[MARKER_SIZE]
+            name="torso/root", pos=[0, 0, 0], size=[MARKER_SIZE, 0, 0]
         )
         if self.body.head is not None:
             body, pos = self._marker_pos(spec, self.body.head)
-            body.add_site(name="torso/head", pos=pos, size=[MARKER_SIZE])
+            body.add_site(name="torso/head", pos=pos, size=[MARKER_SIZE, 0, 0])
         return spec
 
     def build(self, xi: np.ndarray | None = None) -> mujoco.MjModel:
