@@ -4,6 +4,7 @@ colour per method in every figure; TensorBoard holds the run's hyper-parameters.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -14,9 +15,11 @@ from matplotlib.collections import PolyCollection
 
 from coil.cli import main
 from coil.config.keys import flatten
+from coil.demos.format import Demonstrations
 from coil.errors import IntegrityError
 from coil.reproduce.figures import diagnostics_figure, morphology_best_figure
 from coil.results.plots import (
+    demonstrator_body,
     distance_figure,
     find_runs,
     load_runs,
@@ -28,8 +31,8 @@ from coil.results.plots import (
 )
 from coil.results.style import method_colour, task_title
 from coil.robots.morphology import MorphologySpace
-from coil.runs.manifest import Manifest
-from coil.tasks import METHODS, body_task_name, task_space
+from coil.runs.manifest import Manifest, record_run_start
+from coil.tasks import METHODS, SHIPPED_DEMOS, body_task_name, task_space
 
 CHEETAH3_WORDS = (
     "back thigh",
@@ -331,3 +334,23 @@ def test_mean_std_over_seeds_aligns_different_steps():
     np.testing.assert_allclose(steps, [150, 200, 250])  # the range both seeds cover
     np.testing.assert_allclose(mean, [2.25, 2.5, 2.75])
     np.testing.assert_allclose(std, [0.75, 0.5, 0.25])
+
+
+def test_a_runs_own_demonstrations_name_the_demonstrators_body(tmp_path):
+    """A run's own demonstrations (its manifest), not the task's shipped ones, say whose body
+    is marked: a robot given by files records its demonstrator only there (issue 26)."""
+    shipped = Demonstrations.load(SHIPPED_DEMOS / "cheetah2_expert.npz")
+    names, values = shipped.provenance["morphology_names"], shipped.provenance["morphology"]
+    body = dict(zip(names, values, strict=True))
+    body["bthigh"] = 0.2
+    own = dataclasses.replace(
+        shipped, provenance={**shipped.provenance, "morphology": list(body.values())}
+    )
+    run = tmp_path / "run"
+    run.mkdir()
+    own.save(run / "demos.npz")
+    record_run_start(run, Demonstrations.load(run / "demos.npz"), b"{}")
+    who, marked = demonstrator_body("cheetah-2to3", run)
+    assert who == "cheetah2" and marked["bthigh"] == 0.2
+    assert demonstrator_body("cheetah-2to3")[1]["bthigh"] == pytest.approx(0.145)
+    assert demonstrator_body("no-such-task", tmp_path / "not-a-run") is None

@@ -18,7 +18,9 @@ titles say what is shown, never how far the runs are (``coil plot`` prints that)
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
 import math
 import os
 from collections.abc import Callable, Iterable, Sequence
@@ -32,6 +34,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from coil.errors import CoilError
 from coil.results.style import (
     BASELINE_LABEL,
     DEFAULT_BODY_LABEL,
@@ -45,6 +48,7 @@ from coil.results.style import (
     task_title,
 )
 from coil.robots.morphology import MorphologySpace
+from coil.runs.manifest import run_demonstrations
 from coil.runs.rundir import RunDir
 from coil.tasks import TASKS, get_method, task_space
 
@@ -342,7 +346,7 @@ def morphology_figure(runs: Sequence[RunRecord], title: str | None = None) -> Fi
             for j, r in enumerate(group):
                 style = SEED_STYLES[j % len(SEED_STYLES)]
                 _morphology_line(ax, r, space.names[i], seed_colour(method, j), style)
-    reference_bodies(axes, space, task)
+    reference_bodies(axes, space, task, runs[0].path if runs else None)
     panel_legend(fig, axes)
     fig.suptitle(
         title or f"{task_title(task)}: morphology parameters over training (one line per seed)",
@@ -358,27 +362,40 @@ def panel_legend(fig: Figure, axes: Sequence[Axes]) -> None:
 
 
 @functools.lru_cache(maxsize=8)
-def demonstrator_body(task: str) -> tuple[str, dict[str, float]] | None:
-    """The demonstrator of built-in ``task`` and its body by parameter name, as its shipped
-    demonstrations record it (their provenance); ``None`` where that is not known (human
-    motion capture, a robot given by files, demonstrations not at hand)."""
-    if task not in TASKS:
-        return None
-    try:
-        provenance = TASKS[task].demos().provenance
-    except (OSError, ValueError):
+def demonstrator_body(
+    task: str, run_dir: str | os.PathLike | None = None
+) -> tuple[str, dict[str, float]] | None:
+    """The demonstrator and its body by parameter name, as the demonstrations' provenance
+    records it: those ``run_dir`` trained on (its manifest; a robot given by files records its
+    demonstrator there), else built-in ``task``'s shipped ones; ``None`` where that is not known
+    (human motion capture, demonstrations not at hand)."""
+    provenance = None
+    if run_dir is not None:
+        with contextlib.suppress(OSError, CoilError), contextlib.redirect_stderr(io.StringIO()):
+            demos = run_demonstrations(run_dir)
+            provenance = demos.provenance if demos is not None else None
+    if provenance is None and task in TASKS:
+        with contextlib.suppress(OSError, ValueError):
+            provenance = TASKS[task].demos().provenance
+    if not provenance:
         return None
     names, values = provenance.get("morphology_names"), provenance.get("morphology")
     if not names or values is None or len(names) != len(values):
         return None
-    return TASKS[task].demonstrator, dict(zip(names, map(float, values), strict=True))
+    who = TASKS[task].demonstrator if task in TASKS else provenance.get("body", "demonstrator")
+    return who, dict(zip(names, map(float, values), strict=True))
 
 
-def reference_bodies(axes: Sequence[Axes], space: MorphologySpace, task: str) -> None:
-    """The default body (dotted) and the demonstrator's (dash-dotted, where known) on each
-    parameter's panel. A segment the demonstrator lacks is drawn at the parameter's lower bound
-    (the nearest the imitator comes to not having it)."""
-    known = demonstrator_body(task)
+def reference_bodies(
+    axes: Sequence[Axes],
+    space: MorphologySpace,
+    task: str,
+    run_dir: str | os.PathLike | None = None,
+) -> None:
+    """The default body (dotted) and the demonstrator's (dash-dotted, where known: see
+    :func:`demonstrator_body`) on each parameter's panel. A segment the demonstrator lacks is
+    drawn at the parameter's lower bound (the nearest the imitator comes to not having it)."""
+    known = demonstrator_body(task, run_dir)
     for i, ax in enumerate(axes):
         ax.axhline(space.defaults[i], color="0.5", ls=":", lw=1.0, label=DEFAULT_BODY_LABEL)
         if known is not None:
