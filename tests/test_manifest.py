@@ -187,6 +187,22 @@ def test_a_run_moved_with_its_demonstrations_still_finds_them(tmp_path):
     assert Path(loaded.source["path"]) == (tmp_path / "b" / "demos.npz").resolve()
 
 
+def test_a_run_copied_without_its_demonstrations_finds_them_where_they_were(tmp_path):
+    """The relative path breaks when the run alone is copied elsewhere (a results folder, a
+    test's copy); the absolute path recorded beside it still finds the file, with no note."""
+    (tmp_path / "a").mkdir()
+    record(gym.make("coil/Cheetah2-v0", max_episode_steps=5), lambda o: np.zeros(4), 1).save(
+        tmp_path / "a" / "demos.npz"
+    )
+    demos = _started_run(tmp_path / "a" / "runs" / "r", tmp_path / "a" / "demos.npz")
+    kept = Manifest.read(tmp_path / "a" / "runs" / "r").data["demonstrations"]
+    assert kept["absolute_path"] == str((tmp_path / "a" / "demos.npz").absolute())
+    (tmp_path / "a" / "runs" / "r").rename(tmp_path / "r")
+    loaded = run_demonstrations(tmp_path / "r")
+    assert loaded.content_hash() == demos.content_hash()
+    assert Path(loaded.source["path"]) == tmp_path / "a" / "demos.npz"
+
+
 def _with_recorded_path(run: Path, path: str) -> None:
     manifest = Manifest.read(run)
     manifest.data["demonstrations"]["path"] = path  # as an older coil wrote it

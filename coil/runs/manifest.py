@@ -260,12 +260,16 @@ def demonstrations_record(demos: Any, run_dir: str | os.PathLike | None = None) 
     when they came from one, and the content hash of the features the run uses.
 
     The path is portable (:func:`portable_path`): a shipped file relative to the package, any
-    other relative to ``run_dir``, so a run moved together with its files still finds them."""
+    other relative to ``run_dir``, so a run moved together with its files still finds them;
+    a file outside the package also keeps its absolute path, for a run moved without them."""
     source = getattr(demos, "source", None) or {}
     record: dict[str, Any] = {"content_hash": demos.content_hash()}
     if source.get("path"):
         record["path"] = portable_path(source["path"], run_dir)
         record["sha256"] = source["sha256"]
+        if not record["path"].startswith(PACKAGE_PREFIX):
+            # also where it was: a run copied elsewhere without its files still finds them
+            record["absolute_path"] = os.path.abspath(source["path"])
     return record
 
 
@@ -313,8 +317,10 @@ def run_demonstrations(
     Returns ``Demonstrations``, or ``None`` when the run used demonstrations built in memory
     (the task's mocap preset): the caller then compares :func:`check_demonstrations`.
     A run without a record (an older coil) gets ``explicit`` or ``None`` (the task's own).
-    A recorded file that is not there (an absolute path from the machine that made the run) is
-    replaced by the shipped file of the same content, with a one-line note.
+    A relative path that is not there (the run was moved without its files) is tried at the
+    absolute path it was recorded at; a file that is not there either (an absolute path from the
+    machine that made the run) is replaced by the shipped file of the same content, with a
+    one-line note.
     """
     manifest = Manifest.read(run_dir)
     record = manifest.data.get("demonstrations")
@@ -332,6 +338,8 @@ def run_demonstrations(
             )
         return Demonstrations.load(path)
     path = resolve_recorded_path(run_dir, recorded)
+    if not path.is_file() and Path(record.get("absolute_path", "")).is_file():
+        path = Path(record["absolute_path"])
     if not path.is_file():
         shipped = _shipped_copy(recorded, sha)
         if shipped is None:
