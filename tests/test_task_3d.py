@@ -179,6 +179,43 @@ def test_forward_motion_from_a_free_joint_is_its_x(tmp_path):
     assert 0 < np.mean(gaps) < 0.02 and max(gaps) < 0.2
 
 
+def _zero_action_steps(env: gym.Env, limit: int = 100) -> int:
+    """Steps a body lasts with zero controls (``limit`` if it never terminates)."""
+    for step in range(1, limit + 1):
+        if env.step(np.zeros(env.action_space.shape))[2]:
+            return step
+    return limit
+
+
+def test_a_start_in_joint_ranges_keeps_a_long_legged_ant_from_being_launched(tmp_path):
+    """Ant-v5 starts its ankles at 0 rad, outside their 30°-70° ranges: the limit kicks them
+    down at the first step, and on a 1.3 × body that throws the torso above the healthy 1.0
+    within a few steps. ``start_in_joint_ranges`` clips the start into the ranges (off by
+    default: the example stays Ant-v5)."""
+    text = ANT.read_text().replace("[task]\n", "[task]\nstart_in_joint_ranges = true\n", 1)
+    assert "start_in_joint_ranges = true" in text
+    clipped = tmp_path / "ant_in_ranges.toml"
+    clipped.write_text(text)
+    space = get_robot(str(ANT)).space
+    long = np.asarray(space.default) * 1.3
+    as_is, inside = make(ANT, morphology=long), make(clipped, morphology=long)
+    as_is.reset(seed=0)
+    inside.reset(seed=0)
+    m, qpos = inside.unwrapped.model, inside.unwrapped.data.qpos
+    limited = [j for j in range(m.njnt) if m.jnt_limited[j] and m.jnt_type[j] != 0]
+    out = [
+        j
+        for j in limited
+        if not m.jnt_range[j][0] <= as_is.unwrapped.data.qpos[m.jnt_qposadr[j]] <= m.jnt_range[j][1]
+    ]
+    assert len(out) == 4  # the four ankles
+    for j in limited:
+        assert m.jnt_range[j][0] <= qpos[m.jnt_qposadr[j]] <= m.jnt_range[j][1]
+    assert _zero_action_steps(as_is) < 10
+    assert _zero_action_steps(inside) == 100
+    assert load_body(ANT).task.start_in_joint_ranges is False
+
+
 # ------------------------------------------------------------------------- malformed keys
 @pytest.mark.parametrize(
     ("file", "old", "new", "expected"),
@@ -206,6 +243,12 @@ def test_forward_motion_from_a_free_joint_is_its_x(tmp_path):
         ),
         (HOPPER, "skip = 2", "skip = 12", "task.healthy_state.skip: expected an integer below 12"),
         (HOPPER, "skip = 2", "skip = 2\nfrom = 1", "task.healthy_state.from"),
+        (
+            ANT,
+            "[task]\n",
+            "[task]\nstart_in_joint_ranges = 1\n",
+            "task.start_in_joint_ranges: expected true or false",
+        ),
     ],
 )
 def test_malformed_task_key_names_file_key_and_expected_value(tmp_path, file, old, new, expected):

@@ -107,7 +107,21 @@ class MjcfEnv(MorphologyEnv):
     def _reset_state(self) -> None:
         qpos = self.init_qpos + self._noise(self.task.reset_noise_qpos, self.model.nq)
         qvel = self.init_qvel + self._noise(self.task.reset_noise_qvel, self.model.nv)
+        if self.task.start_in_joint_ranges:
+            qpos = self._in_joint_ranges(qpos)
         self.set_state(qpos, qvel)
+
+    def _in_joint_ranges(self, qpos: np.ndarray) -> np.ndarray:
+        """``qpos`` with each limited hinge and slide joint clipped into its range: a start
+        outside a range is kicked back by the limit at the first step (Ant-v5's ankles start
+        at 0 rad, below their 30°, which throws a long-legged ant above its healthy height)."""
+        m, qpos = self.model, qpos.copy()
+        one_dof = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        for j in range(m.njnt):
+            if m.jnt_limited[j] and int(m.jnt_type[j]) in one_dof:
+                a = m.jnt_qposadr[j]
+                qpos[a] = np.clip(qpos[a], *m.jnt_range[j])
+        return qpos
 
     def _contact_forces(self) -> np.ndarray:
         return np.clip(self.data.cfrc_ext, *self.task.contact_force_range)

@@ -55,6 +55,9 @@ Body file keys (``[...]`` optional)::
     [reset_noise_scale = 5e-3]          # noise on qpos and qvel at reset:
     [reset_noise_qpos = "uniform"]      #  "uniform" (± scale) or "normal" (scale × N(0, 1))
     [reset_noise_qvel = "uniform"]      #  (Ant-v5: uniform on qpos, normal on qvel)
+    [start_in_joint_ranges = false]     # [clip limited hinge and slide joints into their
+                                        #  ranges at reset: Ant-v5's ankles start at 0, outside
+                                        #  30°-70°, and the limit's kick launches long legs]
     [exclude_qpos = 1]                  # leading qpos entries left out of the observation
     [clip_qvel = 10.0]                  # observation's velocities clipped to ± this
     [contact_forces_in_observation = false]  # append the clipped cfrc_ext of every body but
@@ -146,6 +149,7 @@ _TASK_KEYS = {
     "reset_noise_qpos",
     "reset_noise_qvel",
     "healthy_state",
+    "start_in_joint_ranges",
 }
 _HEALTHY_KEYS = {"joint", "coordinate", "range", "closed", "scale_with_height"}
 # qpos and qvel entries of each joint type (a free joint's qpos: x y z qw qx qy qz)
@@ -215,6 +219,7 @@ class TaskSpec:
     reset_noise_qpos: str = "uniform"
     reset_noise_qvel: str = "uniform"
     healthy_state: tuple[float, float, int] | None = None
+    start_in_joint_ranges: bool = False
 
 
 @dataclass(frozen=True)
@@ -761,9 +766,15 @@ def _parse_task(r: _Reader, spec: mujoco.MjSpec, t: dict) -> TaskSpec:
     entries = t.get("healthy", [])
     if not isinstance(entries, list):
         raise r.fail("task.healthy", "[[task.healthy]] tables", entries)
-    observe = t.get("contact_forces_in_observation", False)
-    if not isinstance(observe, bool):
-        raise r.fail("task.contact_forces_in_observation", "true or false", observe)
+    observe, in_ranges = (
+        t.get(k, False) for k in ("contact_forces_in_observation", "start_in_joint_ranges")
+    )
+    for key, value in (
+        ("contact_forces_in_observation", observe),
+        ("start_in_joint_ranges", in_ranges),
+    ):
+        if not isinstance(value, bool):
+            raise r.fail(f"task.{key}", "true or false", value)
     forces = (
         r.pair(t, "contact_force_range", "task.")
         if "contact_force_range" in t
@@ -787,6 +798,7 @@ def _parse_task(r: _Reader, spec: mujoco.MjSpec, t: dict) -> TaskSpec:
         reset_noise_qpos=noise["reset_noise_qpos"],
         reset_noise_qvel=noise["reset_noise_qvel"],
         healthy_state=_parse_healthy_state(r, spec, t),
+        start_in_joint_ranges=in_ranges,
     )
 
 
