@@ -265,6 +265,7 @@ def _move_demos(ws: Path) -> Path:
     shutil.copy(ws / "demos.npz", path)
     manifest = Manifest.read(ws / "run")  # rewritten by coil: its own checksum holds
     manifest.data["demonstrations"]["path"] = str(path)
+    manifest.data["demonstrations"]["absolute_path"] = str(path)  # where it was recorded
     manifest.write()
     return path
 
