@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 from test_experiment import EPISODE, tiny_config
 
+from coil.cli import main
 from coil.demos.format import Demonstrations
 from coil.demos.recorder import record
 from coil.envs import register_envs
@@ -102,3 +103,17 @@ def fresh_venv(venv: Path) -> Path:
     python."""
     run_clean([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=venv.parent)
     return venv / "bin" / "python"
+
+
+def one_line(capsys, argv: list[str], *fragments: str) -> str:
+    """``coil argv`` in this process: status 2, exactly one stderr line (no blank ones either)
+    holding ``fragments``, of a readable length."""
+    capsys.readouterr()
+    status = main(argv)
+    err = capsys.readouterr().err.strip()
+    lines = err.splitlines()
+    assert status == 2 and len(lines) == 1, err
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+    assert len(lines[0]) <= 1100, len(lines[0])
+    return lines[0]

@@ -13,6 +13,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import one_line
 
 from coil.cli import main
 from coil.demos import Demonstrations
@@ -59,15 +60,6 @@ def _assert_same(a: Demonstrations, b: Demonstrations) -> None:
     for key in a.recorded:
         for x, y in zip(a.recorded[key], b.recorded[key], strict=True):
             np.testing.assert_array_equal(x, y)
-
-
-def _one_line_error(capsys, argv: list[str], *needles: str) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1, err
-    for needle in needles:
-        assert needle in err, err
-    return err
 
 
 def test_round_trip_through_minari_gives_the_same_arrays(datasets, tmp_path, capsys):
@@ -186,7 +178,7 @@ def test_a_foreign_dataset_imports_from_its_observations_onto_a_named_robot(
 
     original = _recording()
     _foreign(minari, "other/halfcheetah-v0", original, infos=True)
-    _one_line_error(
+    one_line(
         capsys,
         ["demos", "import", "other/halfcheetah-v0", "-o", str(tmp_path / "x.npz")],
         "was recorded on no environment, not a coil environment",
@@ -204,7 +196,7 @@ def test_a_foreign_dataset_imports_from_its_observations_onto_a_named_robot(
 
     _foreign(minari, "other/no-root-v0", original, infos=False)
     argv = ["demos", "import", "other/no-root-v0", "--robot", "cheetah3", "-o", str(out)]
-    _one_line_error(
+    one_line(
         capsys,
         argv,
         "rebuilding cheetah3's features needs its state",
@@ -217,7 +209,7 @@ def test_a_foreign_dataset_imports_from_its_observations_onto_a_named_robot(
 def test_bad_inputs_are_one_line(datasets, tmp_path, capsys):
     features_only = Demonstrations([np.zeros((4, 2))] * 2, ("a/b/pos_rel/x", "a/b/pos_rel/z"), 0.05)
     features_only.save(tmp_path / "mocap.npz")
-    _one_line_error(
+    one_line(
         capsys,
         ["demos", "export", str(tmp_path / "mocap.npz"), "--minari", "coil/x-v0"],
         "mocap.npz holds no observations, actions, rewards",
@@ -225,24 +217,24 @@ def test_bad_inputs_are_one_line(datasets, tmp_path, capsys):
     )
     _recording(tmp_path / "rec.npz", episodes=1)
     assert main(["demos", "export", str(tmp_path / "rec.npz"), "--minari", "coil/x-v0"]) == 0
-    _one_line_error(
+    one_line(
         capsys,
         ["demos", "export", str(tmp_path / "rec.npz"), "--minari", "coil/x-v0"],
         "the Minari dataset 'coil/x-v0' exists already",
     )
-    _one_line_error(
+    one_line(
         capsys,
         ["demos", "import", "coil/nothing-v0", "-o", str(tmp_path / "o.npz")],
         "no Minari dataset 'coil/nothing-v0' under",
         str(datasets),
         "local datasets: coil/x-v0",
     )
-    _one_line_error(
+    one_line(
         capsys,
         ["demos", "import", "coil/x-v0", "--morphology", "bthigh=0.2", "-o", str(tmp_path / "o")],
         "--morphology needs --robot",
     )
-    _one_line_error(
+    one_line(
         capsys,
         ["demos", "import", "coil/x-v0", "-o", str(tmp_path / "missing" / "o.npz")],
         "expected a .npz path in an existing directory",
@@ -256,7 +248,7 @@ def test_without_minari_the_commands_name_the_extra(tmp_path, capsys, monkeypatc
         ["demos", "export", str(tmp_path / "rec.npz"), "--minari", "coil/x-v0"],
         ["demos", "import", "coil/x-v0", "-o", str(tmp_path / "o.npz")],
     ):
-        _one_line_error(
+        one_line(
             capsys, argv, "needs the package 'minari'", 'pip install "coil-coimitation[minari]"'
         )
 

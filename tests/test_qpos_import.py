@@ -8,6 +8,7 @@ import csv
 import math
 
 import numpy as np
+from helpers import one_line
 
 from coil.cli import main
 from coil.demos import Demonstrations
@@ -49,15 +50,6 @@ def _write_csv(path, columns: dict) -> None:
         writer = csv.writer(f)
         writer.writerow(list(columns))
         writer.writerows(np.column_stack(list(columns.values())).tolist())
-
-
-def _one_line_error(capsys, argv: list[str], *needles: str) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1, err
-    for needle in needles:
-        assert needle in err, err
-    return err
 
 
 def test_a_recorded_cheetah_rollout_as_a_joint_file_gives_the_recorded_features(tmp_path, capsys):
@@ -211,33 +203,31 @@ def test_malformed_inputs_are_one_line(tmp_path, capsys):
 
     partial = {k: v for k, v in columns.items() if k not in ("bthigh", "ffoot")}
     np.savez(tmp_path / "partial.npz", fps=20.0, **partial)
-    _one_line_error(
+    one_line(
         capsys, run("partial.npz"), "partial.npz: the file has no column for 2 robot coordinates",
         "['bthigh', 'ffoot']", "--map FILE=ROBOT", "--fill-missing",
     )  # fmt: skip
     np.savez(tmp_path / "nofps.npz", **columns)
-    _one_line_error(capsys, run("nofps.npz"), "nofps.npz: states no frame rate: give --fps")
-    _one_line_error(capsys, run("nofps.npz", "--fps", "-3"), "frame rate -3.0 is not a positive")
+    one_line(capsys, run("nofps.npz"), "nofps.npz: states no frame rate: give --fps")
+    one_line(capsys, run("nofps.npz", "--fps", "-3"), "frame rate -3.0 is not a positive")
     np.savez(tmp_path / "ragged.npz", fps=20.0, **{**columns, "bthigh": np.zeros(3)})
-    _one_line_error(capsys, run("ragged.npz"), "ragged.npz: expected columns of one length")
+    one_line(capsys, run("ragged.npz"), "ragged.npz: expected columns of one length")
     np.savez(tmp_path / "nan.npz", fps=20.0, **{**columns, "bshin": np.full(6, np.nan)})
-    _one_line_error(capsys, run("nan.npz"), "nan.npz: column 'bshin' is not finite at frame 0")
+    one_line(capsys, run("nan.npz"), "nan.npz: column 'bshin' is not finite at frame 0")
     np.savez(tmp_path / "matrix.npz", fps=20.0, **{**columns, "bshin": np.zeros((6, 2))})
-    _one_line_error(capsys, run("matrix.npz"), "field 'bshin' is a float64 array of shape (6, 2)")
+    one_line(capsys, run("matrix.npz"), "field 'bshin' is a float64 array of shape (6, 2)")
     short = {k: v[:1] for k, v in columns.items()}
     np.savez(tmp_path / "short.npz", fps=20.0, **short)
-    _one_line_error(capsys, run("short.npz"), "short.npz: 1 control frame at dt=0.05s")
+    one_line(capsys, run("short.npz"), "short.npz: 1 control frame at dt=0.05s")
     (tmp_path / "notes.txt").write_text("rootx\n1\n")
-    _one_line_error(capsys, run("notes.txt"), "expected a .npz or .csv joint-angle file")
+    one_line(capsys, run("notes.txt"), "expected a .npz or .csv joint-angle file")
     (tmp_path / "bad.csv").write_text("rootx,rootz\n1,x\n")
-    _one_line_error(capsys, run("bad.csv", "--fps", "20"), "bad.csv: a frame is not numbers")
+    one_line(capsys, run("bad.csv", "--fps", "20"), "bad.csv: a frame is not numbers")
     np.savez(tmp_path / "ok.npz", fps=20.0, **columns)
-    _one_line_error(
-        capsys, run("ok.npz", "--map", "a=hip"), "joint map targets ['hip'] are not joints"
-    )
-    _one_line_error(capsys, run("ok.npz", "--map", "a-hip"), "--map 'a-hip': expected FILE_JOINT")
-    _one_line_error(capsys, run("missing.npz"), "missing.npz: no such joint-angle file")
-    _one_line_error(
+    one_line(capsys, run("ok.npz", "--map", "a=hip"), "joint map targets ['hip'] are not joints")
+    one_line(capsys, run("ok.npz", "--map", "a-hip"), "--map 'a-hip': expected FILE_JOINT")
+    one_line(capsys, run("missing.npz"), "missing.npz: no such joint-angle file")
+    one_line(
         capsys, run("ok.npz", "--morphology", "bthigh=9"), "bthigh"
     )  # out of its bounds: the morphology space's line
     assert math.isfinite(demos.dt)

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from helpers import one_line
 from test_experiment import EPISODE, _csv_without_wall, tiny_config
 
 from coil.cli import main
@@ -137,18 +138,6 @@ def wait_for(path: Path, timeout: float = 120) -> None:
     while not path.exists():
         assert time.monotonic() < deadline, f"{path} never appeared"
         time.sleep(0.02)
-
-
-def one_line(capsys, argv: list[str], *fragments: str) -> str:
-    """``coil argv`` in this process: status 2, one stderr line holding ``fragments``."""
-    capsys.readouterr()
-    status = main(argv)
-    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
-    assert status == 2 and len(err) == 1, err
-    for fragment in fragments:
-        assert fragment in err[0], (fragment, err[0])
-    assert len(err[0]) <= 1100, len(err[0])
-    return err[0]
 
 
 def snapshot(root: Path) -> dict[str, str]:
