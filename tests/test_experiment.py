@@ -122,7 +122,7 @@ def test_every_method_completes_with_finite_metrics(method, demo_file, tmp_path)
 
 # Wall-clock quantities, the only things a resumed run may differ in.
 WALL_COLUMNS = {"steps_per_s"}
-WALL_SUMMARY = {"wall_s"}
+WALL_SUMMARY = {"wall_s", "section_s"}  # wall-clock figures: differ between equal runs
 
 
 def _train_cmd(demo_file: Path, config_file: Path, out: Path, method: str, resume: bool = False):

@@ -80,6 +80,12 @@ def test_probes_leave_the_replay_the_rewarder_and_sac_untouched(tmp_path, gait_d
     assert len(probe_rows) == 2 * 5  # rounds after blocks 3..7 (none after the last block)
     assert len(on.state.probes) == 10 and not off.state.probes
     assert on.clock.seconds["probe"] > 0 and "probe" not in off.clock.seconds
+    sections = {b: json.loads((tmp_path / f"p{b}" / "run" / "summary.json").read_text())
+                for b in (0, 2)}  # fmt: skip
+    assert sections[2]["section_s"]["probe"] > 0 and "probe" not in sections[0]["section_s"]
+    for summary in sections.values():  # the sections are parts of the run's wall time
+        assert {"act", "env", "learn"} <= summary["section_s"].keys()
+        assert sum(summary["section_s"].values()) <= summary["wall_s"] + 0.2
     # the optimiser saw the probes (and the run without them saw none) ...
     assert any(len(e) == 3 for h in seen[2] for e in h)
     assert not any(len(e) == 3 for h in seen[0] for e in h)
@@ -178,6 +184,11 @@ def test_sigkill_during_a_probe_resumes_to_the_uninterrupted_runs_tables(tmp_pat
     )  # fmt: skip
     _assert_same_outputs(full, cut, n_episodes=8)
     assert _rows(full / "probes.csv") == _rows(cut / "probes.csv")
+    # the time per section counts both legs (the killed one up to its checkpoint)
+    sections = [json.loads((run / "summary.json").read_text()) for run in (full, cut)]
+    assert sections[0]["section_s"].keys() == sections[1]["section_s"].keys()
+    assert sections[1]["section_s"]["probe"] > 0
+    assert sum(sections[1]["section_s"].values()) <= sections[1]["wall_s"] + 0.2
     assert len(_rows(cut / "probes.csv")) == 10
     ta, tb = _tensorboard_scalars(full / "tensorboard"), _tensorboard_scalars(cut / "tensorboard")
     assert {"probe/y_0", "probe/y_1"} <= {tag for tag, _ in ta}

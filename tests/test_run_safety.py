@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 import torch
 from helpers import one_line
-from test_experiment import EPISODE, _csv_without_wall, tiny_config
+from test_experiment import EPISODE, WALL_SUMMARY, _csv_without_wall, tiny_config
 
 from coil.cli import main
 from coil.demos.format import Demonstrations
@@ -329,8 +329,8 @@ def test_a_kill_at_every_rewrite_then_resume_gives_the_uninterrupted_run(copy):
         ), table
     assert episodes_of(cut) == list(range(1, 9))
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (full, cut))
-    assert {k: v for k, v in sa.items() if k != "wall_s"} == {
-        k: v for k, v in sb.items() if k != "wall_s"
+    assert {k: v for k, v in sa.items() if k not in WALL_SUMMARY} == {
+        k: v for k, v in sb.items() if k not in WALL_SUMMARY
     }
     assert (full / "final_morphology.json").read_bytes() == (
         cut / "final_morphology.json"

@@ -115,6 +115,9 @@ class LoopState:
     diverged_episodes: int = 0
     best_eval: float | None = None
     wall_s: float = 0.0
+    # wall seconds per section of the loop's clock (``act``, ``learn``, ``probe``, …) over every
+    # leg of the run, resumes included (older checkpoints lack it: counted from their resume)
+    section_s: dict[str, float] = field(default_factory=dict)
     # evaluations whose distances were still being computed at the checkpoint: {episode, steps,
     # xi}; a resumed run replays their episodes (same policy, same body) and scores them again
     pending_evaluations: list[dict] = field(default_factory=list)
@@ -464,6 +467,7 @@ class CoImitation:
         self._prepare(resume)
         st, sched = self.state, self.config.schedule
         self._started = time.perf_counter() - st.wall_s
+        self._section_base = dict(st.section_s)  # the clock counts this leg only
         distances = EpisodeDistances(
             self.demo_positions, self.config.metric.ground, early_end=self.problem.early_end()
         )
@@ -478,6 +482,7 @@ class CoImitation:
             if st.episodes % sched.eval_every_episodes != 0:
                 self._evaluate_best()  # every run ends with an evaluation of its best ξ
             self._collect_evaluations(wait=True)
+            self._record_wall()
         finally:
             distances.close()
             self._scores.close()
@@ -502,12 +507,19 @@ class CoImitation:
             self._end_block(xi, distances)
         if st.episodes % sched.eval_every_episodes == 0:
             self._evaluate_best()
-        st.wall_s = time.perf_counter() - self._started
+        self._record_wall()
         due = self.checkpoint_due()
         self._collect(distances, wait=due)  # a checkpoint holds every episode's distance
         # ... and every evaluation's but this episode end's, which it records as pending
         self._collect_evaluations(wait=(lambda r: r["episode"] < st.episodes) if due else False)
         self.callbacks.on_episode_end(self)
+
+    def _record_wall(self) -> None:
+        """The run's wall time and its time per section, over every leg so far."""
+        st, legs = self.state, self.clock.seconds
+        st.wall_s = time.perf_counter() - self._started
+        st.section_s = {name: self._section_base.get(name, 0.0) + legs.get(name, 0.0)
+                        for name in sorted(set(self._section_base) | set(legs))}  # fmt: skip
 
     def checkpoint_due(self) -> bool:
         """At every ``checkpoint_every_episodes``-th episode end and at the run's last."""
@@ -670,6 +682,7 @@ class CoImitation:
             "position_features": self.config.metric.positions,
             "distance_rule": self.problem.distance_rule(),
             "wall_s": round(st.wall_s, 1),
+            "section_s": {name: round(s, 1) for name, s in st.section_s.items()},
             "tool_version": coil.version.__version__,
             "versions": coil.version.versions(),  # coil, torch, mujoco, gymnasium, numpy, POT, …
         }
