@@ -30,11 +30,18 @@ DEFAULT_3TO2 = {"bthigh": 0.145, "bfoot": 0.094, "fthigh": 0.133, "ffoot": 0.07}
 
 
 def fake_run(
-    path: Path, task: str, method: str, seed: int, curve, body=None, every: int = 20_000
+    path: Path,
+    task: str,
+    method: str,
+    seed: int,
+    curve,
+    body=None,
+    every: int = 20_000,
+    summary_extra: dict | None = None,
 ) -> Path:
     """A finished run directory as a run leaves it (config, summary, CSVs), built by hand:
     evaluations every ``every`` steps (20k, 40k, 60k, ...) with distances ``curve`` (the last
-    is the final)."""
+    is the final); ``summary_extra`` adds keys to its summary.json."""
     body = dict(body or (DEFAULT_2TO3 if task == "cheetah-2to3" else DEFAULT_3TO2))
     path.mkdir(parents=True)
     RunConfig(task=task, method=method, seed=seed).save(path / "config.json")
@@ -64,6 +71,7 @@ def fake_run(
         "ground": "euclidean",
         "position_features": "norm",
         "wall_s": 2100.0 + seed,
+        **(summary_extra or {}),
     }
     (path / "summary.json").write_text(json.dumps(summary))
     record_run_files(path, {n: sha256_file(path / n) for n in ("config.json", "summary.json")})

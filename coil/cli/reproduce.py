@@ -1,7 +1,7 @@
 """Run a reproduction's runs through coil sweep (Ray; resumable, finished runs skipped), evaluate
 the recommended bodies of finished runs once (recommendation.json), then write the figures and the
-claims table (the co-adaptation study: its report). With every run finished (e.g. the committed
-ones) it only regenerates figures and tables."""
+claims table (the co-adaptation and probe studies: their reports). With every run finished (e.g.
+the committed ones) it only regenerates figures and tables."""
 
 from __future__ import annotations
 
@@ -11,7 +11,10 @@ from coil.cli.args import keywords, positive_int
 from coil.reproduce.pipeline import reproduce
 from coil.reproduce.spec import DEFAULT_DOCS, DEFAULT_OUT, REPRODUCTIONS
 
-HELP = "the paper's cheetah experiments (Figs. 4, 5, 8) and the co-adaptation study: runs, figures"
+HELP = (
+    "the paper's cheetah experiments (Figs. 4, 5, 8), the co-adaptation study and the probe "
+    "study: runs, figures"
+)
 
 
 def add_reproduce_parser(subparsers: argparse._SubParsersAction) -> None:

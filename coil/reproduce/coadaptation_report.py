@@ -75,11 +75,14 @@ def crossover_steps(runs: Sequence[RunRecord], a: str = "coil", b: str = "sail")
     return f"{a}'s mean is below {b}'s from {stays} steps to {last} (first at {first})"
 
 
-def best_bodies(runs: Sequence[RunRecord], demonstrator_like: dict[str, float]) -> list[str]:
-    """Per coil/coil-rs seed: the body its last evaluation used and its distance (m, summed
-    over the parameters) to the demonstrator-like body."""
+def best_bodies(
+    runs: Sequence[RunRecord], demonstrator_like: dict[str, float],
+    labels: Sequence[str] = ("coil", "coil-rs"),
+) -> list[str]:  # fmt: skip
+    """Per seed of each adaptive ``labels``: the body its last evaluation used and its distance
+    (m, summed over the parameters) to the demonstrator-like body."""
     lines = []
-    for label in ("coil", "coil-rs"):
+    for label in labels:
         for r in _of(runs, label):
             ev = r.evaluations
             xi = {n: float(ev[f"xi_{n}"][-1]) for n in demonstrator_like}

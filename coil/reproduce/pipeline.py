@@ -17,13 +17,16 @@ from typing import Any
 from coil.errors import RunDirectoryError, require_module
 from coil.io import write_text_atomic
 from coil.reproduce.coadaptation_report import write_study_report
-from coil.reproduce.collect import collect_runs, source_of
+from coil.reproduce.collect import collect_runs, labelled_runs, source_of
 from coil.reproduce.demonstrator_check import ensure_demonstrator_check, read_demonstrator_check
+from coil.reproduce.probes_report import probe_claim, write_probes_report
 from coil.reproduce.recommend import ensure_recommendation
 from coil.reproduce.report import write_report
 from coil.reproduce.spec import (
+    COADAPTATION,
     DEFAULT_OUT,
     DEMONSTRATOR_LIKE_2TO3,
+    PROBES,
     Reproduction,
     describe_schedule,
     get_reproduction,
@@ -70,8 +73,10 @@ def reproduce(
             _evaluate(rep, specs, out, log)
     if rep.report == "study":
         report = _study_report(rep, specs, out, docs, log)
+    elif rep.report == "probes":
+        report = _probes_report(rep, specs, out, docs, log)
     else:
-        report = write_report(rep, specs, sched, docs, log=log)
+        report = write_report(rep, specs, sched, docs, log=log, beside=beside_claims(rep))
     result.update(report)
     return result
 
@@ -126,7 +131,38 @@ def _study_report(
     log: Callable[[str], None],
 ) -> dict[str, Any]:
     task = rep.tasks[0]
-    space = task_space(task)
-    target = dict(zip(space.names, map(float, space.parse(DEMONSTRATOR_LIKE_2TO3)), strict=True))
     check = read_demonstrator_check(out, task) or read_demonstrator_check(DEFAULT_OUT, task)
-    return write_study_report(specs, docs, check, target, log=log)
+    return write_study_report(specs, docs, check, demonstrator_like(task), log=log)
+
+
+def beside_claims(rep: Reproduction) -> list[dict[str, str]]:
+    """The probe study's row for the cheetah claims table, where its committed runs exist."""
+    if rep.name != "cheetah":
+        return []
+    probe_runs = labelled_runs(plan_runs(PROBES, PROBES.out))
+    row = probe_claim(probe_runs, labelled_runs(study_specs()))
+    return [row] if row is not None else []
+
+
+def demonstrator_like(task: str) -> dict[str, float]:
+    """The demonstrator-like body of ``task``'s space, by parameter."""
+    space = task_space(task)
+    return dict(zip(space.names, map(float, space.parse(DEMONSTRATOR_LIKE_2TO3)), strict=True))
+
+
+def study_specs(study_out: str | Path | None = None) -> list[RunSpec]:
+    """The co-adaptation study's runs (in its committed folder unless ``study_out``)."""
+    return plan_runs(COADAPTATION, study_out or COADAPTATION.out)
+
+
+def _probes_report(
+    rep: Reproduction,
+    specs: Sequence[RunSpec],
+    out: Path,
+    docs: Path,
+    log: Callable[[str], None],
+) -> dict[str, Any]:
+    """The probe study beside the co-adaptation study's committed runs."""
+    task = rep.tasks[0]
+    check = read_demonstrator_check(out, task) or read_demonstrator_check(DEFAULT_OUT, task)
+    return write_probes_report(specs, study_specs(), docs, check, demonstrator_like(task), log=log)

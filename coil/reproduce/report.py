@@ -42,8 +42,10 @@ def write_report(
     sched: dict[str, Any],
     docs: Path,
     log: Callable[[str], None] = print,
+    beside: Sequence[dict[str, str]] = (),
 ) -> dict[str, Any]:
-    """Figures into ``docs/`` and the claims table ``docs.md`` (beside the folder)."""
+    """Figures into ``docs/`` and the claims table ``docs.md`` (beside the folder); ``beside``:
+    claims rows of studies run beside the reproduction (the probe study's), after its own."""
     runs, missing = finished_runs(specs)
     out = runs_folder(specs)
     checks = {task: read_demonstrator_check(out, task) for task in PAPER_TASKS}
@@ -57,7 +59,7 @@ def write_report(
     videos = sorted(docs.glob("*.gif")) + sorted(docs.glob("*.mp4"))  # coil video's output
     lines = [
         *_header_lines(rep, specs, len(runs), missing),
-        *_claims_lines(runs, cross),
+        *_claims_lines(runs, cross, beside),
         *_demonstrator_lines(specs),
         *_discriminator_lines(runs),
         *_runs_lines(runs),
@@ -122,7 +124,9 @@ def _header_lines(
     ]
 
 
-def _claims_lines(runs: Sequence[RunRecord], cross: dict[str, Any]) -> list[str]:
+def _claims_lines(
+    runs: Sequence[RunRecord], cross: dict[str, Any], beside: Sequence[dict[str, str]] = ()
+) -> list[str]:
     lines = [
         "## Claims",
         "",
@@ -139,7 +143,7 @@ def _claims_lines(runs: Sequence[RunRecord], cross: dict[str, Any]) -> list[str]
         "| claim | W₁ (rule: auto) | W₁ box | W₁ tried | W₂² (rule: auto) | verdict |",
         "|---|---|---|---|---|---|",
     ]
-    for c in claims(runs):
+    for c in [*claims(runs), *beside]:
         lines.append(
             f"| {c['claim']} | {c['W1']} | {c['box']} | {c['tried']} | {c['W2sq']} | "
             f"{c['verdict']} |"

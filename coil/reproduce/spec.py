@@ -1,10 +1,11 @@
 """The studies ``coil reproduce`` runs: which runs, on which schedule, evaluated how.
 
 ``cheetah`` is the paper's cheetah experiments (Figs. 4, 5, 8); ``coadaptation`` asks whether
-the body search pays with enough bodies. Both use one schedule for every run
-(``coil/data/reproduce/cheetah.json``), scaled from the paper's where the budget does not allow
-it; every deviation is printed and written to ``OUT/schedule.json``. A run lives in
-``OUT/TASK/METHOD/sSEED`` (a control arm in ``OUT/TASK/LABEL/sSEED``).
+the body search pays with enough bodies; ``probes`` whether probe episodes let it pay sooner.
+All use one schedule for every run (``coil/data/reproduce/cheetah.json``), scaled from the
+paper's where the budget does not allow it; every deviation is printed and written to
+``OUT/schedule.json``. A run lives in ``OUT/TASK/METHOD/sSEED`` (a control arm in
+``OUT/TASK/LABEL/sSEED``).
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ class Reproduction:
     arms: tuple[Arm, ...] = ()  # planned first: the controls are shorter
     out: Path = DEFAULT_OUT  # where its committed runs live (--out)
     docs: Path = DEFAULT_DOCS  # DOCS.md and DOCS/ (figures)
-    report: str = "paper"  # "paper": the claims table; "study": coadaptation_report
+    report: str = "paper"  # "paper": the claims table; "study": coadaptation_report; "probes"
 
     @property
     def tasks(self) -> list[str]:
@@ -108,7 +109,20 @@ COADAPTATION = Reproduction(
     docs=Path("docs/results/coadaptation"),
     report="study",
 )
-REPRODUCTIONS = {"cheetah": CHEETAH, "coadaptation": COADAPTATION}
+#: Can the body search reach the good body within 60 000 steps when candidate bodies are scored
+#: with the current policy (issue 23)? coil-probe on the study's schedule, beside the study's
+#: coil and sail at 60 000 steps and its ceiling (``coil.reproduce.probes_report``).
+PROBES = Reproduction(
+    name="probes",
+    groups=(("cheetah-2to3", ("coil-probe",)),),
+    seeds=(0, 1, 2),
+    steps=60_000,
+    config=DATA / "cheetah.json",
+    out=Path("docs/results/probes"),
+    docs=Path("docs/results/probes"),
+    report="probes",
+)
+REPRODUCTIONS = {"cheetah": CHEETAH, "coadaptation": COADAPTATION, "probes": PROBES}
 
 
 def get_reproduction(name: str) -> Reproduction:
