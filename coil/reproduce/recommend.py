@@ -110,7 +110,8 @@ def recommended_bodies(
     space = task_space(config.task)
     reported = np.array([run.summary()["best_morphology"][n] for n in space.names])
     if case == "fixed":
-        return {"default": {"xi": reported, "rule": "the default body (no adaptation)"}}
+        # the body it trained on: the task's default, or the one --morphology pinned
+        return {"default": {"xi": reported, "rule": "the run's own body (no adaptation)"}}
     default = {
         "xi": np.asarray(space.defaults, dtype=float),
         "rule": "the default body (the baselines'), for reference",
