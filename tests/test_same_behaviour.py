@@ -69,3 +69,18 @@ def test_a_tiny_run_is_the_run_recorded_before(method, tmp_path, gait_demos, mon
     for key in expected:
         assert got[key] == expected[key], f"{method}: {key} differs from the recorded run"
     assert not (run / "probes.csv").exists()
+
+
+def test_a_longer_budget_runs_the_shorter_run_first(tmp_path, gait_demos):
+    """The step budget changes nothing before it is reached (the replay's capacity follows it,
+    but sampling depends on the filled size only), so a long run's evaluation at N steps is the
+    one a run of N steps ends with: the probe study's 60 000-step runs stand beside the
+    co-adaptation study's 150 000-step runs at 60 000 (docs/results/probes.md)."""
+    demos = Demonstrations.load(gait_demos)
+    short, long = tmp_path / "short", tmp_path / "long"
+    CoImitation(tiny_config("coil", 6 * EPISODE), short, demos, progress=False).run()
+    CoImitation(tiny_config("coil", 10 * EPISODE), long, demos, progress=False).run()
+    for name in ("episodes", "morphologies", "evaluations", "losses"):
+        a = _csv_without_wall(short / f"{name}.csv")
+        b = [r for r in _csv_without_wall(long / f"{name}.csv") if int(r["steps"]) <= 6 * EPISODE]
+        assert a and a == b, name
