@@ -120,7 +120,7 @@ def _evaluate(
         if spec.status == "done":
             ensure_recommendation(spec.dir, log=log)
     for task in rep.tasks:
-        ensure_demonstrator_check(out, task, log=log)
+        ensure_demonstrator_check(rep.checks or out, task, log=log)
 
 
 def _study_report(
@@ -162,7 +162,7 @@ def _probes_report(
     docs: Path,
     log: Callable[[str], None],
 ) -> dict[str, Any]:
-    """The probe study beside the co-adaptation study's committed runs."""
+    """The probe study beside the co-adaptation study's committed runs (and its check)."""
     task = rep.tasks[0]
-    check = read_demonstrator_check(out, task) or read_demonstrator_check(DEFAULT_OUT, task)
+    check = read_demonstrator_check(rep.checks or out, task)
     return write_probes_report(specs, study_specs(), docs, check, demonstrator_like(task), log=log)

@@ -71,6 +71,9 @@ class Reproduction:
     out: Path = DEFAULT_OUT  # where its committed runs live (--out)
     docs: Path = DEFAULT_DOCS  # DOCS.md and DOCS/ (figures)
     report: str = "paper"  # "paper": the claims table; "study": coadaptation_report; "probes"
+    # where its demonstrator check is computed and read (None: its run folder); a study beside
+    # another on the same code shares that one's
+    checks: Path | None = None
 
     @property
     def tasks(self) -> list[str]:
@@ -121,6 +124,7 @@ PROBES = Reproduction(
     out=Path("docs/results/probes"),
     docs=Path("docs/results/probes"),
     report="probes",
+    checks=COADAPTATION.out,  # the settled start's check (the reproduction's predates it)
 )
 REPRODUCTIONS = {"cheetah": CHEETAH, "coadaptation": COADAPTATION, "probes": PROBES}
 
