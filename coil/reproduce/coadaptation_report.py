@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.axes import Axes
 
 from coil.reproduce.claims import Stat, below_verdict, body_of, crossover, number
 from coil.reproduce.collect import labelled_runs
@@ -96,13 +97,24 @@ def best_bodies(
 
 
 # ----------------------------------------------------------------------------------- figures
+def ceiling_and_demonstrator_lines(
+    ax: Axes, runs: Sequence[RunRecord], check: dict[str, Any] | None
+) -> None:
+    """The ceiling control's mean at 60k (from ``runs``) and the demonstrator's own policy on
+    the demonstrator-like body (from ``check``), as labelled lines."""
+    ceiling = stat_at(runs, CEILING, MILESTONES[0])
+    ceiling_text = f"ceiling: sail on the demonstrator-like body at 60k (n={ceiling.n})"
+    reference_line(ax, ceiling.mean if ceiling.n else None, "-.", ceiling_text)
+    own = ((check or {}).get("bodies") or {}).get("demonstrator", {}).get("W1", {})
+    own_text = "demonstrator's own policy on the demonstrator-like body"
+    reference_line(ax, own.get("distance_stacked"), ":", own_text)
+
+
 def study_figures(
     runs: Sequence[RunRecord], folder: Path, check: dict[str, Any] | None
 ) -> list[Path]:
     """Distance over steps (the study's methods, ceiling and demonstrator lines), BO against
     random search, and the best body over time per seed."""
-    ceiling = stat_at(runs, CEILING, MILESTONES[0])
-    own = ((check or {}).get("bodies") or {}).get("demonstrator", {}).get("W1", {})
     written = []
     for stem, labels, title in (
         ("distance", STUDY, "cheetah-2to3, 150 000 steps: coil, sail and coil-rs"),
@@ -112,11 +124,7 @@ def study_figures(
         if not chosen:
             continue
         fig = distance_figure(chosen, title=title)  # the legend says how many seeds
-        ax = fig.axes[0]
-        ceiling_text = f"ceiling: sail on the demonstrator-like body at 60k (n={ceiling.n})"
-        reference_line(ax, ceiling.mean if ceiling.n else None, "-.", ceiling_text)
-        own_text = "demonstrator's own policy on the demonstrator-like body"
-        reference_line(ax, own.get("distance_stacked"), ":", own_text)
+        ceiling_and_demonstrator_lines(fig.axes[0], runs, check)
         written.append(save_png(fig, folder / f"{stem}.png"))
     for label in ("coil", "coil-rs"):
         chosen = _of(runs, label)
@@ -213,10 +221,18 @@ def write_study_report(
     text = render_study(
         specs, runs, [p.relative_to(docs.parent) for p in figures], check, demonstrator_like
     )
+    return save_report(specs, runs, figures, docs, text, lambda t: log(f"study report: {t}"))
+
+
+def save_report(
+    specs: Sequence[RunSpec], runs: Sequence[RunRecord], figures: Sequence[Path], docs: Path,
+    text: str, log: Callable[[Path], None],
+) -> dict[str, Any]:  # fmt: skip
+    """``text`` as ``docs.md``; what was finished, missing and written."""
     table = docs.with_suffix(".md")
     table.parent.mkdir(parents=True, exist_ok=True)
     table.write_text(text)
-    log(f"study report: {table}")
+    log(table)
     done = {str(r.path) for r in runs if r.finished}
     return {
         "finished": sorted(done),

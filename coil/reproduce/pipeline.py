@@ -150,9 +150,9 @@ def demonstrator_like(task: str) -> dict[str, float]:
     return dict(zip(space.names, map(float, space.parse(DEMONSTRATOR_LIKE_2TO3)), strict=True))
 
 
-def study_specs(study_out: str | Path | None = None) -> list[RunSpec]:
-    """The co-adaptation study's runs (in its committed folder unless ``study_out``)."""
-    return plan_runs(COADAPTATION, study_out or COADAPTATION.out)
+def study_specs() -> list[RunSpec]:
+    """The co-adaptation study's runs, in its committed folder."""
+    return plan_runs(COADAPTATION, COADAPTATION.out)
 
 
 def _probes_report(

@@ -17,7 +17,6 @@ stacked, W₁. The 10-episode re-evaluation of coil-probe's box and tried bodies
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
@@ -31,13 +30,16 @@ from coil.reproduce.coadaptation_report import (
     CEILING,
     TASK,
     best_bodies,
+    ceiling_and_demonstrator_lines,
     distance_at,
     recommendation_stat,
+    save_report,
     stat_at,
 )
 from coil.reproduce.collect import labelled_runs
-from coil.reproduce.figures import morphology_best_figure, reference_line, save_png
+from coil.reproduce.figures import morphology_best_figure, save_png
 from coil.results.plots import RunRecord, distance_figure
+from coil.runs.rundir import RunDir
 from coil.train.sweep import RunSpec
 
 METHOD = "coil-probe"
@@ -90,11 +92,9 @@ def run_rows(probe_runs: Sequence[RunRecord]) -> list[str]:
 
 
 def _probe_count(run: Path) -> str:
-    table = run / "probes.csv"
-    if not table.is_file():
+    rows = RunDir(run).table("probes")
+    if not rows:
         return "—"
-    with table.open(newline="") as f:
-        rows = list(csv.DictReader(f))
     used = sum(row["used"] == "1" for row in rows)
     return f"{used}" if used == len(rows) else f"{used} of {len(rows)}"
 
@@ -156,13 +156,7 @@ def probe_figures(
         return []
     shown = [up_to(r, STEPS) for r in (*probe_runs, *study) if r.method in (METHOD, "coil", "sail")]
     fig = distance_figure(shown, title=f"{TASK}, 60 000 steps: coil with probes, coil and sail")
-    ax = fig.axes[0]
-    ceiling = stat_at(study, CEILING, STEPS)
-    ceiling_text = f"ceiling: sail on the demonstrator-like body at 60k (n={ceiling.n})"
-    reference_line(ax, ceiling.mean if ceiling.n else None, "-.", ceiling_text)
-    own = ((check or {}).get("bodies") or {}).get("demonstrator", {}).get("W1", {})
-    own_text = "demonstrator's own policy on the demonstrator-like body"
-    reference_line(ax, own.get("distance_stacked"), ":", own_text)
+    ceiling_and_demonstrator_lines(fig.axes[0], study, check)
     written = [save_png(fig, folder / "distance.png")]
     fig = morphology_best_figure(sorted(probe_runs, key=lambda r: r.seed), TASK)
     fig.suptitle(f"{TASK}, {METHOD}: the body evaluated (lines) and proposed (dots)")
@@ -247,14 +241,4 @@ def write_probes_report(
         specs, probe_runs, study, [p.relative_to(docs.parent) for p in figures],
         demonstrator_like,
     )  # fmt: skip
-    table = docs.with_suffix(".md")
-    table.parent.mkdir(parents=True, exist_ok=True)
-    table.write_text(text)
-    log(f"probe report: {table}")
-    done = {str(r.path) for r in probe_runs if r.finished}
-    return {
-        "finished": sorted(done),
-        "missing": [str(s.dir) for s in specs if str(s.dir) not in done],
-        "figures": [str(p) for p in figures],
-        "table": str(table),
-    }
+    return save_report(specs, probe_runs, figures, docs, text, lambda t: log(f"probe report: {t}"))
