@@ -249,9 +249,13 @@ def test_a_missing_extra_is_one_line_with_its_pip_install(tmp_path, capsys, monk
 
 
 @pytest.mark.slow
-def test_a_tiny_sweep_shows_its_progress_and_its_runs_log_plain_lines(tmp_path):
+def test_a_tiny_sweep_shows_its_progress_and_its_runs_log_plain_lines(tmp_path, monkeypatch):
     pytest.importorskip("ray", reason="sweeps need the 'ray' extra")
     from helpers import record_gait_demos, tiny_config
+
+    # The driver looks at running runs each time Ray's wait times out. At the default 5 s a tiny
+    # run on a fast machine can start and end between two looks (CI, stop 31), so look often.
+    monkeypatch.setattr("coil.train.sweep.POLL_S", 0.05)
 
     demos = record_gait_demos(tmp_path / "demos.npz")
     task = "cheetah-2to3"
