@@ -4,8 +4,10 @@
 
 Runs on a frozen snapshot of the code (``PYTHONPATH``; see README.md here), each in a fresh
 process (``coil.experiment.sweep.execute``: finished runs are skipped, a run with a checkpoint
-resumes from it), the ceiling controls first, then seed by seed coil, sail and coil-rs. Seeds a
-new machine's ``OUT`` with the committed finished runs so that only what is missing trains.
+resumes from it), the ceiling controls first, then seed by seed coil and sail, then coil-rs
+seed by seed (the probe study reads coil and sail at 60 000 steps; the order changes no run).
+Seeds a new machine's ``OUT`` with the committed finished runs so that only what is missing
+trains.
 """
 
 from __future__ import annotations
@@ -16,8 +18,13 @@ import sys
 import time
 from pathlib import Path
 
-from coil.experiment.reproduce import get_reproduction, plan_runs
-from coil.experiment.sweep import execute, run_status
+sys.path.insert(1, str(Path(__file__).resolve().parents[1]))  # docs/results: the guard
+from snapshot import require_snapshot  # noqa: E402
+
+require_snapshot("5acb458")
+
+from coil.experiment.reproduce import get_reproduction, plan_runs  # noqa: E402
+from coil.experiment.sweep import execute, run_status  # noqa: E402
 
 COMMITTED = Path(__file__).resolve().parent / "cheetah-2to3"
 ORDER = {"sail-demonstrator-body": 0, "coil": 1, "sail": 2, "coil-rs": 3}
@@ -36,7 +43,8 @@ def main(out: str, workers: int = 2) -> None:
         committed = COMMITTED / spec.dir.parent.name / spec.dir.name
         if run_status(spec.dir) == "new" and run_status(committed) == "done":
             shutil.copytree(committed, spec.dir, dirs_exist_ok=True)
-    specs.sort(key=lambda s: (s.dir.parent.name != "sail-demonstrator-body", s.seed,
+    specs.sort(key=lambda s: (s.dir.parent.name != "sail-demonstrator-body",
+                              s.dir.parent.name == "coil-rs", s.seed,
                               ORDER[s.dir.parent.name]))  # fmt: skip
     todo = [s for s in specs if run_status(s.dir) != "done"]
     print(f"[{time.strftime('%H:%M:%S')}] {len(specs) - len(todo)} done, {len(todo)} to train:",

@@ -20,8 +20,13 @@ import sys
 import time
 from pathlib import Path
 
-from coil.config import RunConfig
-from coil.train.sweep import execute, plan, run_status
+sys.path.insert(1, str(Path(__file__).resolve().parents[1]))  # docs/results: the guard
+from snapshot import require_snapshot  # noqa: E402
+
+require_snapshot("0585123")
+
+from coil.config import RunConfig  # noqa: E402
+from coil.train.sweep import execute, plan, run_status  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 COMMITTED = HERE / "cheetah-2to3"
