@@ -12,9 +12,8 @@ import subprocess
 from pathlib import Path
 
 
-def require_snapshot(commit: str) -> Path:
-    """The checkout ``coil`` is imported from, or exit with what to do if it is not at
-    ``commit``."""
+def require_snapshot(commit: str) -> None:
+    """Exit, saying what to do, unless ``coil`` is imported from a checkout at ``commit``."""
     import coil
 
     root = Path(coil.__file__).resolve().parents[1]
@@ -29,4 +28,3 @@ def require_snapshot(commit: str) -> Path:
             " `pip install -e . --config-settings editable_mode=compat` (the default mode's import"
             " hook takes precedence over PYTHONPATH)"
         )
-    return root
