@@ -1,13 +1,14 @@
-"""Train the co-adaptation study's runs that are missing, two at a time, in a fixed order.
+"""Train the co-adaptation study's missing runs, two (or WORKERS) at a time, in a fixed order.
 
-    PYTHONPATH=/work/snap-coadapt python docs/results/coadaptation/train.py runs/coadapt
+    PYTHONPATH=/work/snap-coadapt python docs/results/coadaptation/train.py runs/coadapt [WORKERS]
 
 Runs on a frozen snapshot of the code (``PYTHONPATH``; see README.md here), each in a fresh
 process (``coil.experiment.sweep.execute``: finished runs are skipped, a run with a checkpoint
 resumes from it), the ceiling controls first, then seed by seed coil and sail, then coil-rs
 seed by seed (the probe study reads coil and sail at 60 000 steps; the order changes no run).
 Seeds a new machine's ``OUT`` with the committed finished runs so that only what is missing
-trains.
+trains. WORKERS (default 2) runs that many at once: each run uses about one core, so three runs
+left on 2 cores finish sooner three at a time than two and then one alone.
 """
 
 from __future__ import annotations
@@ -55,4 +56,5 @@ def main(out: str, workers: int = 2) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "runs/coadapt")
+    main(sys.argv[1] if len(sys.argv) > 1 else "runs/coadapt",
+         int(sys.argv[2]) if len(sys.argv) > 2 else 2)  # fmt: skip

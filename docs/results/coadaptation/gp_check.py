@@ -1,0 +1,68 @@
+"""Refit BO's GP on each committed adaptive run's history: does it still ignore dimensions?
+
+    python docs/results/coadaptation/gp_check.py
+
+With 12 bodies in 6-D the reproduction's GP put 4-5 of its 6 lengthscales at 10²-10³ of the box
+(a dimension it ignores) and proposed many coordinates exactly on a bound (issue 22). This asks
+the same of the study's ≈ 30 bodies per run. For each run in ``cheetah-2to3/{coil,coil-rs}`` it
+fits the GP that BO fits (today's ``BayesianOptimizer.fit``: the plain GP, unchanged since the
+snapshot) on the first 12 measured blocks and on all of them, and counts the coordinates of the
+bodies after the warm-up (BO's proposals, or random search's draws) that lie on a bound of the
+box. Prints a Markdown table; reads only committed files, so it runs on a fresh clone.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from coil.morpho.bo import BayesianOptimizer
+from coil.robots import get_robot
+
+STUDY = Path(__file__).resolve().parent / "cheetah-2to3"
+WARMUP_ROWS = 4  # the default body and three random bodies before morphology_warmup_steps
+IGNORED = 10.0  # a lengthscale over 10 box widths: the GP treats that parameter as irrelevant
+ON_BOUND = 1e-4  # distance to a bound in box widths
+
+
+def _history(run: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    with open(run / "morphologies.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    names = [c for c in rows[0] if c.startswith("xi_")]
+    x = np.array([[float(r[c]) for c in names] for r in rows])
+    y = np.array([float(r["y"]) for r in rows])
+    measured = np.array([r["measured"] == "1" for r in rows])
+    return x, y, measured
+
+
+def _lengthscales(bo: BayesianOptimizer, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    model = bo.fit(x, y)
+    return model.covar_module.base_kernel.lengthscale.detach().numpy().ravel()
+
+
+def main() -> None:
+    space = get_robot("cheetah3").space
+    print("| run | measured blocks | ignored dims at 12 | ignored dims at all | "
+          "coordinates on a bound after warm-up | lowest y (block) |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    for method in ("coil", "coil-rs"):
+        for run in sorted((STUDY / method).glob("s*")):
+            if not (run / "summary.json").exists():
+                continue
+            x, y, measured = _history(run)
+            xm, ym = x[measured], y[measured]
+            bo = BayesianOptimizer(space, seed=0)
+            first = _lengthscales(bo, xm[:12], ym[:12])
+            every = _lengthscales(bo, xm, ym)
+            unit = space.to_unit(x[WARMUP_ROWS:])
+            on_bound = int(((unit < ON_BOUND) | (unit > 1 - ON_BOUND)).sum())
+            best = int(np.argmin(ym))
+            print(f"| {method} {run.name} | {len(ym)} | {(first > IGNORED).sum()} of 6 | "
+                  f"{(every > IGNORED).sum()} of 6 | {on_bound} of {unit.size} | "
+                  f"{ym[best]:.3f} ({best + 1} of {len(ym)}) |")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
