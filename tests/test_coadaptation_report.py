@@ -3,6 +3,8 @@ crossover, figures) from hand-made run directories; nothing is trained or evalua
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from test_reproduce import DEFAULT_2TO3, fake_run
@@ -62,3 +64,18 @@ def test_report_gives_milestones_verdicts_and_figures(study, tmp_path):
     assert "coil's mean is below sail's from 80000 steps to 150000" in text
     for stem in ("distance", "bo_vs_random_search", "bodies_coil", "bodies_coil-rs"):
         assert (docs / f"{stem}.png").stat().st_size > 10_000
+
+
+def test_the_cheetah_claims_table_gains_the_study_verdicts(study, monkeypatch):
+    monkeypatch.setattr(pipeline, "COADAPTATION", dataclasses.replace(rp.COADAPTATION, out=study))
+    rows = {r["claim"].split(" (")[0]: r for r in pipeline.beside_claims(rp.CHEETAH)}
+    below = rows["2to3 at 150k: coil ends below sail"]
+    assert below["W1"] == "coil 0.240 ± 0.008 (n=3); sail 0.610 ± 0.008 (n=3)"
+    assert below["verdict"] == "holds"
+    rs = rows["2to3 at 150k: BO beats random search"]
+    assert rs["W1"] == "coil 0.240 ± 0.008 (n=3); coil-rs 0.560 ± 0.008 (n=3)"
+    assert rs["verdict"] == "holds"
+    monkeypatch.setattr(
+        pipeline, "COADAPTATION", dataclasses.replace(rp.COADAPTATION, out=study / "none")
+    )
+    assert not [r for r in pipeline.beside_claims(rp.CHEETAH) if "150k" in r["claim"]]

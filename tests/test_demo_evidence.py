@@ -27,3 +27,15 @@ def test_demo_text_quotes_the_ceiling_runs():
     ]
     assert finals and all(low - 0.005 <= f <= high + 0.005 for f in finals)
     assert round(min(finals), 2) == low and round(max(finals), 2) == high
+
+
+def test_demo_text_quotes_the_study_verdict():
+    report = (DOCS / "coadaptation.md").read_text()
+    coil, sail, verdict = re.search(
+        r"150 000 steps.*?coil reaches W1 (\d\.\d+ ± \d\.\d+) and sail (\d\.\d+ ± \d\.\d+) "
+        r"on the default body \(([a-z ]+)",
+        DEMO_EVIDENCE,
+    ).groups()
+    row = next(line for line in report.splitlines() if "**coil ends below sail**" in line)
+    assert f"coil {coil} (n=3)" in row and f"sail {sail} (n=3)" in row
+    assert f"(W₁ at 150k): {verdict}" in row

@@ -94,10 +94,11 @@ def test_goal_verdict_needs_three_seeds_and_the_gap():
 
 def test_the_cheetah_claims_table_gains_the_probe_row(probe_study, monkeypatch):
     monkeypatch.setattr(pipeline, "PROBES", dataclasses.replace(rp.PROBES, out=probe_study))
-    (row,) = pipeline.beside_claims(rp.CHEETAH)
+    (row,) = [r for r in pipeline.beside_claims(rp.CHEETAH) if "coil-probe" in r["claim"]]
     assert row["claim"].startswith("2to3 at 60k: coil-probe within 0.1 of sail")
     assert row["W1"] == "coil-probe 0.270 ± 0.016 (n=3); ceiling 0.210 ± 0.008 (n=3)"
     assert row["verdict"].startswith("holds")
     assert pipeline.beside_claims(rp.COADAPTATION) == []
     monkeypatch.setattr(pipeline, "PROBES", dataclasses.replace(rp.PROBES, out=probe_study / "x"))
-    assert pipeline.beside_claims(rp.CHEETAH) == []  # no probe runs: no row
+    rows = pipeline.beside_claims(rp.CHEETAH)  # no probe runs: no probe row
+    assert not [r for r in rows if "coil-probe" in r["claim"]]

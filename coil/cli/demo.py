@@ -29,8 +29,10 @@ DEMO_EVIDENCE = (
     "seeds, docs/results/reproduction.md) coil ends at W1 0.589 ± 0.231 against sail's 0.628 ± "
     "0.039 on the default body (not decidable: the spreads overlap), while sail trained on the "
     "demonstrator-like body (both shins ~0) reaches 0.10-0.16: a good body is worth a factor of "
-    "four at that budget. Whether BO finds it given 150 000 steps is the study in "
-    "docs/results/coadaptation.md (in progress)."
+    "four at that budget. Given 150 000 steps (docs/results/coadaptation.md, three seeds) coil "
+    "reaches W1 0.410 ± 0.115 and sail 0.599 ± 0.082 on the default body (not decidable at this "
+    "budget: the spreads overlap, by 0.008); whether BO beats random search waits for the "
+    "coil-rs runs."
 )
 
 

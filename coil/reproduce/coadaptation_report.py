@@ -171,6 +171,29 @@ def verdict_lines(runs: Sequence[RunRecord]) -> list[str]:
     ]
 
 
+def study_claims(runs: Sequence[RunRecord]) -> list[dict[str, str]]:
+    """The study's rows for ``reproduction.md``'s claims table: its two verdicts at 150 000
+    steps, with coil's 10-episode box and tried bodies (none without finished runs)."""
+    if not runs:
+        return []
+    end = MILESTONES[-1]
+    coil = stat_at(runs, "coil", end)
+    box, tried = (recommendation_stat(runs, "coil", b).text() for b in ("box", "tried"))
+    rows = []
+    for other, claim in (("sail", "coil ends below sail"), ("coil-rs", "BO beats random search")):
+        against = stat_at(runs, other, end)
+        rows.append({
+            "claim": f"2to3 at {end // 1000}k: {claim} (issue 22; each run's own "
+            f"{end // 1000}k evaluation, `coadaptation.md`)",
+            "W1": f"coil {coil.text()}; {other} {against.text()}",
+            "box": box,
+            "tried": tried,
+            "W2sq": "",
+            "verdict": below_verdict(coil, against),
+        })  # fmt: skip
+    return rows
+
+
 def render_study(
     specs: Sequence[RunSpec], runs: Sequence[RunRecord], figures: Sequence[Path],
     check: dict[str, Any] | None, demonstrator_like: dict[str, float],

@@ -16,7 +16,7 @@ from typing import Any
 
 from coil.errors import RunDirectoryError, require_module
 from coil.io import write_text_atomic
-from coil.reproduce.coadaptation_report import write_study_report
+from coil.reproduce.coadaptation_report import study_claims, write_study_report
 from coil.reproduce.collect import collect_runs, labelled_runs, source_of
 from coil.reproduce.demonstrator_check import ensure_demonstrator_check, read_demonstrator_check
 from coil.reproduce.probes_report import probe_claim, write_probes_report
@@ -136,12 +136,13 @@ def _study_report(
 
 
 def beside_claims(rep: Reproduction) -> list[dict[str, str]]:
-    """The probe study's row for the cheetah claims table, where its committed runs exist."""
+    """The co-adaptation and probe studies' rows for the cheetah claims table, where their
+    committed runs exist."""
     if rep.name != "cheetah":
         return []
-    probe_runs = labelled_runs(plan_runs(PROBES, PROBES.out))
-    row = probe_claim(probe_runs, labelled_runs(study_specs()))
-    return [row] if row is not None else []
+    study = labelled_runs(study_specs())
+    row = probe_claim(labelled_runs(plan_runs(PROBES, PROBES.out)), study)
+    return study_claims(study) + ([row] if row is not None else [])
 
 
 def demonstrator_like(task: str) -> dict[str, float]:

@@ -6,9 +6,10 @@ With 12 bodies in 6-D the reproduction's GP put 4-5 of its 6 lengthscales at 10Â
 (a dimension it ignores) and proposed many coordinates exactly on a bound (issue 22). This asks
 the same of the study's â‰ˆ 30 bodies per run. For each run in ``cheetah-2to3/{coil,coil-rs}`` it
 fits the GP that BO fits (today's ``BayesianOptimizer.fit``: the plain GP, unchanged since the
-snapshot) on the first 12 measured blocks and on all of them, and counts the coordinates of the
-bodies after the warm-up (BO's proposals, or random search's draws) that lie on a bound of the
-box. Prints a Markdown table; reads only committed files, so it runs on a fresh clone.
+snapshot) on the first 12 measured blocks and on all of them (lengthscales, noise), and counts
+the coordinates of the bodies after the warm-up (BO's proposals, or random search's draws) that
+lie on a bound of the box. Prints a Markdown table; reads only committed files, so it runs on
+a fresh clone.
 """
 
 from __future__ import annotations
@@ -37,16 +38,19 @@ def _history(run: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return x, y, measured
 
 
-def _lengthscales(bo: BayesianOptimizer, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def _fitted(bo: BayesianOptimizer, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
+    """The GP's lengthscales (box widths) and its noise (a share of y's variance: the GP is
+    fitted on standardised y)."""
     model = bo.fit(x, y)
-    return model.covar_module.base_kernel.lengthscale.detach().numpy().ravel()
+    lengthscales = model.covar_module.base_kernel.lengthscale.detach().numpy().ravel()
+    return lengthscales, float(model.likelihood.noise.detach())
 
 
 def main() -> None:
     space = get_robot("cheetah3").space
-    print("| run | measured blocks | ignored dims at 12 | ignored dims at all | "
-          "coordinates on a bound after warm-up | lowest y (block) |")  # fmt: skip
-    print("|---|---|---|---|---|---|")
+    print("| run | measured blocks | ignored dims at 12 | ignored dims at all | fitted noise "
+          "at all | coordinates on a bound after warm-up | lowest y (block) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
     for method in ("coil", "coil-rs"):
         for run in sorted((STUDY / method).glob("s*")):
             if not (run / "summary.json").exists():
@@ -54,13 +58,13 @@ def main() -> None:
             x, y, measured = _history(run)
             xm, ym = x[measured], y[measured]
             bo = BayesianOptimizer(space, seed=0)
-            first = _lengthscales(bo, xm[:12], ym[:12])
-            every = _lengthscales(bo, xm, ym)
+            first, _ = _fitted(bo, xm[:12], ym[:12])
+            every, noise = _fitted(bo, xm, ym)
             unit = space.to_unit(x[WARMUP_ROWS:])
             on_bound = int(((unit < ON_BOUND) | (unit > 1 - ON_BOUND)).sum())
             best = int(np.argmin(ym))
             print(f"| {method} {run.name} | {len(ym)} | {(first > IGNORED).sum()} of 6 | "
-                  f"{(every > IGNORED).sum()} of 6 | {on_bound} of {unit.size} | "
+                  f"{(every > IGNORED).sum()} of 6 | {noise:.3f} | {on_bound} of {unit.size} | "
                   f"{ym[best]:.3f} ({best + 1} of {len(ym)}) |")  # fmt: skip
 
 
