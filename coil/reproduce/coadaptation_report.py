@@ -151,14 +151,30 @@ def milestone_rows(runs: Sequence[RunRecord]) -> list[str]:
     return lines
 
 
+#: The study's claims: coil ends below each of these, at the last milestone.
+END_CLAIMS = (("sail", "coil ends below sail"), ("coil-rs", "BO beats random search"))
+
+
+def end_verdicts(runs: Sequence[RunRecord]) -> list[tuple[str, str, Stat, Stat, str]]:
+    """Per claim of :data:`END_CLAIMS`: the other method, the claim, coil's and its W₁ at the
+    last milestone, and the verdict."""
+    end = MILESTONES[-1]
+    coil = stat_at(runs, "coil", end)
+    out = []
+    for other, claim in END_CLAIMS:
+        against = stat_at(runs, other, end)
+        out.append((other, claim, coil, against, below_verdict(coil, against)))
+    return out
+
+
 def verdict_lines(runs: Sequence[RunRecord]) -> list[str]:
     end = MILESTONES[-1]
-    coil, sail, rs = (stat_at(runs, m, end) for m in STUDY)
     return [
-        f"- **coil ends below sail** (W₁ at {end // 1000}k): {below_verdict(coil, sail)} — "
-        f"coil {coil.text()}, sail {sail.text()}.",
-        f"- **BO beats random search** (W₁ at {end // 1000}k): {below_verdict(coil, rs)} — "
-        f"coil {coil.text()}, coil-rs {rs.text()}.",
+        *[
+            f"- **{claim}** (W₁ at {end // 1000}k): {verdict} — coil {coil.text()}, "
+            f"{other} {against.text()}."
+            for other, claim, coil, against, verdict in end_verdicts(runs)
+        ],
         f"- Where coil overtakes sail: {crossover_steps(runs)}.",
         f"- Where coil overtakes coil-rs: {crossover_steps(runs, 'coil', 'coil-rs')}.",
         "",
@@ -172,26 +188,24 @@ def verdict_lines(runs: Sequence[RunRecord]) -> list[str]:
 
 
 def study_claims(runs: Sequence[RunRecord]) -> list[dict[str, str]]:
-    """The study's rows for ``reproduction.md``'s claims table: its two verdicts at 150 000
-    steps, with coil's 10-episode box and tried bodies (none without finished runs)."""
+    """The study's rows for ``reproduction.md``'s claims table: its verdicts at the last
+    milestone, with coil's 10-episode box and tried bodies (none without finished runs)."""
     if not runs:
         return []
-    end = MILESTONES[-1]
-    coil = stat_at(runs, "coil", end)
+    end = MILESTONES[-1] // 1000
     box, tried = (recommendation_stat(runs, "coil", b).text() for b in ("box", "tried"))
-    rows = []
-    for other, claim in (("sail", "coil ends below sail"), ("coil-rs", "BO beats random search")):
-        against = stat_at(runs, other, end)
-        rows.append({
-            "claim": f"2to3 at {end // 1000}k: {claim} (issue 22; each run's own "
-            f"{end // 1000}k evaluation, `coadaptation.md`)",
+    return [
+        {
+            "claim": f"2to3 at {end}k: {claim} (issue 22; each run's own {end}k evaluation, "
+            "`coadaptation.md`)",
             "W1": f"coil {coil.text()}; {other} {against.text()}",
             "box": box,
             "tried": tried,
             "W2sq": "",
-            "verdict": below_verdict(coil, against),
-        })  # fmt: skip
-    return rows
+            "verdict": verdict,
+        }
+        for other, claim, coil, against, verdict in end_verdicts(runs)
+    ]
 
 
 def render_study(

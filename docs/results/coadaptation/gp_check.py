@@ -14,28 +14,18 @@ a fresh clone.
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
 from coil.morpho.bo import BayesianOptimizer
 from coil.robots import get_robot
+from coil.runs.rundir import RunDir
 
 STUDY = Path(__file__).resolve().parent / "cheetah-2to3"
 WARMUP_ROWS = 4  # the default body and three random bodies before morphology_warmup_steps
 IGNORED = 10.0  # a lengthscale over 10 box widths: the GP treats that parameter as irrelevant
 ON_BOUND = 1e-4  # distance to a bound in box widths
-
-
-def _history(run: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    with open(run / "morphologies.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    names = [c for c in rows[0] if c.startswith("xi_")]
-    x = np.array([[float(r[c]) for c in names] for r in rows])
-    y = np.array([float(r["y"]) for r in rows])
-    measured = np.array([r["measured"] == "1" for r in rows])
-    return x, y, measured
 
 
 def _fitted(bo: BayesianOptimizer, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
@@ -55,16 +45,20 @@ def main() -> None:
         for run in sorted((STUDY / method).glob("s*")):
             if not (run / "summary.json").exists():
                 continue
-            x, y, measured = _history(run)
-            xm, ym = x[measured], y[measured]
+            source = RunDir(run)
+            history, _ = source.morphology_history(space.names)  # the blocks BO learnt from
+            xm = np.array([x for x, _ in history])
+            ym = np.array([y for _, y in history])
             bo = BayesianOptimizer(space, seed=0)
             first, _ = _fitted(bo, xm[:12], ym[:12])
             every, noise = _fitted(bo, xm, ym)
-            unit = space.to_unit(x[WARMUP_ROWS:])
+            table = source.columns("morphologies")
+            xi = np.column_stack([table[f"xi_{n}"] for n in space.names])
+            unit = space.to_unit(xi[WARMUP_ROWS:])
             on_bound = int(((unit < ON_BOUND) | (unit > 1 - ON_BOUND)).sum())
-            best = int(np.argmin(ym))
-            print(f"| {method} {run.name} | {len(ym)} | {(first > IGNORED).sum()} of 6 | "
-                  f"{(every > IGNORED).sum()} of 6 | {noise:.3f} | {on_bound} of {unit.size} | "
+            best, d = int(np.argmin(ym)), space.dim
+            print(f"| {method} {run.name} | {len(ym)} | {(first > IGNORED).sum()} of {d} | "
+                  f"{(every > IGNORED).sum()} of {d} | {noise:.3f} | {on_bound} of {unit.size} | "
                   f"{ym[best]:.3f} ({best + 1} of {len(ym)}) |")  # fmt: skip
 
 
