@@ -39,3 +39,15 @@ def test_demo_text_quotes_the_study_verdict():
     row = next(line for line in report.splitlines() if "**coil ends below sail**" in line)
     assert f"coil {coil} (n=3)" in row and f"sail {sail} (n=3)" in row
     assert f"(W₁ at 150k): {verdict}" in row
+
+
+def test_demo_text_quotes_the_random_search_verdict():
+    report = (DOCS / "coadaptation.md").read_text()
+    rs, verdict = re.search(
+        r"coil-rs \(random search\) ends at W1 (\d\.\d+ ± \d\.\d+) \(BO beats random search: "
+        r"([a-z ]+)",
+        DEMO_EVIDENCE,
+    ).groups()
+    row = next(line for line in report.splitlines() if "**BO beats random search**" in line)
+    assert f"coil-rs {rs} (n=3)" in row
+    assert f"(W₁ at 150k): {verdict}" in row

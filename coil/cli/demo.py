@@ -31,8 +31,9 @@ DEMO_EVIDENCE = (
     "demonstrator-like body (both shins ~0) reaches 0.10-0.16: a good body is worth a factor of "
     "four at that budget. Given 150 000 steps (docs/results/coadaptation.md, three seeds) coil "
     "reaches W1 0.410 ± 0.115 and sail 0.599 ± 0.082 on the default body (not decidable at this "
-    "budget: the spreads overlap, by 0.008); whether BO beats random search waits for the "
-    "coil-rs runs."
+    "budget: the spreads overlap, by 0.008), and coil-rs (random search) ends at W1 0.488 ± "
+    "0.144 (BO beats random search: not decidable at this budget, the spreads overlap by "
+    "0.181)."
 )
 
 
