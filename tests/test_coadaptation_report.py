@@ -4,11 +4,13 @@ crossover, figures) from hand-made run directories; nothing is trained or evalua
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 from test_reproduce import DEFAULT_2TO3, fake_run
 
+from coil.io import sha256_file
 from coil.reproduce import pipeline, recommend
 from coil.reproduce import spec as rp
 
@@ -79,3 +81,20 @@ def test_the_cheetah_claims_table_gains_the_study_verdicts(study, monkeypatch):
         pipeline, "COADAPTATION", dataclasses.replace(rp.COADAPTATION, out=study / "none")
     )
     assert not [r for r in pipeline.beside_claims(rp.CHEETAH) if "150k" in r["claim"]]
+
+
+def test_random_search_tried_column_is_its_reported_body(study, tmp_path):
+    """coil-rs has no GP box minimiser; its 10-episode score on its reported body (random
+    search's best tried body) fills the tried column."""
+    for seed in range(3):
+        run = study / f"cheetah-2to3/coil-rs/s{seed}"
+        body = {"rule": "random's best body", "W1": {"distance_stacked": 0.3 + 0.1 * seed}}
+        (run / "recommendation.json").write_text(json.dumps({
+            "summary_sha256": sha256_file(run / "summary.json"), "reported": "reported",
+            "bodies": {"reported": body},
+        }))  # fmt: skip
+    docs = tmp_path / "docs" / "coadaptation"
+    pipeline.reproduce("coadaptation", out=study, docs=docs, figures_only=True, log=lambda s: None)
+    text = docs.with_suffix(".md").read_text()
+    row = next(line for line in text.splitlines() if line.startswith("| coil-rs |"))
+    assert row.endswith("| — | 0.400 ± 0.082 (n=3) |")

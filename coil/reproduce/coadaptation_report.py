@@ -147,6 +147,8 @@ def milestone_rows(runs: Sequence[RunRecord]) -> list[str]:
         box, tried = (recommendation_stat(runs, label, b).text() for b in ("box", "tried"))
         if label in ("sail", CEILING):
             box = tried = "—"
+        elif label == "coil-rs":  # no GP, so no box minimiser: its reported body is its best tried
+            box, tried = "—", recommendation_stat(runs, label, "reported").text()
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {box} | {tried} |")
     return lines
 
