@@ -433,3 +433,13 @@ def test_every_coil_run_is_scored_on_the_same_rule(repro):
     assert claims.headline_stat(runs, "cheetah-2to3", "coil").values == pytest.approx(
         [0.3, 0.4, 0.5]
     )
+
+
+def test_a_search_without_bo_reports_its_best_body(tmp_path):
+    """Random search (or CMA-ES) reports its best body, not the default one: recommendation.json
+    names it, so :func:`reported_key` scores that body."""
+    run = tmp_path / "cheetah-2to3/coil-rs/s0"
+    fake_run(run, "cheetah-2to3", "coil-rs", 0, [0.9, 0.5])
+    bodies = recommend.recommended_bodies(run)
+    assert set(bodies) == {"reported", "default"}
+    assert bodies["reported"]["reported"] and not bodies["default"]["reported"]

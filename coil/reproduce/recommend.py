@@ -120,7 +120,7 @@ def recommended_bodies(
     if case == "best":
         optimizer = get_method(config.method).optimizer
         return {
-            "reported": {"xi": reported, "rule": f"{optimizer}'s best body"},
+            "reported": {"xi": reported, "rule": f"{optimizer}'s best body", "reported": True},
             "default": default,
         }
     options = {
