@@ -6,7 +6,10 @@ visited state), the state (``qpos``, ``qvel``) and the body (``morphology``) whe
 them, the keys a ``DataCollector`` on a coil environment records. The dataset's metadata carries
 a ``coil`` entry (feature names, ``dt``, ``terminated``, provenance), so importing it gives back
 the same arrays. A file without observations and actions (mocap, or recorded before coil kept
-them) cannot be exported: a Minari episode needs both.
+them) cannot be exported: a Minari episode needs both. A robot given by a body file is exported
+with its body file (and MJCF, where it is not the body file's own) in the env spec, so Minari's
+``recover_environment`` builds it. The dataset is written in a hidden folder of the datasets root
+and renamed into place once whole: an export that fails or is killed leaves no dataset behind.
 
 **Import** (:func:`import_minari`): a dataset coil exported comes back as it was. Any other
 dataset (a ``DataCollector`` on a coil env, or a foreign one given ``robot``) is read on a coil
@@ -27,9 +30,14 @@ Minari is imported only here, when a function runs: it is an optional extra.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
+import tempfile
 import warnings
+from collections.abc import Iterator
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -40,6 +48,8 @@ from coil.demos.recorder import features_of_states
 from coil.envs import make
 from coil.errors import CoilError, require_module
 from coil.markers import HEADING_AXES
+from coil.robots import MJCF_ENV_ID
+from coil.robots.mjcf import load_body
 
 PIP = '"coil-coimitation[minari]"'
 #: The key of a dataset's metadata holding what coil needs to read its episodes back.
@@ -76,24 +86,57 @@ def export_minari(
             f"the Minari dataset {dataset_id!r} exists already under {_root()}; choose another "
             "name or version (…-v1)"
         )
+    root = Path(minari.storage.get_dataset_path())
+    final = root / dataset_id
+    if final.exists():  # a folder Minari does not list: a broken dataset, or not one
+        raise FileExistsError(
+            f"{final} exists already and is not a readable Minari dataset; remove it or choose "
+            "another name or version (…-v1)"
+        )
     obs = demos.recorded["observations"][0].shape[1:]
     act = demos.recorded["actions"][0].shape[1:]
     spec = _env_spec(demos)
-    with warnings.catch_warnings():  # author/e-mail/permalink left out: the user's choice
-        warnings.simplefilter("ignore", UserWarning)
-        dataset = minari.create_dataset_from_buffers(
-            dataset_id,
-            [_buffer(minari, demos, i) for i in range(len(demos))],
-            env=spec,
-            eval_env=spec,
-            algorithm_name=str(demos.provenance.get("source", "coil")),
-            author=author,
-            observation_space=gym.spaces.Box(-np.inf, np.inf, shape=obs, dtype=np.float64),
-            action_space=gym.spaces.Box(-np.inf, np.inf, shape=act, dtype=np.float64),
-            description=description or f"coil demonstrations ({_name(demos)})",
-        )
-    dataset.storage.update_metadata({METADATA_KEY: _coil_metadata(demos)})
-    return dataset
+    # Written in a hidden folder of the datasets root (Minari lists no hidden folder) and renamed
+    # into place once whole: an export that fails or is killed leaves no half-written dataset.
+    staging = Path(tempfile.mkdtemp(prefix=".coil-export-", dir=root))
+    try:
+        with _datasets_root(staging), warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # author/e-mail/permalink: user's choice
+            dataset = minari.create_dataset_from_buffers(
+                dataset_id,
+                [_buffer(minari, demos, i) for i in range(len(demos))],
+                env=spec,
+                eval_env=spec,
+                algorithm_name=str(demos.provenance.get("source", "coil")),
+                author=author,
+                observation_space=gym.spaces.Box(-np.inf, np.inf, shape=obs, dtype=np.float64),
+                action_space=gym.spaces.Box(-np.inf, np.inf, shape=act, dtype=np.float64),
+                description=description or f"coil demonstrations ({_name(demos)})",
+            )
+            dataset.storage.update_metadata({METADATA_KEY: _coil_metadata(demos)})
+            del dataset  # its files closed before the folder moves
+        namespace = dataset_id.rpartition("/")[0]
+        if namespace and namespace not in minari.namespace.list_local_namespaces():
+            minari.namespace.create_namespace(namespace)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        os.rename(staging / dataset_id, final)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return minari.load_dataset(dataset_id)
+
+
+@contextlib.contextmanager
+def _datasets_root(path: Path) -> Iterator[None]:
+    """Minari's datasets root (``MINARI_DATASETS_PATH``) set to ``path`` while the block runs."""
+    before = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(path)
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ["MINARI_DATASETS_PATH"]
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = before
 
 
 def _name(demos: Demonstrations) -> str:
@@ -135,11 +178,35 @@ def _env_spec(demos: Demonstrations) -> gym.envs.registration.EnvSpec | None:
         return None
     spec = gym.spec(env_id)
     kwargs = dict(spec.kwargs)
+    if env_id == MJCF_ENV_ID:  # a body-file robot: the env needs its files to be built
+        kwargs.update(_body_files(demos))
+        spec = replace(spec, max_episode_steps=load_body(kwargs["body"]).max_episode_steps)
     if "morphology" in demos.provenance:
         kwargs["morphology"] = [float(x) for x in demos.provenance["morphology"]]
     if any(name.rsplit("/", 1)[-1] in HEADING_AXES for name in demos.feature_names):
         kwargs["feature_frame"] = "heading"  # the frame the table was recorded in
     return replace(spec, kwargs=kwargs)
+
+
+def _body_files(demos: Demonstrations) -> dict[str, str]:
+    """The body file (and MJCF, where it is not the body file's own) a body-file robot's
+    recording was made on, as the keywords ``coil/Mjcf-v0`` takes."""
+    body = demos.provenance.get("body_file")
+    if not isinstance(body, str):
+        raise CoilError(
+            f"{_name(demos)} was recorded on a body-file robot but names no body_file in its "
+            "provenance; record it again (coil expert record --body FILE.toml)"
+        )
+    if not Path(body).is_file():
+        raise CoilError(
+            f"{_name(demos)} was recorded on the body file {body}, which is not there: the "
+            "exported dataset's environment is built from it; put it back and export again"
+        )
+    files = {"body": body}
+    mjcf = demos.provenance.get("mjcf_file")
+    if isinstance(mjcf, str) and Path(mjcf).resolve() != Path(load_body(body).mjcf_file).resolve():
+        files["mjcf"] = mjcf
+    return files
 
 
 def _coil_metadata(demos: Demonstrations) -> dict[str, Any]:
