@@ -51,7 +51,9 @@ def probe_study(tmp_path, monkeypatch):
                  list(np.full(15, 0.6 + 0.01 * seed)), every=10_000)  # fmt: skip
         fake_run(study / f"cheetah-2to3/sail-demonstrator-body/s{seed}", "cheetah-2to3", "sail",
                  seed, [0.5, 0.3, 0.2 + 0.01 * seed])  # fmt: skip
-    monkeypatch.setattr(pipeline, "study_specs", lambda: rp.plan_runs(rp.COADAPTATION, study))
+    monkeypatch.setattr(
+        pipeline, "study_specs", lambda results=".": rp.plan_runs(rp.COADAPTATION, study)
+    )
     monkeypatch.setattr(recommend, "evaluate_recommendations", lambda *a, **k: 1 / 0)
     return probes
 

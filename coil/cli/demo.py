@@ -23,18 +23,31 @@ from coil.tasks import get_method
 # The training loop is imported only when the demo runs: ``coil --help`` builds every parser and
 # needs none of it.
 
-#: What the demo's number means, from the committed evidence (README "First results").
-DEMO_EVIDENCE = (
-    "what this shows: the pipeline at work, not that co-adaptation pays. At 60 000 steps (three "
-    "seeds, docs/results/reproduction.md) coil ends at W1 0.589 ± 0.231 against sail's 0.628 ± "
-    "0.039 on the default body (not decidable: the spreads overlap), while sail trained on the "
-    "demonstrator-like body (both shins ~0) reaches 0.10-0.16: a good body is worth a factor of "
-    "four at that budget. Given 150 000 steps (docs/results/coadaptation.md, three seeds) coil "
-    "reaches W1 0.410 ± 0.115 and sail 0.599 ± 0.082 on the default body (not decidable at this "
-    "budget: the spreads overlap, by 0.008), and coil-rs (random search) ends at W1 0.488 ± "
-    "0.144 (BO beats random search: not decidable at this budget, the spreads overlap by "
-    "0.181)."
+#: The committed reports the closing text reads: a checkout's docs/results (a wheel has none).
+REPORTS = Path(__file__).resolve().parents[2] / "docs" / "results"
+STUDY_REPORT = "coadaptation.md"
+DEMO_CAVEAT = (
+    "what this shows: the pipeline at work (one seed, a short budget), not that co-adaptation pays."
 )
+
+
+def demo_evidence(reports: Path = REPORTS) -> str:
+    """``coil demo``'s closing text: what its number means, with the measured verdicts read
+    from the committed co-adaptation report where it is there (a checkout), else where to find
+    them. No measured number is written here: a regenerated report changes the text."""
+    report = reports / STUDY_REPORT
+    try:
+        lines = report.read_text(encoding="utf-8").splitlines()
+    except OSError:
+        lines = []
+    verdicts = [line[2:].replace("**", "") for line in lines if line.startswith("- **")]
+    if not verdicts:
+        return (
+            f"{DEMO_CAVEAT} The measured comparison (three seeds each of coil, sail and random "
+            "search) is in the repository's reports docs/results/reproduction.md and "
+            f"docs/results/{STUDY_REPORT} (the documentation's Results page)."
+        )
+    return f"{DEMO_CAVEAT} From {report} (three seeds each): " + " ".join(verdicts)
 
 
 def add_demo_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -70,7 +83,7 @@ def _demo(args: argparse.Namespace) -> int:
         started = time.perf_counter()
         summary = run.run()
     print_report(summary, str(out), time.perf_counter() - started)
-    print(DEMO_EVIDENCE)
+    print(demo_evidence())
     return 0
 
 

@@ -11,6 +11,8 @@ from coil.cli.args import keywords, positive_int
 from coil.reproduce.pipeline import reproduce
 from coil.reproduce.spec import DEFAULT_DOCS, DEFAULT_OUT, REPRODUCTIONS
 
+#: The repository's results folder, the CLI's default (run from a checkout's root).
+RESULTS = "docs/results"
 HELP = (
     "the paper's cheetah experiments (Figs. 4, 5, 8), the co-adaptation study and the probe "
     "study: runs, figures"
@@ -21,15 +23,22 @@ def add_reproduce_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("reproduce", help=HELP, description=__doc__)
     p.add_argument("name", choices=sorted(REPRODUCTIONS), help="which reproduction")
     p.add_argument(
+        "--results",
+        default=RESULTS,
+        help=f"the folder that holds every study's runs and reports (default {RESULTS}, the "
+        "repository's); --out and --docs default to the reproduction's folders in it",
+    )
+    p.add_argument(
         "--out",
         default=None,
-        help=f"run folder (default: the reproduction's, {DEFAULT_OUT} for cheetah)",
+        help=f"run folder (default: the reproduction's in --results, RESULTS/{DEFAULT_OUT} for "
+        "cheetah)",
     )
     p.add_argument(
         "--docs",
         default=None,
-        help=f"figures go into DOCS/, the tables to DOCS.md (default: the reproduction's, "
-        f"{DEFAULT_DOCS} for cheetah)",
+        help=f"figures go into DOCS/, the tables to DOCS.md (default: the reproduction's in "
+        f"--results, RESULTS/{DEFAULT_DOCS} for cheetah)",
     )
     p.add_argument("--address", default=None, help="an existing Ray cluster (e.g. auto)")
     p.add_argument("--num-cpus", type=positive_int, default=None, help="local Ray: runs at once")
@@ -55,7 +64,9 @@ def add_reproduce_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    options = keywords(args, "out", "docs", "address", "num_cpus", "figures_only", "collect")
+    options = keywords(
+        args, "out", "docs", "results", "address", "num_cpus", "figures_only", "collect"
+    )
     result = reproduce(args.name, evaluate=not args.no_evaluate, **options)
     print(f"finished {len(result['finished'])}, missing {len(result['missing'])}")
     if result["failed"]:

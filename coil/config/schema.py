@@ -185,7 +185,7 @@ class MetricSettings:
 
 @dataclass(frozen=True)
 class ProbeSettings:
-    """Probe episodes (issue 23): between training blocks, the optimiser names candidate bodies
+    """Probe episodes: between training blocks, the optimiser names candidate bodies
     and the current policy runs deterministic episodes on each, with no learning and nothing
     stored; their distances join the optimiser's history as probe observations, and the next
     training body is chosen from that enlarged history. Off unless the method turns them on

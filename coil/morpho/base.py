@@ -8,7 +8,7 @@ re-fit on the most recent window. Lower ``y`` is better (it is a distance).
 Initial design: with an empty history *every* optimiser proposes the robot's default morphology,
 the ξ₀ of Algorithm 1 (random search included, so all methods start from the same body).
 
-Probe observations (issue 23): the loop may score candidate bodies with deterministic episodes of
+Probe observations: the loop may score candidate bodies with deterministic episodes of
 the current policy between blocks. It asks :meth:`MorphologyOptimizer.probe_candidates` which
 bodies, and hands the results back inside the history as ``(ξ, y, "probe")`` triples beside the
 blocks' ``(ξ, y)`` pairs. A probe's y is another quantity than a block's (one deterministic

@@ -12,13 +12,13 @@ minimiser over the whole box, observed points included; ``tried`` the observed b
 lowest posterior mean (the standard recommendation under noise: with a handful of observations
 the box minimiser can be a corner no episode ever ran on); ``auto`` (the default) ``tried`` below
 ``auto_threshold`` observations in the GP window (default 10 per morphology parameter), ``box``
-from there on. ``auto`` is the rule the evidence supports (issue 16, cheetah-2to3, 10 evaluation
-episodes of the same final policy on each body): with 6 observations the tried body scored
-better in 5 of 6 runs (W₁ mean 0.63 against 1.02 for the box minimiser, which twice lay at the
-bounds, never tried, scoring 1.35 and 2.29), with 12 observations in 2 of 2 (0.70 against 0.83); no
-run had the paper's ~75 observations, so from 10 per parameter the paper's rule stays.
+from there on. Why ``auto``: with few observations the GP's posterior mean is poorly pinned down
+away from the data, so its box minimiser often lies at a bound no episode ever ran on, while the
+best tried body has at least been measured; with enough observations per parameter the paper's
+rule is kept. The evidence (the same final policy evaluated on both bodies) is in the
+reproduction report, ``docs/results/reproduction.md``.
 
-Probe observations (issue 23; see :mod:`coil.morpho.base`) are a different measurement of a
+Probe observations (see :mod:`coil.morpho.base`) are a different measurement of a
 related quantity: one deterministic episode of the current policy on a body it may never have
 trained on, against a training block's stochastic episodes while the policy learns on it. So they
 are neither merged with the blocks nor given a guessed noise level: while the GP window holds a

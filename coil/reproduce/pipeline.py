@@ -47,12 +47,18 @@ def reproduce(
     collect: str | Path | None = None,
     evaluate: bool = True,
     log: Callable[[str], None] = print,
+    results: str | Path = ".",
 ) -> dict[str, Any]:
     """Run what is unfinished (unless ``figures_only`` or ``collect``: then the runs are
     another folder's), evaluate the recommended bodies of finished runs that lack it (unless
-    ``figures_only``), then write the figures and the claims table (or the study's report)."""
+    ``figures_only``), then write the figures and the claims table (or the study's report).
+
+    ``results`` is the folder that holds every study's runs and reports (``coil reproduce``'s
+    default: ``docs/results``); ``out`` and ``docs`` default to the reproduction's folders in it,
+    and the studies a report compares with are read from it."""
     rep = get_reproduction(name)
-    out, docs = Path(out or rep.out), Path(docs or rep.docs)
+    root = Path(results)
+    out, docs = Path(out or root / rep.out), Path(docs or root / rep.docs)
     specs = plan_runs(rep, out)
     if figures_only:
         refuse_without_finished_runs(specs, out)
@@ -70,13 +76,13 @@ def reproduce(
             swept = run_sweep(specs, address=address, num_cpus=num_cpus, log=log)
             result["ran"], result["failed"] = swept["ran"], swept["failed"]
         if evaluate:
-            _evaluate(rep, specs, out, log)
+            _evaluate(rep, specs, out, log, root)
     if rep.report == "study":
-        report = _study_report(rep, specs, out, docs, log)
+        report = _study_report(rep, specs, out, docs, log, root)
     elif rep.report == "probes":
-        report = _probes_report(rep, specs, out, docs, log)
+        report = _probes_report(rep, specs, out, docs, log, root)
     else:
-        report = write_report(rep, specs, sched, docs, log=log, beside=beside_claims(rep))
+        report = write_report(rep, specs, sched, docs, log=log, beside=beside_claims(rep, root))
     result.update(report)
     return result
 
@@ -112,7 +118,11 @@ def collect_and_evaluate(
 
 
 def _evaluate(
-    rep: Reproduction, specs: Sequence[RunSpec], out: Path, log: Callable[[str], None]
+    rep: Reproduction,
+    specs: Sequence[RunSpec],
+    out: Path,
+    log: Callable[[str], None],
+    root: Path,
 ) -> None:
     """Every finished run's recommended bodies and every task's demonstrator check, each
     computed once (what is there already is kept)."""
@@ -120,7 +130,7 @@ def _evaluate(
         if spec.status == "done":
             ensure_recommendation(spec.dir, log=log)
     for task in rep.tasks:
-        ensure_demonstrator_check(rep.checks or out, task, log=log)
+        ensure_demonstrator_check(root / rep.checks if rep.checks else out, task, log=log)
 
 
 def _study_report(
@@ -129,19 +139,20 @@ def _study_report(
     out: Path,
     docs: Path,
     log: Callable[[str], None],
+    root: Path,
 ) -> dict[str, Any]:
     task = rep.tasks[0]
-    check = read_demonstrator_check(out, task) or read_demonstrator_check(DEFAULT_OUT, task)
+    check = read_demonstrator_check(out, task) or read_demonstrator_check(root / DEFAULT_OUT, task)
     return write_study_report(specs, docs, check, demonstrator_like(task), log=log)
 
 
-def beside_claims(rep: Reproduction) -> list[dict[str, str]]:
+def beside_claims(rep: Reproduction, results: str | Path = ".") -> list[dict[str, str]]:
     """The co-adaptation and probe studies' rows for the cheetah claims table, where their
-    committed runs exist."""
+    committed runs exist (in the results folder ``results``)."""
     if rep.name != "cheetah":
         return []
-    study = labelled_runs(study_specs())
-    row = probe_claim(labelled_runs(plan_runs(PROBES, PROBES.out)), study)
+    study = labelled_runs(study_specs(results))
+    row = probe_claim(labelled_runs(plan_runs(PROBES, Path(results) / PROBES.out)), study)
     return study_claims(study) + ([row] if row is not None else [])
 
 
@@ -151,9 +162,9 @@ def demonstrator_like(task: str) -> dict[str, float]:
     return dict(zip(space.names, map(float, space.parse(DEMONSTRATOR_LIKE_2TO3)), strict=True))
 
 
-def study_specs() -> list[RunSpec]:
-    """The co-adaptation study's runs, in its committed folder."""
-    return plan_runs(COADAPTATION, COADAPTATION.out)
+def study_specs(results: str | Path = ".") -> list[RunSpec]:
+    """The co-adaptation study's runs, in its folder in the results folder ``results``."""
+    return plan_runs(COADAPTATION, Path(results) / COADAPTATION.out)
 
 
 def _probes_report(
@@ -162,8 +173,10 @@ def _probes_report(
     out: Path,
     docs: Path,
     log: Callable[[str], None],
+    root: Path,
 ) -> dict[str, Any]:
     """The probe study beside the co-adaptation study's committed runs (and its check)."""
     task = rep.tasks[0]
-    check = read_demonstrator_check(rep.checks or out, task)
-    return write_probes_report(specs, study_specs(), docs, check, demonstrator_like(task), log=log)
+    check = read_demonstrator_check(root / rep.checks if rep.checks else out, task)
+    study = study_specs(root)
+    return write_probes_report(specs, study, docs, check, demonstrator_like(task), log=log)

@@ -5,7 +5,9 @@ the body search pays with enough bodies; ``probes`` whether probe episodes let i
 All use one schedule for every run (``coil/data/reproduce/cheetah.json``), scaled from the
 paper's where the budget does not allow it; every deviation is printed and written to
 ``OUT/schedule.json``. A run lives in ``OUT/TASK/METHOD/sSEED`` (a control arm in
-``OUT/TASK/LABEL/sSEED``).
+``OUT/TASK/LABEL/sSEED``). A reproduction's folders (``out``, ``docs``, ``checks``) are relative
+to a results folder that the caller names (:func:`coil.reproduce.pipeline.reproduce`'s
+``results``; ``coil reproduce --results``, whose default is the repository's ``docs/results``).
 """
 
 from __future__ import annotations
@@ -22,8 +24,9 @@ from coil.errors import ConfigError
 from coil.train.sweep import RunSpec, plan
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reproduce"
-DEFAULT_OUT = Path("docs/results/reproduction/cheetah")  # not "runs/": the repository ignores that
-DEFAULT_DOCS = Path("docs/results/reproduction")
+# Relative to the results folder (RESULTS/reproduction/cheetah, RESULTS/reproduction.md).
+DEFAULT_OUT = Path("reproduction/cheetah")
+DEFAULT_DOCS = Path("reproduction")
 #: How a finished run's recommended bodies are evaluated (``recommendation.json``): episodes
 #: from ``EVAL_SEED`` on, the distance in each ground cost.
 EVAL_EPISODES = 10
@@ -68,8 +71,8 @@ class Reproduction:
     steps: int
     config: Path
     arms: tuple[Arm, ...] = ()  # planned first: the controls are shorter
-    out: Path = DEFAULT_OUT  # where its committed runs live (--out)
-    docs: Path = DEFAULT_DOCS  # DOCS.md and DOCS/ (figures)
+    out: Path = DEFAULT_OUT  # where its runs live, in the results folder (--out)
+    docs: Path = DEFAULT_DOCS  # DOCS.md and DOCS/ (figures), in the results folder
     report: str = "paper"  # "paper": the claims table; "study": coadaptation_report; "probes"
     # where its demonstrator check is computed and read (None: its run folder); a study beside
     # another on the same code shares that one's
@@ -108,12 +111,12 @@ COADAPTATION = Reproduction(
             {"morphology": DEMONSTRATOR_LIKE_2TO3},
         ),
     ),
-    out=Path("docs/results/coadaptation"),
-    docs=Path("docs/results/coadaptation"),
+    out=Path("coadaptation"),
+    docs=Path("coadaptation"),
     report="study",
 )
 #: Can the body search reach the good body within 60 000 steps when candidate bodies are scored
-#: with the current policy (issue 23)? coil-probe on the study's schedule, beside the study's
+#: with the current policy? coil-probe on the study's schedule, beside the study's
 #: coil and sail at 60 000 steps and its ceiling (``coil.reproduce.probes_report``).
 PROBES = Reproduction(
     name="probes",
@@ -121,8 +124,8 @@ PROBES = Reproduction(
     seeds=(0, 1, 2),
     steps=60_000,
     config=DATA / "cheetah.json",
-    out=Path("docs/results/probes"),
-    docs=Path("docs/results/probes"),
+    out=Path("probes"),
+    docs=Path("probes"),
     report="probes",
     checks=COADAPTATION.out,  # the settled start's check (the reproduction's predates it)
 )

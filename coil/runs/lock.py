@@ -40,7 +40,7 @@ def _key(directory: Path) -> str:
 
 
 def _describe(info: dict[str, Any] | None) -> str:
-    """``coil train (pid 123 on host box, since 2026-12-18 10:00:00)`` from a lock's content."""
+    """``coil train (pid 123 on host box, since <started>)`` from a lock's content."""
     if not info:
         return "another coil process"
     what = info.get("command") or "coil"

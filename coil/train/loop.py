@@ -20,7 +20,7 @@ trained at all (no prior, no SAC update yet), says nothing about the body: its y
 (``morphologies.csv``, ``measured`` 0) but kept out of the optimiser's history and of the
 reported body.
 
-Probe episodes (issue 23; off unless ``probe.bodies`` or the method, ``coil-probe``, turns them
+Probe episodes (off unless ``probe.bodies`` or the method, ``coil-probe``, turns them
 on): after a block, deterministic episodes of the current policy on candidate bodies the
 optimiser names, with no learning and nothing stored; their distances join the optimiser's
 history as probe observations before it proposes the next body (:mod:`coil.train.probes`).

@@ -1,4 +1,4 @@
-"""Probe episodes (issue 23): score candidate bodies with the current policy between blocks.
+"""Probe episodes: score candidate bodies with the current policy between blocks.
 
 Training a body costs a block of ``N_ξ`` learning episodes, so in a 60 000-step run BO sees a
 dozen bodies. The policy is conditioned on ξ, so once it has trained on a few bodies it can be
