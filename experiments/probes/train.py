@@ -1,7 +1,7 @@
 """Train the probe study's runs that are missing (issue 23): coil-probe on cheetah-2to3, seeds
 0, 1, 2, the reproduction schedule at 60 000 steps, one run at a time.
 
-    PYTHONPATH=/work/snap-probe python docs/results/probes/train.py runs/probes [WORKERS]
+    PYTHONPATH=/work/snap-probe python experiments/probes/train.py runs/probes [WORKERS]
 
 Runs on a frozen snapshot of the code (``PYTHONPATH``; the commit named in README.md here: its
 runs without probes are bit-identical to the co-adaptation study's snapshot 5acb458,
@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(1, str(Path(__file__).resolve().parents[1]))  # docs/results: the guard
+sys.path.insert(1, str(Path(__file__).resolve().parents[1]))  # experiments/: the guard
 from snapshot import require_snapshot  # noqa: E402
 
 require_snapshot("0585123")
@@ -28,9 +28,9 @@ require_snapshot("0585123")
 from coil.config import RunConfig  # noqa: E402
 from coil.train.sweep import execute, plan, run_status  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
-COMMITTED = HERE / "cheetah-2to3"
-SCHEDULE = HERE.parents[2] / "coil" / "data" / "reproduce" / "cheetah.json"
+REPO = Path(__file__).resolve().parents[2]
+COMMITTED = REPO / "docs" / "results" / "probes" / "cheetah-2to3"  # the committed runs
+SCHEDULE = REPO / "coil" / "data" / "reproduce" / "cheetah.json"
 SEEDS = [0, 1, 2]
 STEPS = 60_000
 

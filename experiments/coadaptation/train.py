@@ -1,6 +1,6 @@
 """Train the co-adaptation study's missing runs, two (or WORKERS) at a time, in a fixed order.
 
-    PYTHONPATH=/work/snap-coadapt python docs/results/coadaptation/train.py runs/coadapt [WORKERS]
+    PYTHONPATH=/work/snap-coadapt python experiments/coadaptation/train.py runs/coadapt [WORKERS]
 
 Runs on a frozen snapshot of the code (``PYTHONPATH``; see README.md here), each in a fresh
 process (``coil.experiment.sweep.execute``: finished runs are skipped, a run with a checkpoint
@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(1, str(Path(__file__).resolve().parents[1]))  # docs/results: the guard
+sys.path.insert(1, str(Path(__file__).resolve().parents[1]))  # experiments/: the guard
 from snapshot import require_snapshot  # noqa: E402
 
 require_snapshot("5acb458")
@@ -27,7 +27,10 @@ require_snapshot("5acb458")
 from coil.experiment.reproduce import get_reproduction, plan_runs  # noqa: E402
 from coil.experiment.sweep import execute, run_status  # noqa: E402
 
-COMMITTED = Path(__file__).resolve().parent / "cheetah-2to3"
+# the committed runs (artefacts stay in the results folder)
+COMMITTED = (
+    Path(__file__).resolve().parents[2] / "docs" / "results" / "coadaptation" / "cheetah-2to3"
+)
 ORDER = {"sail-demonstrator-body": 0, "coil": 1, "sail": 2, "coil-rs": 3}
 
 

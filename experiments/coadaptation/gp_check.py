@@ -1,6 +1,6 @@
 """Refit BO's GP on each committed adaptive run's history: does it still ignore dimensions?
 
-    python docs/results/coadaptation/gp_check.py
+    python experiments/coadaptation/gp_check.py
 
 With 12 bodies in 6-D the reproduction's GP put 4-5 of its 6 lengthscales at 10²-10³ of the box
 (a dimension it ignores) and proposed many coordinates exactly on a bound (issue 22). This asks
@@ -22,7 +22,7 @@ from coil.morpho.bo import BayesianOptimizer
 from coil.robots import get_robot
 from coil.runs.rundir import RunDir
 
-STUDY = Path(__file__).resolve().parent / "cheetah-2to3"
+STUDY = Path(__file__).resolve().parents[2] / "docs" / "results" / "coadaptation" / "cheetah-2to3"
 WARMUP_ROWS = 4  # the default body and three random bodies before morphology_warmup_steps
 IGNORED = 10.0  # a lengthscale over 10 box widths: the GP treats that parameter as irrelevant
 ON_BOUND = 1e-4  # distance to a bound in box widths
