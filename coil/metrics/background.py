@@ -51,14 +51,16 @@ class EpisodeDistances:
         """Queued episodes that will get a distance (not diverged)."""
         return sum(future is not None for _, future in self._queue)
 
-    def submit(self, record: Any, positions: np.ndarray | None) -> None:
+    def submit(self, record: Any, positions: np.ndarray | None, early: bool = True) -> None:
+        """Queue an episode; ``early=False`` scores it without the early-end rule (an episode
+        the run's step budget cut short did not fall: it is scored as a time limit's)."""
         future = None
         if positions is not None:
             if self._pool is None:
                 future = Future()
-                future.set_result(self._distance(positions))
+                future.set_result(self._distance(positions, early))
             else:
-                future = self._pool.submit(self._distance, positions)
+                future = self._pool.submit(self._distance, positions, early)
         self._queue.append((record, future))
 
     def collect(self, wait: bool = True) -> list[tuple[Any, float]]:
@@ -80,9 +82,10 @@ class EpisodeDistances:
             self._pool.shutdown(wait=True, cancel_futures=True)
         self._queue.clear()
 
-    def _distance(self, positions: np.ndarray) -> float:
+    def _distance(self, positions: np.ndarray, early: bool = True) -> float:
+        early_end = self.early_end if early else None
         distances = episode_distances(
-            [positions], self.demo_positions, self.ground, early_end=self.early_end
+            [positions], self.demo_positions, self.ground, early_end=early_end
         )
         return float(distances[0])
 

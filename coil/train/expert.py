@@ -92,8 +92,9 @@ class ExpertRun:
 
 
 class ExpertTraining:
-    """SAC on ``env``'s own reward (actions in [-1, 1]) in the run directory ``out``, up to
-    ``total_steps`` (whole episodes); ``checkpoint_every`` is in episodes.
+    """SAC on ``env``'s own reward (actions in [-1, 1]) in the run directory ``out``, for
+    exactly ``total_steps`` steps (the episode under way at the budget ends there, as a time limit
+    ends one); ``checkpoint_every`` is in episodes.
 
     ``body`` names the run (its files and progress bar); ``config`` defaults to
     :func:`expert_sac_config`. A resumed run keeps its checkpoint's SAC settings and seed.
@@ -214,6 +215,8 @@ class ExpertTraining:
             if st.steps >= st.start_steps:
                 agent.update(replay.sample(self.config.batch_size, device=agent.device))
             self.callbacks.on_step(self)
+            if st.steps >= st.total_steps:
+                break  # the budget ends the episode here, as a time limit does
         st.episodes += 1
         st.returns.append(float(episode_return))
         wall = time.perf_counter() - self._started
