@@ -297,7 +297,7 @@ class CoImitation:
         st.initial_states = (st.initial_states + [prev.obs.tolist()])[-50:]
         prev_phi = phi(prev.info["features"])
         positions = [self.problem.positions(prev.info["features"])]
-        ep_return, diverged = 0.0, False
+        ep_return, diverged, cut = 0.0, False, False
         while True:
             t0, acting = time.perf_counter(), clock.seconds.get("act", 0.0)
             step = next(walk)
@@ -316,9 +316,12 @@ class CoImitation:
             self.callbacks.on_step(self)
             if step.done:
                 break
+            if st.steps >= self.config.schedule.total_steps:
+                cut = True  # the budget ends the episode here, as a time limit does
+                break
         length = len(positions) - 1
         return {"positions": np.asarray(positions), "return": ep_return, "length": length,
-                "diverged": diverged}  # fmt: skip
+                "diverged": diverged, "cut": cut}  # fmt: skip
 
     def _store(self, prev: Any, step: Any, prev_phi: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """Store ``prev → step`` (a terminal step the DAC way); returns φ(s')."""
@@ -589,7 +592,8 @@ class CoImitation:
             "steps_per_s": result["length"] / max(elapsed, 1e-9),
             **{f"xi_{n}": v for n, v in zip(self.space.names, xi, strict=True)},
         }
-        distances.submit(row, result["positions"] if measured else None)
+        # an episode the step budget cut is scored as a time limit's: not padded as a fall
+        distances.submit(row, result["positions"] if measured else None, early=not result["cut"])
 
     def _collect(self, distances: EpisodeDistances, wait: bool) -> None:
         """Log the episodes whose distances are ready (all of them with ``wait``), in order;
