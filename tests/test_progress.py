@@ -63,10 +63,10 @@ def test_not_a_terminal_gets_a_plain_line_at_most_every_interval_and_one_at_the_
     bar.on_close(loop)
     lines = stream.getvalue().splitlines()
     assert lines == [
-        "coil cheetah-2to3: step 80/1000 (8.0 %), episode 0, last distance none yet, "
-        "8.0 steps/s, ETA 0:01:55",
-        "coil cheetah-2to3: step 120/1000 (12.0 %), episode 1, last distance 0.512, "
-        "8.0 steps/s, ETA 0:01:50",
+        "coil cheetah-2to3: step 80/1000 (8.0 %), episode 0, last training episode's distance "
+        "none yet, 8.0 steps/s, ETA 0:01:55",
+        "coil cheetah-2to3: step 120/1000 (12.0 %), episode 1, last training episode's distance "
+        "0.512, 8.0 steps/s, ETA 0:01:50",
     ]
     assert "\r" not in stream.getvalue()
 
@@ -82,8 +82,8 @@ def test_the_plain_line_names_the_loops_headline():
     bar.on_episode(loop, {"episode": 1, "return": "-103.32"})
     bar.on_close(loop)
     assert stream.getvalue() == (
-        "expert cheetah2: step 1000/2000 (50.0 %), episode 1, last return -103.320, "
-        "1000.0 steps/s, ETA 0:00:01\n"
+        "expert cheetah2: step 1000/2000 (50.0 %), episode 1, last training episode's return "
+        "-103.320, 1000.0 steps/s, ETA 0:00:01\n"
     )
 
 

@@ -18,11 +18,29 @@ def print_report(summary: dict, out: str, wall: float) -> None:
     print(f"best morphology: {morph}")
     if final is not None:
         print(
-            f"distance to the demonstrations (W, {summary['ground']}, positions "
-            f"'{summary['position_features']}'): {final:.4f}  (demonstrations baseline "
+            "final evaluation's distance to the demonstrations (the best body, deterministic "
+            f"episodes; W, {summary['ground']}, positions '{summary['position_features']}'): "
+            f"{final:.4f}  (demonstrations baseline "
             f"{baseline_text(summary['demonstrations_baseline'])})"
         )
+        note = below_baseline_note(final, summary["demonstrations_baseline"])
+        if note:
+            print(note)
     print(f"results: {out}/summary.json, metrics: {out}/*.csv, TensorBoard: {out}/tensorboard")
+
+
+def below_baseline_note(final: float, baseline: float | None) -> str:
+    """What a distance below the demonstrations baseline means (empty when it is not below):
+    the baseline is the demonstrations' distance to each other, loose where they are few or
+    short, not a bound an imitator can beat by imitating better than its demonstrator."""
+    if baseline is None or not np.isfinite(baseline) or final >= baseline:
+        return ""
+    return (
+        f"note: the final distance is below the demonstrations baseline ({final:.4f} < "
+        f"{baseline:.4f}): the demonstrations differ from each other more than the imitation "
+        "does from them (few or short demonstration episodes make a loose baseline); it does "
+        "not mean the imitator is better than its demonstrator"
+    )
 
 
 def bodies_text(summary: dict) -> str:

@@ -13,8 +13,10 @@ every callback (:meth:`Callback.on_close`).
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -62,6 +64,9 @@ class Loop(Protocol):
     def checkpoint_due(self) -> bool: ...
 
     def save_checkpoint(self) -> None: ...
+
+    # Optional: ``progress_phase() -> (name, end step or None)``, the phase whose rate the
+    # progress bar's ETA is measured in (see ProgressBar).
 
 
 class History(Counters, Protocol):
@@ -195,9 +200,19 @@ class ProgressBar(Callback):
 
     A bar redraws itself many times a second; sent to a file (``nohup coil train ... > log``)
     every redraw stays there, hundreds of KB of them. The plain line says what the bar says:
-    steps of the total, the episode, the last episode's ``headline`` (a column of its row: the
-    co-imitation loop's distance, an expert's return), the rate and the time left. ``stream``
-    (default ``sys.stderr`` when the run starts) and ``clock`` are there for tests.
+    steps of the total, the episode, the last training episode's ``headline`` (a column of its
+    row: the co-imitation loop's distance, an expert's return; not the final evaluation's), the
+    phase, its rate and the time left. A terminal that reports a width of 0 columns (some
+    containers' pseudo-terminals) draws no bar: it gets the plain lines.
+
+    The ETA comes from the rate of the last ``window_s`` seconds of the current phase (the
+    loop's ``progress_phase()``, where it has one): steps cost differently in each (random
+    actions take no update; SAC's take one each), so a rate averaged over the run is far off
+    after a phase change. While a phase that ends before the run does is under way, the time
+    left in it is known but not the run's. The bar's note (the loop's ``episode_note``) is cut
+    at its end to keep the line within the terminal's width. ``stream`` (default ``sys.stderr``
+    when the run starts), ``clock`` and ``columns`` (default: the terminal's) are there for
+    tests.
     """
 
     def __init__(
@@ -207,42 +222,57 @@ class ProgressBar(Callback):
         interval_s: float = 60.0,
         clock: Callable[[], float] = time.monotonic,
         headline: str = "distance",
+        window_s: float = 300.0,
+        columns: int | None = None,
     ) -> None:
         self.enabled, self.stream, self.headline = enabled, stream, headline
-        self.interval_s, self.clock = interval_s, clock
+        self.interval_s, self.clock, self.window_s = interval_s, clock, window_s
+        self.columns = columns
         self.bar: tqdm | None = None
         self._plain: TextIO | None = None  # the stream of plain lines, when not a terminal
         self._value: float | None = None  # the last episode's headline
+        self._note = ""  # the loop's note on the last episode (the bar's)
+        self._phase: str | None = None  # the phase the rate is measured in
+        self._samples: deque[tuple[float, int]] = deque()  # (time, steps) in this phase
+        self._drawn = float("-inf")  # when the bar's postfix was last rewritten
 
     def on_run_start(self, loop: Loop) -> None:
         if not self.enabled:
             return
         stream = self.stream if self.stream is not None else sys.stderr
-        if interactive(stream):
+        self._sample(loop, force=True)
+        self._last = self.clock()
+        width = self.columns if self.columns is not None else terminal_width(stream)
+        if interactive(stream) and width != 0:
             self.bar = tqdm(
                 total=loop.total_steps,
                 initial=loop.state.steps,
                 unit="step",
                 desc=loop.title,
                 file=stream,
-                smoothing=0.05,
-                dynamic_ncols=True,
+                ncols=width if self.columns is not None else None,
+                dynamic_ncols=self.columns is None,
+                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt}{postfix}",
             )
             return
         self._plain = stream
-        self._started = self._last = self.clock()
-        self._first_step = loop.state.steps
 
     def on_step(self, loop: Loop) -> None:
+        if self.bar is None and self._plain is None:
+            return  # disabled
+        now = self._sample(loop)
         if self.bar is not None:
             self.bar.update(1)
-        elif self._plain is not None and self.clock() - self._last >= self.interval_s:
+            if now - self._drawn >= 0.5:
+                self._postfix(loop, now)
+        elif self._plain is not None and now - self._last >= self.interval_s:
             self._line(loop)
 
     def on_episode(self, loop: Loop, row: dict[str, Any]) -> None:
         self._value = float(row[self.headline])
         if self.bar is not None:
-            self.bar.set_postfix_str(loop.episode_note(row), refresh=False)
+            self._note = loop.episode_note(row)
+            self._postfix(loop, self.clock())
 
     def on_close(self, loop: Loop) -> None:
         if self.bar is not None:
@@ -251,20 +281,85 @@ class ProgressBar(Callback):
             self._line(loop)  # where the run stopped, finished or not
             self._plain = None
 
+    # ------------------------------------------------------------------ rate and ETA
+    def _sample(self, loop: Loop, force: bool = False) -> float:
+        """Note ``(now, steps)`` (at most one a second), starting afresh when the phase changes;
+        returns now."""
+        now, steps = self.clock(), loop.state.steps
+        phase = _phase(loop)[0]
+        if phase != self._phase:
+            self._phase, force = phase, True
+            self._samples.clear()
+        if force or now - self._samples[-1][0] >= 1.0:
+            self._samples.append((now, steps))
+            while len(self._samples) > 2 and now - self._samples[1][0] >= self.window_s:
+                self._samples.popleft()
+        return now
+
+    def _rate(self, loop: Loop, now: float) -> float:
+        """Steps a second over the current phase's last ``window_s`` seconds (0: not known)."""
+        t0, s0 = self._samples[0]
+        return (loop.state.steps - s0) / (now - t0) if now > t0 else 0.0
+
+    def _eta(self, loop: Loop, now: float) -> str:
+        """The phase, its rate and the time left: ``phase imitation, 8.0 steps/s, ETA 0:01:55``
+        (a phase that ends before the run: the time left in it)."""
+        phase, end = _phase(loop)
+        st, total, rate = loop.state, loop.total_steps, self._rate(loop, now)
+        named = "" if phase is None else f"phase {phase}, "
+        if rate <= 0:
+            return f"{named}ETA unknown"
+        if end is not None and st.steps < end < total:
+            return (
+                f"{named}{rate:.1f} steps/s, {duration((end - st.steps) / rate)} left in it, "
+                "ETA unknown until the next phase's rate"
+            )
+        return f"{named}{rate:.1f} steps/s, ETA {duration((total - st.steps) / rate)}"
+
+    # ------------------------------------------------------------------ what is written
+    def _postfix(self, loop: Loop, now: float) -> None:
+        """The bar's text after the counts: ETA first, then the note cut to the width left."""
+        self._drawn = now
+        eta = self._eta(loop, now)
+        note = self._note
+        width = self.columns if self.columns is not None else terminal_width(self.bar.fp)
+        if width and note:
+            fixed = dict(self.bar.format_dict, ncols=None, postfix=f"{eta}, ")
+            fixed["bar_format"] = fixed["bar_format"].replace("{bar}", "")
+            room = width - len(tqdm.format_meter(**fixed)) - MIN_BAR
+            note = note if len(note) <= room else note[: max(0, room - 1)] + "…"
+        self.bar.set_postfix_str(f"{eta}, {note}" if note.strip("…") else eta, refresh=False)
+
     def _line(self, loop: Loop) -> None:
-        """One plain progress line: steps, episodes, last headline, rate and ETA."""
+        """One plain progress line: steps, episodes, last headline, phase, rate and ETA."""
         now, st, total = self.clock(), loop.state, loop.total_steps
         self._last = now
-        done = st.steps - self._first_step
-        rate = done / (now - self._started) if now > self._started else 0.0
-        eta = duration((total - st.steps) / rate) if rate > 0 else "unknown"
         value = "none yet" if self._value is None else f"{self._value:.3f}"
         self._plain.write(
             f"{loop.title}: step {st.steps}/{total} ({100 * st.steps / total:.1f} %), "
-            f"episode {st.episodes}, last {self.headline} {value}, {rate:.1f} steps/s, "
-            f"ETA {eta}\n"
+            f"episode {st.episodes}, last training episode's {self.headline} {value}, "
+            f"{self._eta(loop, now)}\n"
         )
         self._plain.flush()
+
+
+#: Columns the terminal bar keeps for the bar itself when it cuts the note to fit.
+MIN_BAR = 10
+
+
+def _phase(loop: Loop) -> tuple[str | None, int | None]:
+    """The loop's phase and the step it ends at (``None``: the run's end); ``(None, None)`` for
+    a loop that names none."""
+    phase = getattr(loop, "progress_phase", None)
+    return phase() if callable(phase) else (None, None)
+
+
+def terminal_width(stream: TextIO) -> int | None:
+    """The columns of the terminal ``stream`` writes to (``None``: not known, e.g. a notebook)."""
+    try:
+        return os.get_terminal_size(stream.fileno()).columns
+    except (AttributeError, OSError, ValueError):
+        return None
 
 
 def interactive(stream: TextIO) -> bool:

@@ -135,6 +135,14 @@ class ExpertTraining:
     def rows_to_redo(self) -> dict[str, set[int]]:
         return {}  # an expert redoes nothing but the episodes after its checkpoint
 
+    def progress_phase(self) -> tuple[str, int | None]:
+        """Random actions (no update, fast) up to ``start_steps``, then SAC updates: the phase
+        whose rate the progress bar's ETA is measured in, and the step it ends at."""
+        st = self.state
+        if st.steps < st.start_steps:
+            return "random actions", st.start_steps
+        return "SAC updates", None
+
     # ------------------------------------------------------------------ the run
     def run(self, resume: bool = False) -> ExpertRun:
         """Train (or, with ``resume``, continue the run in the directory), then write the

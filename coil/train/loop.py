@@ -534,9 +534,20 @@ class CoImitation:
     total_steps = property(lambda self: self.config.schedule.total_steps)
 
     def episode_note(self, row: dict[str, Any]) -> str:
-        """The progress bar's note: the episode, the body it ran and its distance."""
+        """The progress bar's note: the training episode's distance first, then the episode and
+        the body it ran (last: the bar cuts ξ, not the distance, to fit a narrow terminal)."""
         xi = " ".join(f"{v:.2g}" for v in self.state.xi)
-        return f"ep {row['episode']} ξ[{xi}] dist {row['distance']:.3f}"
+        return f"train dist {row['distance']:.3f} ep {row['episode']} ξ[{xi}]"
+
+    def progress_phase(self) -> tuple[str, int | None]:
+        """The phase whose rate the progress bar's ETA is measured in, and the step it ends at
+        (``None``: at the run's end): random actions, the rewarder's warm-up (no SAC update) and
+        imitation (a SAC update a step) cost differently per step."""
+        sched, steps = self.config.schedule, self.state.steps
+        random, warmup = sched.random_action_steps, sched.rewarder_warmup_steps
+        name = RANDOM_ACTIONS if steps < random else self._learning_phase(steps)
+        ends = [b for b in (random, warmup) if b > steps]
+        return name, min(ends) if ends else None
 
     def rows_to_redo(self) -> dict[str, set[int]]:
         """The evaluations this run scores again: those the checkpoint left pending, and, off
