@@ -5,7 +5,8 @@ works after ``import coil``; see :mod:`coil.envs.registration`). The names most 
 are here, imported on first use so that ``import coil`` stays light (no torch, no BoTorch):
 :class:`RunConfig`, :func:`demo_config`, :class:`CoImitation`, :class:`Callback`,
 :class:`RunDir`, :class:`Demonstrations`, :func:`make`, :class:`MorphologyObservation` and
-:func:`versions`. The README's "Python API" section has a complete example.
+:func:`versions`. The documentation's getting-started page (``docs/getting-started.md``) has a
+complete example.
 """
 
 from __future__ import annotations

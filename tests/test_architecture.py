@@ -145,14 +145,16 @@ def test_no_folder_or_file_holds_more_than_15_percent_of_the_package() -> None:
     assert not too_big, f"over 15 % of {total} lines: {too_big}"
 
 
-def test_every_package_is_in_the_readme_and_the_architecture_doc() -> None:
-    readme = (ROOT / "README.md").read_text()
+def test_every_package_is_in_the_architecture_doc() -> None:
     architecture = (ROOT / "docs" / "architecture.md").read_text()
+    what_is_here = architecture.split("## What is here", 1)[1]
     for d in sorted(PACKAGE.iterdir()):
         if (d / "__init__.py").exists():
             name = f"coil/{d.name}/"
-            assert name in readme, f"{name} is missing from the README's 'What is here'"
-            assert name in architecture, f"{name} is missing from docs/architecture.md"
+            assert name in what_is_here, f"{name} is missing from docs/architecture.md's table"
+            assert name in architecture.split("## What is here", 1)[0], (
+                f"{name} is missing from docs/architecture.md's layers"
+            )
 
 
 def test_no_reference_to_a_file_outside_the_repository() -> None:

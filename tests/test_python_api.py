@@ -1,5 +1,6 @@
-"""The Python API as the README shows it: its examples run as written, the public names, the
-versions a run records, the demo preset outside the CLI, and YAML settings files."""
+"""The Python API as the documentation shows it (the getting-started page's examples run as
+written), the public names, the versions a run records, the demo preset outside the CLI, and
+YAML settings files."""
 
 from __future__ import annotations
 
@@ -18,17 +19,20 @@ from coil.errors import ConfigError
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def readme_block(marker: str) -> str:
-    """The fenced Python block right after ``<!-- marker -->`` in README.md."""
-    text = (ROOT / "README.md").read_text()
+GUIDE = "docs/getting-started.md"
+
+
+def readme_block(marker: str, page: str = GUIDE) -> str:
+    """The fenced Python block right after ``<!-- marker -->`` in ``page``."""
+    text = (ROOT / page).read_text()
     found = re.search(rf"<!-- {marker} -->\n```python\n(.*?)```\n", text, re.DOTALL)
-    assert found, f"README.md has no python block after <!-- {marker} -->"
+    assert found, f"{page} has no python block after <!-- {marker} -->"
     return found.group(1)
 
 
 def test_readme_python_example_runs_as_written(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    exec(compile(readme_block("python-api-example"), "README.md", "exec"), {})
+    exec(compile(readme_block("python-api-example"), GUIDE, "exec"), {})
     out = capsys.readouterr()
     assert len(re.findall(r"^y\(ξ\) = \d\.\d{3} for bthigh=", out.out, re.M)) == 3
     assert "final distance" in out.out
@@ -43,7 +47,7 @@ def test_readme_sb3_example_runs_as_written_at_a_tiny_budget(monkeypatch):
     code = readme_block("sb3-example")
     assert "learn(10_000)" in code
     namespace: dict = {}
-    exec(compile(code.replace("learn(10_000)", "learn(64)"), "README.md", "exec"), namespace)
+    exec(compile(code.replace("learn(10_000)", "learn(64)"), GUIDE, "exec"), namespace)
     env = namespace["env"]
     assert env.observation_space.shape == (23,)
     assert env.get_attr("morphology", indices=[1])[0].tolist() == [0.2, 0.1, 0.1, 0.2, 0.1, 0.1]
