@@ -9,8 +9,9 @@ noise of scale ``reset_noise_scale`` on both, uniform or normal as the body file
 Termination: a ``[[task.healthy]]`` joint coordinate left its range (scaled by the body's
 standing height where the body file says so) or a ``[task.healthy_state]`` entry left its range.
 With Gymnasium's ``walker2d_v5.xml`` and ``examples/walker/walker.toml`` this is Walker2d-v5 step
-for step at the default body; likewise Hopper-v5 (``examples/hopper``) and Ant-v5
-(``examples/ant``).
+for step at the default body; likewise Hopper-v5 (``examples/hopper``), Ant-v5
+(``examples/ant``) and Swimmer-v5 (``examples/swimmer``: its infos' ``y_position``,
+``y_velocity`` and ``distance_from_origin`` from the body file's ``lateral_joint``).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ class MjcfEnv(MorphologyEnv):
         self._healthy_closed: list[bool] = []
         self._forward_adr: int | None = None
         self._forward_body: int | None = None
+        self._lateral_adr: int | None = None  # the y coordinate's qpos address, where named
         self._xy = np.zeros(2)  # the forward body's (x, y) MuJoCo left after the last step
         self._forces = task.contact_cost_weight != 0 or task.contact_forces_in_observation
         kwargs.setdefault("reset_noise_scale", task.reset_noise_scale)
@@ -54,6 +56,8 @@ class MjcfEnv(MorphologyEnv):
             self._forward_body = robot.element_id("body", task.forward_body)
         else:
             self._forward_adr = int(m.jnt_qposadr[robot.element_id("joint", task.forward_joint)])
+        if task.lateral_joint is not None:
+            self._lateral_adr = int(m.jnt_qposadr[robot.element_id("joint", task.lateral_joint)])
         self._xy = np.zeros(2)
         ratio = robot.height_ratio(m) if any(h.scale_with_height for h in task.healthy) else 1
         self._healthy_ranges, self._healthy_closed = [], []
@@ -96,7 +100,10 @@ class MjcfEnv(MorphologyEnv):
     def _state_summary(self) -> dict[str, float]:
         if self._forward_body is not None:
             return {"x": float(self._xy[0]), "y": float(self._xy[1])}
-        return {"x": float(self.data.qpos[self._forward_adr])}
+        state = {"x": float(self.data.qpos[self._forward_adr])}
+        if self._lateral_adr is not None:
+            state["y"] = float(self.data.qpos[self._lateral_adr])
+        return state
 
     def _noise(self, kind: str, size: int) -> np.ndarray:
         s = self.reset_noise_scale
@@ -151,6 +158,13 @@ class MjcfEnv(MorphologyEnv):
         else:
             x_after = float(qpos[self._forward_adr])
             terms = {"x_position": x_after}
+            if self._lateral_adr is not None:  # Swimmer-v5's terms: the position's (x, y)
+                y_after = float(qpos[self._lateral_adr])
+                terms.update(
+                    y_position=y_after,
+                    distance_from_origin=float(np.linalg.norm([x_after, y_after])),
+                    y_velocity=(y_after - state_before["y"]) / self.dt,
+                )
         x_velocity = (x_after - state_before["x"]) / self.dt
         forward = task.forward_reward_weight * x_velocity
         healthy = task.healthy_reward * self.is_healthy
