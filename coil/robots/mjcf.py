@@ -6,96 +6,10 @@ termination, observation). No Python is needed: ``coil rollout --body my.toml``,
 ``coil train --robot my.xml --body my.toml --demos my.npz``. ``examples/walker/walker.toml``
 is a complete example (Gymnasium's Walker2d-v5 with six leg lengths).
 
-Body file keys (``[...]`` optional)::
-
-    name = "walker"                     # the robot's name (provenance, plots)
-    mjcf = "gymnasium:walker2d_v5.xml"  # [the model: a path relative to this file, or
-                                        #  gymnasium:FILE (Gymnasium's MuJoCo assets);
-                                        #  --robot on the command line takes precedence]
-    frame_skip = 4                      # MuJoCo steps per environment step
-    max_episode_steps = 1000
-    root = "torso"                      # the torso body: marker torso/root at its origin
-    [head = "body:head"]                # [a marker reported relative to the root]
-
-    [parameters.right_thigh]            # one per parameter, in ξ's order
-    lengthen = ["thigh_geom"]           # capsules (or cylinders) whose length this is, or
-                                        # scale = [...] geoms scaled about their body origin
-    bounds = [0.2, 0.7]                 # inclusive; must contain the default
-    [default = 0.45]                    # [lengthen: the first geom's length in the MJCF (m);
-                                        #  scale: 1]
-    [unit = "m"]                        # [lengthen: "m", scale: "x"]
-    [move = ["leg"]]                    # [bodies that follow the segment's far end (lengthen)
-                                        #  or are scaled with it (scale); default: every child
-                                        #  body of the geom's body]
-
-    [limbs.right_leg]                   # one table per limb, markers in order, base first
-    hip = "joint:thigh_joint"           # joint:NAME (its anchor), body:NAME (origin),
-    knee = "joint:leg_joint"            # site:NAME, geom:NAME (centre),
-    toe = "geom:foot_geom:end"          # geom:NAME:start / geom:NAME:end (capsule ends)
-
-    [mass]
-    rule = "density"                    # masses follow the geometry (the MJCF's densities),
-                                        # or "total": then total = 14.0 or "default" (the
-                                        # reference body's total) is held
-
-    [placement]
-    keep_clearance = true               # [raise or lower the root so the lowest point keeps
-                                        #  the reference body's height above the floor]
-
-    [task]                              # Gymnasium's locomotion reward (2-D and 3-D):
-    forward_joint = "rootx"             # a slide joint (its coordinate) or a free joint (its
-                                        #  x) whose change is the forward motion; or
-    [forward_body = "torso"]            # [instead: a body whose position's x change is (the
-                                        #  position MuJoCo leaves after the step, as Ant-v5)]
-    [forward_reward_weight = 1.0]       # r = w_f · v_x + w_h · healthy − (w_c · ‖a‖² +
-    [ctrl_cost_weight = 1e-3]           #     w_k · Σ clip(cfrc_ext, contact_force_range)²)
-    [healthy_reward = 0.0]
-    [contact_cost_weight = 0.0]         # w_k (Ant-v5: 5e-4)
-    [contact_force_range = [-1.0, 1.0]] # [default: no clip]
-    [reset_noise_scale = 5e-3]          # noise on qpos and qvel at reset:
-    [reset_noise_qpos = "uniform"]      #  "uniform" (± scale) or "normal" (scale × N(0, 1))
-    [reset_noise_qvel = "uniform"]      #  (Ant-v5: uniform on qpos, normal on qvel)
-    [start_in_joint_ranges = false]     # [clip limited hinge and slide joints into their
-                                        #  ranges at reset: Ant-v5's ankles start at 0, outside
-                                        #  30°-70°, and the limit's kick launches long legs]
-    [exclude_qpos = 1]                  # leading qpos entries left out of the observation
-    [clip_qvel = 10.0]                  # observation's velocities clipped to ± this
-    [contact_forces_in_observation = false]  # append the clipped cfrc_ext of every body but
-                                        #  the world (Ant-v5's 78 of 105)
-    [[task.healthy]]                    # the episode ends when a joint leaves its open range
-    joint = "rootz"
-    range = [0.8, 2.0]
-    [coordinate = 2]                    # [the qpos entry of the joint: needed for a free
-                                        #  joint (x y z qw qx qy qz: 2 is its height) or ball]
-    [closed = true]                     # [the range includes its ends (Ant-v5's z range)]
-    [scale_with_height = true]          # range × standing height(ξ) / standing height(ξ₀)
-    [task.healthy_state]                # [every (qpos, qvel) entry after the first skip in
-    range = [-100.0, 100.0]             #  the open range: Hopper-v5's state range; Ant-v5's
-    [skip = 2]                          #  finite-state check is range = [-inf, inf]]
-
-    [imitation]
-    [markers = ["knee", "toe"]]         # markers φ uses (default: all); see FeatureSelection
-    [absorbing = true]                  # DAC absorbing states (default: when the task ends
-                                        #  early, i.e. has [[task.healthy]] entries)
-
-Addresses. Every element the file refers to (``root``, ``head``, the ``lengthen``/``scale``
-geoms, the ``move`` bodies, the markers, the task's joints) is a name or, for one the MJCF
-leaves unnamed, an address below its nearest named ancestor body: ``aux_1/0`` is the first child
-body of ``aux_1`` (child indices in MJCF order; ``world/2`` counts from the world body), and
-``aux_1/0#1`` the second geom (joint, site: whichever the key expects) of that body. Markers
-write them after the kind: ``joint:aux_1/0#0``. A reference that resolves to nothing, or that is
-one element's name and another's address, is an error naming the file, the key and what exists
-there; the spec holds each reference in canonical form (the name, else the address).
-``examples/ant/ant.toml`` uses them for Ant-v5's unnamed lower legs.
-
-Editing rules. A ``lengthen`` parameter with value ``v`` multiplies each listed capsule's length
-by ``s = v / default``: the capsule's end nearer its body's joint (its body origin when the body
-has none) stays, the far end moves by the length gained, and the ``move`` bodies move by the
-same vector, so what hangs at the segment's end stays attached there. A ``scale`` parameter
-multiplies its geoms' sizes and positions (about their body's origin) and the ``move`` bodies'
-positions by ``v``. Parameters apply in file order. At the default ξ nothing is edited, so the
-default body is the MJCF's model (plus marker sites). A malformed body file raises
-:class:`BodyFileError` naming the file, the key and what was expected.
+The body file's keys (every one, with its default), how it addresses unnamed elements and how
+a parameter edits the model are in the documentation: ``docs/robots.md`` (the site's *Robots and
+body files* page). A malformed body file raises :class:`BodyFileError` naming the file, the key
+and what was expected.
 """
 
 from __future__ import annotations
