@@ -19,11 +19,13 @@ import os
 import re
 import sys
 import tempfile
+import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from coil.errors import CoilError, IntegrityError, one_line, quote
 
@@ -133,16 +135,14 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> str:
 
 # --------------------------------------------------------------------------------- reading
 def read_json_object(path: str | os.PathLike, what: str = "file") -> dict[str, Any]:
-    """A JSON object from ``path``; anything else is a :class:`CoilError` naming the file."""
+    """A JSON object from ``path``; anything else is a :class:`CoilError` naming the file.
+
+    Read by :func:`read_text_bounded` and :func:`parse_json_bounded` (run files are coil's own,
+    but a user can edit or replace them): at most ``COIL_MAX_RUN_FILE_BYTES``, nested at most
+    ``COIL_MAX_DEPTH``, no key twice."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise CoilError(f"{path}: {what} is not text (damaged file?)") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise CoilError(f"{path}: {what} is not valid JSON ({exc}; truncated file?)") from None
+    text = read_text_bounded(path, what, limit("RUN_FILE_BYTES"))
+    data = parse_json_bounded(text, f"{path}: {what}", max_int=MAX_STORED_INT)
     if not isinstance(data, dict):
         raise CoilError(
             f"{path}: {what} must be a JSON object, got a {type(data).__name__} ({text[:40]!r})"
@@ -171,6 +171,11 @@ def load_torch(path: str | os.PathLike, map_location: Any = "cpu") -> Any:
 def load_npz(path: str | os.PathLike) -> dict[str, Any]:
     """Every array of an ``.npz`` (no pickle); an unreadable file is a :class:`CoilError`."""
     path = Path(path)
+    if path.is_file():  # sizes and headers first: no member inflates beyond its header
+        try:
+            npz_headers(path, str(path))
+        except CoilError as exc:
+            raise IntegrityError(str(exc)) from None
     try:
         with np.load(path, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
@@ -178,6 +183,298 @@ def load_npz(path: str | os.PathLike) -> dict[str, Any]:
         raise
     except Exception as exc:
         raise IntegrityError(f"{path}: not a readable .npz file ({one_line(exc)})") from exc
+
+
+# ------------------------------------------------------------------------- bounded readers
+#: Defaults of the limits on what coil reads; each is overridden by the environment variable
+#: ``COIL_MAX_<NAME>`` (a positive integer). They bound what an input may expand to before it
+#: is expanded, so a hostile or damaged file is one line, not an exhausted memory.
+LIMITS = {
+    "DEPTH": 32,  # nesting of lists and mappings in any settings, body, manifest or metadata
+    "TEXT_BYTES": 1 << 20,  # a text file of settings (--config, a body file, --set values)
+    "RUN_FILE_BYTES": 64 << 20,  # a JSON file coil wrote into a run (manifest, state.json)
+    "NPZ_BYTES": 1 << 30,  # one demonstrations or joint-angle .npz, on disk and inflated
+    "FRAMES": 2_000_000,  # frames of one demonstrations file or joint-angle import
+}
+#: The largest integer a file of settings may hold (a signed 64-bit integer's range).
+MAX_SETTING_INT = 2**63 - 1
+#: The largest integer in a file coil wrote (random generator states are 128-bit).
+MAX_STORED_INT = 2**256
+
+
+def limit(name: str) -> int:
+    """The limit ``name`` of :data:`LIMITS`, or the environment's ``COIL_MAX_<name>``."""
+    variable = f"COIL_MAX_{name}"
+    text = os.environ.get(variable, "").strip()
+    if not text:
+        return LIMITS[name]
+    if not text.isdecimal() or len(text) > 19 or int(text) < 1:
+        raise CoilError(f"{variable}={quote(text)}: expected a positive integer")
+    return int(text)
+
+
+def read_text_bounded(path: str | os.PathLike, what: str, max_bytes: int | None = None) -> str:
+    """The UTF-8 text of ``path``, read at most ``max_bytes`` (default ``COIL_MAX_TEXT_BYTES``)
+    so that ``/dev/zero`` or a 10 GB file is refused without being read to its end."""
+    path = Path(path)
+    max_bytes = limit("TEXT_BYTES") if max_bytes is None else max_bytes
+    if path.is_dir():
+        raise CoilError(f"{path}: {what} is a directory, expected a file")
+    with path.open("rb") as f:  # FileNotFoundError passes through
+        raw = f.read(max_bytes + 1)
+    if len(raw) > max_bytes:
+        raise CoilError(
+            f"{path}: {what} is larger than {max_bytes:,} bytes (the limit; is this the right "
+            "file?)"
+        )
+    try:
+        return raw.decode()
+    except UnicodeDecodeError:
+        raise CoilError(f"{path}: {what} is not text (damaged file?)") from None
+
+
+class _LongInt:
+    """An integer literal too long to convert (Python refuses 4 300 digits): its digit count,
+    so that :func:`check_tree` names the key holding it."""
+
+    def __init__(self, text: str) -> None:
+        self.digits = len(text.lstrip("+-"))
+
+
+_INT_DIGITS = 80  # longer literals are never converted (MAX_STORED_INT has 78 digits)
+
+
+def _json_int(text: str) -> int | _LongInt:
+    return int(text) if len(text) <= _INT_DIGITS else _LongInt(text)
+
+
+def _no_duplicates(where: str) -> Any:
+    def hook(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, value in pairs:
+            if key in out:
+                raise CoilError(f"{where}: the key {quote(key)} is given twice")
+            out[key] = value
+        return out
+
+    return hook
+
+
+_STRINGS = {
+    "json": re.compile(r'"(?:[^"\\]|\\.)*"'),
+    "toml": re.compile(
+        r'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*'
+    ),
+}
+_BRACKETS = re.compile(r"[\[\]{}]")
+
+
+def check_brackets(text: str, where: str, syntax: str = "json") -> None:
+    """Refuse ``text`` whose brackets (outside strings and comments) nest deeper than
+    ``COIL_MAX_DEPTH``, before a recursive parser meets them (10 000 levels are a
+    ``RecursionError``)."""
+    most = limit("DEPTH")
+    depth = 0
+    for match in _BRACKETS.finditer(_STRINGS[syntax].sub("", text)):
+        depth += 1 if match.group() in "[{" else -1
+        if depth > most:
+            raise CoilError(f"{where}: nested deeper than {most} levels (COIL_MAX_DEPTH)")
+
+
+def check_tree(data: Any, where: str, max_int: int = MAX_SETTING_INT) -> None:
+    """Refuse parsed data nested deeper than ``COIL_MAX_DEPTH`` or holding an integer beyond
+    ``±max_int``, naming the key (walked without recursion: the data may be deep)."""
+    most = limit("DEPTH")
+    stack: list[tuple[str, Any, int]] = [("", data, 0)]
+    while stack:
+        key, value, depth = stack.pop()
+        if isinstance(value, dict | list | tuple):
+            if depth >= most:
+                raise CoilError(
+                    f"{where}: {key or 'the top level'} is nested deeper than {most} levels "
+                    "(COIL_MAX_DEPTH)"
+                )
+            items = value.items() if isinstance(value, dict) else enumerate(value)
+            for k, v in items:
+                stack.append((f"{key}.{k}" if key else str(k), v, depth + 1))
+        elif isinstance(value, _LongInt) or (
+            isinstance(value, int) and not isinstance(value, bool) and abs(value) > max_int
+        ):
+            size = value.digits if isinstance(value, _LongInt) else len(str(abs(value)))
+            raise CoilError(
+                f"{where}: {key or 'the value'}: an integer of {size:,} digits is out of range "
+                f"(at most {max_int:.3g} in size)"
+            )
+
+
+def parse_json_bounded(text: str, where: str, max_int: int = MAX_SETTING_INT) -> Any:
+    """JSON ``text`` parsed within coil's limits: nesting, duplicate keys, integer range;
+    ``where`` (the file, and what it is) starts every error line."""
+    check_brackets(text, where, "json")
+    try:
+        data = json.loads(text, object_pairs_hook=_no_duplicates(where), parse_int=_json_int)
+    except json.JSONDecodeError as exc:
+        raise CoilError(f"{where} is not valid JSON ({exc}; truncated file?)") from None
+    check_tree(data, where, max_int)
+    return data
+
+
+_LONG_TOML_INT = re.compile(r"(?m)^\s*([\w.\"' -]+?)\s*=\s*[+-]?([0-9_]{%d,})" % _INT_DIGITS)  # noqa: UP031
+
+
+def parse_toml_bounded(text: str, where: str) -> dict[str, Any]:
+    """TOML ``text`` parsed within coil's limits (tomllib refuses duplicate keys itself); a
+    syntax error is one line with its line and column (:func:`toml_error_text`)."""
+    check_brackets(text, where, "toml")
+    long_number = _LONG_TOML_INT.search(text)
+    if long_number:
+        digits = len(long_number.group(2))
+        raise CoilError(
+            f"{where}: {long_number.group(1).strip()}: an integer of {digits:,} digits is out "
+            f"of range (at most {MAX_SETTING_INT:.3g} in size)"
+        )
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise CoilError(f"{where}: not valid TOML: {toml_error_text(exc, text)}") from None
+    except ValueError as exc:  # an integer tomllib cannot convert
+        raise CoilError(f"{where}: {one_line(exc)}") from None
+    check_tree(data, where)
+    return data
+
+
+class BoundedYamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader within coil's limits: no aliases (a 1 KB "billion laughs" expands
+    to gigabytes), nesting at most ``COIL_MAX_DEPTH`` (the composer recurses), no key twice
+    (PyYAML keeps the last silently) and no integer literal too long to convert."""
+
+    where = "YAML"
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise CoilError(
+                f"{self.where}: line {event.start_mark.line + 1}: YAML aliases (*name) are not "
+                "read by coil; write the value out"
+            )
+        depth = getattr(self, "_depth", 0)
+        if depth >= limit("DEPTH"):
+            event = self.peek_event()
+            raise CoilError(
+                f"{self.where}: line {event.start_mark.line + 1}: nested deeper than "
+                f"{limit('DEPTH')} levels (COIL_MAX_DEPTH)"
+            )
+        self._depth = depth + 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth = depth
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> dict[Any, Any]:
+        seen = set()
+        for key_node, _ in node.value:
+            key = key_node.value if isinstance(key_node, yaml.ScalarNode) else id(key_node)
+            if key in seen:
+                raise CoilError(
+                    f"{self.where}: line {key_node.start_mark.line + 1}: the key {quote(key)} "
+                    "is given twice"
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+    def construct_yaml_int(self, node: Any) -> Any:
+        text = str(node.value).replace("_", "")
+        if len(text) > _INT_DIGITS:
+            return _LongInt(text)
+        return super().construct_yaml_int(node)
+
+
+BoundedYamlLoader.add_constructor("tag:yaml.org,2002:int", BoundedYamlLoader.construct_yaml_int)
+
+
+def parse_yaml_bounded(
+    text: str, where: str, loader: type[BoundedYamlLoader] = BoundedYamlLoader
+) -> Any:
+    """YAML ``text`` parsed by ``loader`` (a :class:`BoundedYamlLoader`) within coil's limits;
+    a YAML syntax error is one line."""
+    bound = type(loader.__name__, (loader,), {"where": where})
+    try:
+        data = yaml.load(text, Loader=bound)  # noqa: S506  (a SafeLoader: no objects)
+    except yaml.YAMLError as exc:
+        raise CoilError(f"{where}: not valid YAML ({' '.join(str(exc).split())})") from None
+    check_tree(data, where)
+    return data
+
+
+# ------------------------------------------------------------------------------- archives
+_NPY_MAGIC = b"\x93NUMPY"
+
+
+def npz_headers(
+    source: str | os.PathLike | bytes, where: str, max_bytes: int | None = None
+) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Each ``.npy`` member's ``(shape, dtype)`` from the zip directory and the member's header,
+    before any array is inflated; keys as ``np.load`` names them (no ``.npy``).
+
+    Refused in one line naming ``where``: not a zip; members whose declared sizes add up to more
+    than ``max_bytes`` (None: no total limit); an object (pickled) array; and a member whose
+    inflated size disagrees with its header (a zip bomb, or a header that lies about its shape:
+    NumPy would allocate what the header says first)."""
+    import zipfile
+
+    handle = io.BytesIO(source) if isinstance(source, bytes) else open(source, "rb")  # noqa: SIM115
+    try:
+        try:
+            archive = zipfile.ZipFile(handle)
+            members = archive.infolist()
+        except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError) as exc:
+            raise CoilError(f"{where}: not a readable .npz file ({one_line(exc)})") from None
+        total, out = 0, {}
+        for info in members:
+            total += info.file_size
+            if max_bytes is not None and total > max_bytes:
+                raise CoilError(
+                    f"{where}: its arrays inflate to more than {max_bytes:,} bytes (member "
+                    f"{quote(info.filename)} declares {info.file_size:,}); the limit is "
+                    "COIL_MAX_NPZ_BYTES"
+                )
+            name = info.filename.removesuffix(".npy")
+            out[name] = _npy_header(archive, info, f"{where}: field {quote(name)}")
+        return {k: v for k, v in out.items() if v is not None}
+    finally:
+        handle.close()
+
+
+def _npy_header(archive: Any, info: Any, where: str) -> tuple[tuple[int, ...], np.dtype] | None:
+    """One member's ``(shape, dtype)``, checked against its declared size; None when the member
+    is no ``.npy`` (NumPy hands such a member back as bytes; its reader refuses it)."""
+    try:
+        with archive.open(info) as member:
+            if member.read(6) != _NPY_MAGIC:
+                return None
+            version = (member.read(1)[0], member.read(1)[0])
+            reader = {
+                (1, 0): np.lib.format.read_array_header_1_0,
+                (2, 0): np.lib.format.read_array_header_2_0,
+            }.get(version)
+            if reader is None:
+                raise ValueError(f"unknown .npy version {version}")
+            shape, _, dtype = reader(member)
+            header = member.tell()
+    except Exception as exc:  # a damaged stream or header
+        raise CoilError(f"{where} has an unreadable .npy header ({one_line(exc)})") from None
+    if dtype.hasobject:
+        raise CoilError(
+            f"{where} is unreadable (it holds Python objects, a pickle; coil reads arrays with "
+            "allow_pickle=False)"
+        )
+    expected = header + math.prod(shape) * dtype.itemsize
+    if expected != info.file_size:
+        raise CoilError(
+            f"{where}: its header says {dtype} of shape {shape} ({expected:,} bytes) but the "
+            f"archive says it inflates to {info.file_size:,} bytes (damaged or forged file)"
+        )
+    return tuple(shape), dtype
 
 
 # ------------------------------------------------------------------------------ TOML errors

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -73,11 +74,36 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     name = f"coil {args.command}"
+    previous = _on_sigterm()
     try:
         with accepting_unverified(getattr(args, "unverified", False)):  # --unverified
             return int(args.func(args) or 0)
+    except Terminated:
+        print(f"{name}: terminated (SIGTERM)", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print(f"{name}: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:
         return report_failure(name, exc, _debug(args))
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a scheduler's stop, ``docker stop``), raised where the process is so that it
+    unwinds as Ctrl-C does: files closed, the run's lock released, then one line."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def _on_sigterm() -> object:
+    """Turn SIGTERM into :class:`Terminated` for this command; the previous handler, to put
+    back (None where no handler can be set: not the main thread)."""
+    try:
+        return signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # signal only works in the main thread
+        return None

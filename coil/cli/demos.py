@@ -1,9 +1,5 @@
 """``coil demos ...``: build, inspect and score demonstration files.
 
-``add_demos_parser(subparsers)`` adds the group to the main ``coil`` parser (:mod:`coil.cli`);
-every subcommand sets ``args.func(args) -> int``. Data errors (a malformed mocap file, a missing
-directory) are raised as ``ValueError``/``FileNotFoundError`` and reported by ``coil.cli.main``.
-
 - ``demos mocap --asf NN.asf --amc NN_MM.amc [...] -o OUT.npz``: one subject's CMU trials.
 - ``demos preset {walk,jog,soccer} [--dir DIR] -o OUT.npz``: a paper task set; ``DIR`` defaults
   to ``$COIL_CMU_DIR``. Reports trials found, missing and skipped, and frames per trial.
@@ -18,6 +14,11 @@ directory) are raised as ``ValueError``/``FileNotFoundError`` and reported by ``
   (rules: :mod:`coil.demos.minari`).
 - ``demos import-qpos FILE... --robot R [--fps F] [--map A=B,...] -o OUT.npz``: joint-angle
   (qpos) trajectories, one episode per file, onto a coil robot (rules: :mod:`coil.demos.qpos`).
+
+For developers: ``add_demos_parser(subparsers)`` adds the group to the main ``coil`` parser
+(:mod:`coil.cli`); every subcommand sets ``args.func(args) -> int``. Data errors (a malformed
+mocap file, a missing directory) are raised as ``ValueError``/``FileNotFoundError`` and reported
+by ``coil.cli.main``. ``coil demos --help`` shows this docstring up to this paragraph.
 """
 
 from __future__ import annotations
@@ -26,13 +27,14 @@ import argparse
 from pathlib import Path
 
 from coil.cli.args import add_morphology
+from coil.config.help import plain
 from coil.demos.format import Demonstrations
 from coil.demos.mocap.presets import ENV_VAR, PRESETS, build_preset, find_preset_files, from_files
 from coil.demos.mocap.resample import DEFAULT_CUTOFF_HZ
 from coil.errors import CoilError
 from coil.markers import FRAMES
 from coil.metrics.wasserstein import GROUNDS, demonstrations_baseline
-from coil.robots import get_robot
+from coil.robots import ROBOTS, get_robot, is_body_file, robot_entry
 
 # The plotting module (matplotlib) is imported only by ``demos show``, the Minari and qpos
 # converters only by their commands: ``coil --help`` builds every parser and needs none of them.
@@ -128,6 +130,20 @@ def _morphology(args: argparse.Namespace):
     return get_robot(args.robot).space.parse(args.morphology, "--morphology")
 
 
+def _check_robot(name: str | None) -> None:
+    """``--robot`` names a coil robot, a coil env id or a body file (checked before any work:
+    a misspelt name is one line listing the robots, not Gymnasium's traceback)."""
+    if name is None or is_body_file(name):
+        return
+    import gymnasium as gym
+
+    from coil.envs.registration import register_envs
+
+    register_envs()
+    if name not in ROBOTS and name not in gym.registry:
+        robot_entry(name)  # raises, listing coil's robots
+
+
 def _output(path: str) -> None:
     """``-o`` must be a file path in an existing folder (checked before any work)."""
     out = Path(path)
@@ -139,6 +155,7 @@ def _import(args: argparse.Namespace) -> int:
     from coil.demos.minari import import_minari
 
     _output(args.output)
+    _check_robot(args.robot)
     xi = _morphology(args)
     demos = import_minari(
         args.name, robot=args.robot, morphology=xi, from_states=args.from_states, frame=args.frame
@@ -166,6 +183,7 @@ def _import_qpos(args: argparse.Namespace) -> int:
     from coil.demos.qpos import import_qpos
 
     _output(args.output)
+    _check_robot(args.robot)
     demos = import_qpos(
         args.files, args.robot, morphology=_morphology(args), fps=args.fps,
         joint_map=_joint_map(args.map), fill_missing=args.fill_missing, degrees=args.degrees,
@@ -188,7 +206,7 @@ def add_demos_parser(subparsers: argparse._SubParsersAction) -> None:
     demos = subparsers.add_parser(
         "demos",
         help="build, inspect and score demonstrations",
-        description=__doc__,
+        description=plain(__doc__.split("\n\nFor developers:", 1)[0]),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     commands = demos.add_subparsers(dest="demos_command", required=True, metavar="COMMAND")

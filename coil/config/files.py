@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import json
 import re
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from coil.errors import ConfigError
-from coil.io import toml_error_text
+from coil.errors import CoilError, ConfigError
+from coil.io import BoundedYamlLoader, parse_json_bounded, parse_toml_bounded, parse_yaml_bounded
 
 #: The largest ``--config`` file read: settings are a few KiB, so a bigger file is a mistake.
 MAX_CONFIG_BYTES = 1 << 20
@@ -42,17 +40,16 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
         text = raw.decode()
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not a text (JSON) file") from None
-    if path.suffix.lower() in (".yaml", ".yml"):
-        return _yaml_object(text, path)
-    if path.suffix.lower() == ".toml":
-        try:
-            return tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: not valid TOML: {toml_error_text(exc, text)}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{path}: not valid JSON ({exc})") from None
+    try:  # coil.io's limits: nesting, duplicate keys, integer range, YAML without aliases
+        if path.suffix.lower() in (".yaml", ".yml"):
+            return _yaml_object(text, path)
+        if path.suffix.lower() == ".toml":
+            return parse_toml_bounded(text, str(path))
+        data = parse_json_bounded(text, str(path))
+    except ConfigError:
+        raise
+    except CoilError as exc:
+        raise ConfigError(str(exc)) from None
     return _settings_mapping(data, path, "a JSON object")
 
 
@@ -66,7 +63,7 @@ def _settings_mapping(data: Any, path: Path, expected: str) -> dict[str, Any]:
 _YAML11_TAGS = ("tag:yaml.org,2002:bool", "tag:yaml.org,2002:float")
 
 
-class _Yaml12Loader(yaml.SafeLoader):
+class _Yaml12Loader(BoundedYamlLoader):
     """PyYAML's safe loader with YAML 1.2 core-schema plain scalars.
 
     PyYAML implements YAML 1.1, where ``compile: off`` is the bool ``False`` (not the setting's
@@ -93,8 +90,5 @@ _Yaml12Loader.add_implicit_resolver(
 
 def _yaml_object(text: str, path: Path) -> dict[str, Any]:
     """A YAML file's mapping of settings, its plain scalars read as YAML 1.2's core schema."""
-    try:
-        data = yaml.load(text, Loader=_Yaml12Loader)  # noqa: S506  (a SafeLoader: no objects)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from None
+    data = parse_yaml_bounded(text, str(path), _Yaml12Loader)
     return _settings_mapping(data, path, "a YAML mapping")

@@ -23,7 +23,8 @@ from typing import Any, TypeVar
 from jsonargparse import ArgumentError, ArgumentParser
 
 from coil.config.keys import set_nested, settings
-from coil.errors import ConfigError, quote
+from coil.errors import CoilError, ConfigError, quote
+from coil.io import limit, parse_yaml_bounded
 
 C = TypeVar("C")
 _PLAIN = (bool, int, float, str)
@@ -54,6 +55,7 @@ def parse_settings(config: C, flat: dict[str, Any]) -> C:
     for key, value in flat.items():
         hint = known[key].type
         if isinstance(value, str) and hint is not str:
+            _check_bounded(key, value)
             argv += [f"--cfg.{key}", _cli_value(value, hint)]
         else:
             set_nested(base, key, value)
@@ -69,6 +71,21 @@ def parse_settings(config: C, flat: dict[str, Any]) -> C:
         raise _type_error(str(exc), flat, known) from None
     except (TypeError, ValueError) as exc:  # a component config's own check
         raise ConfigError(" ".join(str(exc).split())) from None
+
+
+def _check_bounded(key: str, text: str) -> None:
+    """Refuse a ``--set`` value that the library's YAML reading would expand without bound:
+    longer than ``COIL_MAX_TEXT_BYTES``, nested deeper than ``COIL_MAX_DEPTH``, an alias, a
+    5 000-digit integer. Other YAML errors are left to the library (it reads them as strings)."""
+    if len(text) > limit("TEXT_BYTES"):
+        raise ConfigError(f"{key}: a value of {len(text):,} characters is longer than allowed")
+    try:
+        parse_yaml_bounded(text, key)
+    except ConfigError:
+        raise
+    except CoilError as exc:
+        if "not valid YAML" not in str(exc):
+            raise ConfigError(str(exc)) from None
 
 
 @functools.cache

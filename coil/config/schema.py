@@ -45,6 +45,7 @@ from coil.config.validate import (
     INF,
     LAYERS,
     SEED,
+    THREADS,
     at_least,
     check_batch_fits,
     check_pinned_body,
@@ -222,7 +223,7 @@ SAC_RULES = {
     "hidden_sizes": LAYERS,
     "hidden_dtype": one_of("float32", "bfloat16"),
     "seed": SEED,
-    "num_threads": at_least(1, optional=True),
+    "num_threads": THREADS,
 }
 
 
@@ -254,7 +255,7 @@ class RunConfig:
     # every update tens of times; raise it only on an idle many-core host.
     threads: int | None = setting(
         1,
-        at_least(1, optional=True),
+        THREADS,
         "torch threads on CPU (1 is fastest for small networks; none = torch's default).",
     )
     replay_capacity: int = setting(1_500_000, at_least(1), "transitions the replay buffer holds.")

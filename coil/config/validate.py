@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -70,9 +71,33 @@ def one_of(*choices: str, optional: bool = False) -> Rule:
 
 
 SEED = Rule(lambda v: v is None or 0 <= v <= MAX_SEED, f"an integer in [0, {MAX_SEED}]")
+#: The widest hidden layer and the most layers a network may have: a 100 000-wide layer is
+#: 10¹⁰ weights (40 GB), found only when torch allocates it.
+MAX_WIDTH = 8192
+MAX_LAYERS = 64
 LAYERS = Rule(
-    lambda v: len(v) > 0 and all(isinstance(h, int) and h >= 1 for h in v),
-    "a non-empty list of layer widths ≥ 1",
+    lambda v: (
+        0 < len(v) <= MAX_LAYERS
+        and all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= MAX_WIDTH for h in v)
+    ),
+    f"a list of 1 to {MAX_LAYERS} layer widths, each in [1, {MAX_WIDTH}]",
+)
+
+
+def cores() -> int:
+    """The CPU cores this process may use (the most threads a setting may ask for)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
+
+
+#: Torch threads: at most the cores there are (more only contend for them).
+THREADS = Rule(
+    lambda v: (
+        v is None or (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= max(cores(), 1))
+    ),
+    f"an integer in [1, {cores()}] (the cores here) or none",
 )
 
 

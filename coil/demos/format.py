@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -30,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from coil.errors import CoilError, one_line
-from coil.io import sha256_bytes, write_bytes_atomic
+from coil.io import limit, npz_headers, parse_json_bounded, sha256_bytes, write_bytes_atomic
 from coil.markers import column_indices, is_position
 
 FORMAT = "coil-demonstrations"
@@ -208,10 +209,19 @@ class Demonstrations:
         path = os.fspath(path)
         if os.path.isdir(path):
             raise DemonstrationFormatError(f"{path} is a directory; expected a .npz file")
+        most = limit("NPZ_BYTES")
         with open(path, "rb") as f:  # FileNotFoundError passes through
-            raw = f.read()
+            raw = f.read(most + 1)
+        if len(raw) > most:
+            raise DemonstrationFormatError(
+                f"{path}: larger than {most:,} bytes (the limit is COIL_MAX_NPZ_BYTES)"
+            )
         if not raw.startswith(b"PK"):
             raise DemonstrationFormatError(f"{path}: not a readable .npz file (not a zip archive)")
+        try:  # every member's size and header, before any array is inflated
+            headers = npz_headers(raw, path, most)
+        except CoilError as exc:
+            raise DemonstrationFormatError(str(exc)) from None
         try:
             archive = np.load(io.BytesIO(raw), allow_pickle=False)
             if not isinstance(archive, np.lib.npyio.NpzFile):
@@ -221,7 +231,7 @@ class Demonstrations:
                 f"{path}: not a readable .npz file ({one_line(exc, _QUOTED)})"
             ) from None
         with archive:
-            meta, episodes, recorded = _read_archive(path, archive)
+            meta, episodes, recorded = _read_archive(path, archive, headers)
         try:
             demos = cls(
                 episodes,
@@ -254,13 +264,16 @@ def _member(path: str, archive: Any, key: str) -> np.ndarray:
 
 
 def _read_archive(
-    path: str, archive: Any
+    path: str, archive: Any, headers: dict[str, tuple[tuple[int, ...], np.dtype]]
 ) -> tuple[dict[str, Any], list[np.ndarray], dict[str, list[np.ndarray]]]:
-    """The checked metadata, episode arrays and recorded arrays of an open ``.npz``."""
+    """The checked metadata, episode arrays and recorded arrays of an open ``.npz``
+    (``headers``: :func:`coil.io.npz_headers`, so no episode is read whose header disagrees
+    with the metadata)."""
     files = list(archive.files)
-    meta = _read_metadata(path, archive, files)
+    meta = _read_metadata(path, archive, files, headers)
     _check_metadata(path, meta)
     lengths = meta["episode_lengths"]
+    _check_headers(path, headers, lengths, len(meta["feature_names"]))
     recorded_names = meta.get("recorded", [])
     listed = {f"{k}_{i:03d}" for k in ["episode", *recorded_names] for i in range(len(lengths))}
     extra = sorted(f for f in files if f != "metadata" and f not in listed)
@@ -292,22 +305,56 @@ def _read_recorded(path: str, archive: Any, files: list[str], key: str, i: int) 
     return value
 
 
-def _read_metadata(path: str, archive: Any, files: list[str]) -> Any:
+def _check_headers(
+    path: str, headers: dict[str, tuple[tuple[int, ...], np.dtype]], lengths: list, width: int
+) -> None:
+    """Frame counts within ``COIL_MAX_FRAMES`` and every episode's header agreeing with the
+    metadata, before any episode is inflated."""
+    most = limit("FRAMES")
+    if sum(lengths) > most:
+        raise DemonstrationFormatError(
+            f"{path}: metadata.episode_lengths add up to {sum(lengths):,} frames, more than "
+            f"{most:,} (the limit is COIL_MAX_FRAMES)"
+        )
+    for i, length in enumerate(lengths):
+        key = f"episode_{i:03d}"
+        if key not in headers:
+            continue  # missing, or no .npy: _read_episode names it
+        shape, dtype = headers[key]
+        if dtype.kind not in "fiu" or len(shape) != 2:
+            raise DemonstrationFormatError(
+                f"{path}: field {key!r} is a {dtype} array of shape {shape}, expected "
+                f"float64 of shape ({length}, {width})"
+            )
+        if shape[0] != length:
+            raise DemonstrationFormatError(
+                f"{path}: field {key!r} has {shape[0]} frames, metadata says {length}"
+                " (truncated file?)"
+            )
+
+
+def _read_metadata(
+    path: str, archive: Any, files: list[str], headers: dict[str, Any] | None = None
+) -> Any:
     """The ``metadata`` member decoded: one JSON string, format and version this coil reads."""
     if "metadata" not in files:
         raise DemonstrationFormatError(f"{path}: missing field 'metadata'")
+    shape, dtype = (headers or {}).get("metadata", ((), np.dtype("U1")))
+    if dtype.itemsize * math.prod(shape) > limit("RUN_FILE_BYTES"):
+        raise DemonstrationFormatError(
+            f"{path}: field 'metadata' is {dtype.itemsize * math.prod(shape):,} bytes, more than "
+            f"{limit('RUN_FILE_BYTES'):,} (the limit is COIL_MAX_RUN_FILE_BYTES)"
+        )
     raw_meta = _member(path, archive, "metadata")
     if raw_meta.shape != () or raw_meta.dtype.kind != "U":
         raise DemonstrationFormatError(
             f"{path}: field 'metadata' is a {raw_meta.dtype} array of shape {raw_meta.shape}, "
             "expected one JSON string"
         )
-    try:
-        meta = json.loads(str(raw_meta[()]))
-    except (ValueError, TypeError, RecursionError) as exc:
-        raise DemonstrationFormatError(
-            f"{path}: field 'metadata' is not JSON ({one_line(exc, _QUOTED)})"
-        ) from None
+    try:  # coil.io's limits: nesting, duplicate keys, integer range
+        meta = parse_json_bounded(str(raw_meta[()]), f"{path}: field 'metadata'")
+    except CoilError as exc:
+        raise DemonstrationFormatError(one_line(exc, 600).partition(": ")[2]) from None
     if not isinstance(meta, dict):
         raise DemonstrationFormatError(
             f"{path}: field 'metadata' must be a JSON object, got {type(meta).__name__}"

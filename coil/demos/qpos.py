@@ -47,7 +47,7 @@ from coil.demos.format import Demonstrations
 from coil.demos.recorder import features_of_states
 from coil.envs import make
 from coil.errors import CoilError
-from coil.io import sha256_bytes
+from coil.io import limit, npz_headers, sha256_bytes
 
 _SIZES = {  # joint type → (qpos coordinates, degrees of freedom)
     mujoco.mjtJoint.mjJNT_FREE: (7, 6),
@@ -118,6 +118,16 @@ def read_joint_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], flo
 
 
 def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], float | None]:
+    try:  # every member's size and header before any is inflated (a zip bomb is one line)
+        headers = npz_headers(path, str(path), limit("NPZ_BYTES"))
+    except CoilError as exc:
+        raise JointFileError(str(exc)) from None
+    frames = max((math.prod(shape) for shape, _ in headers.values()), default=0)
+    if frames > limit("FRAMES"):
+        raise JointFileError(
+            f"{path}: a column of {frames:,} frames, more than {limit('FRAMES'):,} (the limit is "
+            "COIL_MAX_FRAMES)"
+        )
     try:
         with np.load(path, allow_pickle=False) as archive:
             arrays = {k: archive[k] for k in archive.files}
@@ -142,8 +152,15 @@ def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], float | None]:
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+    if path.stat().st_size > limit("NPZ_BYTES"):
+        raise JointFileError(
+            f"{path}: larger than {limit('NPZ_BYTES'):,} bytes (the limit is COIL_MAX_NPZ_BYTES)"
+        )
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+    except (csv.Error, UnicodeDecodeError) as exc:  # a field of 1 MB, NUL bytes, not text
+        raise JointFileError(f"{path}: not a readable CSV file ({exc})") from None
     if len(rows) < 2:
         raise JointFileError(f"{path}: expected a header of joint names and frames below it")
     header = [h.strip() for h in rows[0]]
@@ -223,7 +240,13 @@ def resample_states(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(qpos, qvel)`` at the control times ``k·dt`` from frames at ``fps`` (module rule 3)."""
     frames = len(qpos)
-    count = int(math.floor((frames - 1) / fps / dt + _EXACT)) + 1
+    span = (frames - 1) / fps / dt + _EXACT  # control frames, checked before any is made
+    if not span < limit("FRAMES"):
+        raise JointFileError(
+            f"{frames} frames at {fps:g} fps are {span:.3g} control frames at dt={dt}s, more than "
+            f"{limit('FRAMES'):,} (the limit is COIL_MAX_FRAMES; is the frame rate right?)"
+        )
+    count = int(math.floor(span)) + 1
     where = np.arange(count) * dt * fps  # fractional source frame of each control time
     exact = np.abs(where - np.round(where)) < _EXACT
     where[exact] = np.round(where[exact])

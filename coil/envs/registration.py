@@ -17,7 +17,7 @@ from typing import Any
 
 import gymnasium as gym
 
-from coil.robots import MJCF_ENV_ID, ROBOTS, is_body_file
+from coil.robots import MJCF_ENV_ID, ROBOTS, is_body_file, robot_entry
 from coil.robots.mjcf import load_body
 
 
@@ -54,4 +54,8 @@ def make(robot: str | os.PathLike, body: str | os.PathLike | None = None, **kwar
         return gym.make(MJCF_ENV_ID, body=spec.body_file, mjcf=spec.mjcf_file, **kwargs)
     if robot in ROBOTS:
         return gym.make(ROBOTS[robot].env_id, **kwargs)
-    return gym.make(robot, **kwargs)
+    try:
+        return gym.make(robot, **kwargs)
+    except gym.error.UnregisteredEnv:  # a misspelt robot: one line listing coil's robots
+        robot_entry(robot)
+        raise

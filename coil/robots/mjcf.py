@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import functools
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,7 +25,7 @@ import mujoco
 import numpy as np
 
 from coil.errors import CoilError
-from coil.io import toml_error_text
+from coil.io import parse_toml_bounded, read_text_bounded
 from coil.robots.base import Limb, MarkerLayout, Robot, set_total_mass
 from coil.robots.morphology import MorphologySpace
 
@@ -176,6 +175,15 @@ def resolve_mjcf(ref: str | os.PathLike, base: Path | None = None) -> Path:
     return path if path.is_absolute() or base is None else base / path
 
 
+#: A parameter's upper bound may be at most this many times the MJCF's own length (or 1, for a
+#: scale): beyond that a body is no longer a variation of the robot.
+MAX_BODY_FACTOR = 100.0
+#: MuJoCo steps per environment step, and environment steps per episode, at most (a step of
+#: 10¹⁸ MuJoCo steps never returns).
+MAX_FRAME_SKIP = 1000
+MAX_EPISODE_STEPS = 1_000_000
+
+
 class _Reader:
     """Typed access to one body file's TOML with errors that name the file and the key."""
 
@@ -210,14 +218,24 @@ class _Reader:
             raise self.fail(f"{where}{key}", "a positive number" if positive else "finite", value)
         return float(value)
 
-    def integer(self, data: dict, key: str, where: str, default: Any = ..., minimum: int = 1):
+    def integer(
+        self, data: dict, key: str, where: str, default: Any = ..., minimum: int = 1,
+        maximum: int | None = None,
+    ):  # fmt: skip
+        allowed = (
+            f"an integer ≥ {minimum}"
+            if maximum is None
+            else f"an integer in [{minimum}, {maximum}]"
+        )
         if key not in data:
             if default is ...:
                 raise self.fail(f"{where}{key}", f"an integer ≥ {minimum} (the key is missing)")
             return default
         value = data[key]
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            raise self.fail(f"{where}{key}", f"an integer ≥ {minimum}", value)
+            raise self.fail(f"{where}{key}", allowed, value)
+        if maximum is not None and value > maximum:
+            raise self.fail(f"{where}{key}", allowed, value)
         return value
 
     def string(self, data: dict, key: str, where: str, default: Any = ...) -> str:
@@ -250,9 +268,10 @@ class _Reader:
             not isinstance(value, list)
             or len(value) != 2
             or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            or not all(np.isfinite(v) for v in value)
             or not value[0] < value[1]
         ):
-            raise self.fail(f"{where}{key}", "[low, high] with low < high", value)
+            raise self.fail(f"{where}{key}", "[low, high], finite, with low < high", value)
         return float(value[0]), float(value[1])
 
 
@@ -429,8 +448,8 @@ def _load_body(path: str, _mtime: int, mjcf: str | None) -> BodySpec:
         body_file=str(file),
         mjcf_file=str(model_file),
         name=name,
-        frame_skip=r.integer(data, "frame_skip", ""),
-        max_episode_steps=r.integer(data, "max_episode_steps", ""),
+        frame_skip=r.integer(data, "frame_skip", "", maximum=MAX_FRAME_SKIP),
+        max_episode_steps=r.integer(data, "max_episode_steps", "", maximum=MAX_EPISODE_STEPS),
         root=root,
         head=head,
         parameters=tuple(parameters),
@@ -446,11 +465,10 @@ def _load_body(path: str, _mtime: int, mjcf: str | None) -> BodySpec:
 
 def _read_toml(r: _Reader) -> dict[str, Any]:
     """The body file's TOML, with no key outside :data:`_TOP_KEYS`."""
-    text = r.path.read_text()
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise BodyFileError(f"{r.path}: not valid TOML: {toml_error_text(exc, text)}") from None
+    try:  # coil.io's limits: size, nesting, integer range
+        data = parse_toml_bounded(read_text_bounded(r.path, "body file"), str(r.path))
+    except CoilError as exc:
+        raise BodyFileError(str(exc)) from None
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise r.fail(unknown[0], f"one of the keys {sorted(_TOP_KEYS)}")
@@ -577,6 +595,12 @@ def _parse_parameter(
         natural = 1.0
         if lower <= 0:
             raise r.fail(f"{where}bounds", "a positive lower bound (a factor)", [lower, upper])
+    if upper > MAX_BODY_FACTOR * natural:  # MuJoCo would build it; no simulation is sensible
+        raise r.fail(
+            f"{where}bounds",
+            f"an upper bound at most {MAX_BODY_FACTOR:g} times the MJCF's ({natural:g})",
+            [lower, upper],
+        )
     default = r.number(p, "default", where, natural, positive=True)
     if not lower <= default <= upper:
         raise r.fail(f"{where}default", f"a value inside bounds [{lower}, {upper}]", default)
