@@ -83,10 +83,10 @@ nav:
   - Robots and body files: robots.md
   - Demonstrations: demonstrations.md
   - Training and configuration:
-      - training.md
+      - Commands, methods and tasks: training.md
       - Settings reference: settings.md
   - Results and reproduction:
-      - results.md
+      - How to read and regenerate them: results.md
       - Cheetah reproduction: results/reproduction.md
       - Co-adaptation study: results/coadaptation.md
       - Probe study: results/probes.md
