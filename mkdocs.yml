@@ -66,7 +66,9 @@ plugins:
           options:
             docstring_style: google
             show_source: false
-            show_root_heading: false
+            show_root_heading: true
+            show_root_full_path: false
+            heading_level: 2
             members_order: source
             filters: ["!^_"]
 

@@ -86,6 +86,15 @@ def test_the_readme_baselines_and_timings_are_the_reports():
     assert steps // (episode * config.schedule.episodes_per_morphology) == 6
 
 
+def test_the_readme_budgets_are_the_studies():
+    from coil.reproduce.spec import CHEETAH, COADAPTATION, PAPER
+
+    paper = PAPER["schedule.total_steps"]
+    assert paper == 1_500_000 and "The paper's budget is 1.5 M steps per run" in README
+    low, high = (round(100 * r.steps / paper) for r in (CHEETAH, COADAPTATION))
+    assert f"these are {low}–{high} % of it" in README
+
+
 def test_the_methods_and_tasks_tables_are_generated_from_the_registries():
     hooks = _hooks()
     assert hooks.refresh(README) == README, (
