@@ -1,9 +1,5 @@
 """``coil demos ...``: build, inspect and score demonstration files.
 
-``add_demos_parser(subparsers)`` adds the group to the main ``coil`` parser (:mod:`coil.cli`);
-every subcommand sets ``args.func(args) -> int``. Data errors (a malformed mocap file, a missing
-directory) are raised as ``ValueError``/``FileNotFoundError`` and reported by ``coil.cli.main``.
-
 - ``demos mocap --asf NN.asf --amc NN_MM.amc [...] -o OUT.npz``: one subject's CMU trials.
 - ``demos preset {walk,jog,soccer} [--dir DIR] -o OUT.npz``: a paper task set; ``DIR`` defaults
   to ``$COIL_CMU_DIR``. Reports trials found, missing and skipped, and frames per trial.
@@ -18,6 +14,11 @@ directory) are raised as ``ValueError``/``FileNotFoundError`` and reported by ``
   (rules: :mod:`coil.demos.minari`).
 - ``demos import-qpos FILE... --robot R [--fps F] [--map A=B,...] -o OUT.npz``: joint-angle
   (qpos) trajectories, one episode per file, onto a coil robot (rules: :mod:`coil.demos.qpos`).
+
+For developers: ``add_demos_parser(subparsers)`` adds the group to the main ``coil`` parser
+(:mod:`coil.cli`); every subcommand sets ``args.func(args) -> int``. Data errors (a malformed
+mocap file, a missing directory) are raised as ``ValueError``/``FileNotFoundError`` and reported
+by ``coil.cli.main``. ``coil demos --help`` shows this docstring up to this paragraph.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import argparse
 from pathlib import Path
 
 from coil.cli.args import add_morphology
+from coil.config.help import plain
 from coil.demos.format import Demonstrations
 from coil.demos.mocap.presets import ENV_VAR, PRESETS, build_preset, find_preset_files, from_files
 from coil.demos.mocap.resample import DEFAULT_CUTOFF_HZ
@@ -204,7 +206,7 @@ def add_demos_parser(subparsers: argparse._SubParsersAction) -> None:
     demos = subparsers.add_parser(
         "demos",
         help="build, inspect and score demonstrations",
-        description=__doc__,
+        description=plain(__doc__.split("\n\nFor developers:", 1)[0]),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     commands = demos.add_subparsers(dest="demos_command", required=True, metavar="COMMAND")

@@ -113,7 +113,9 @@ def _train(args: argparse.Namespace) -> int:
     print(
         f"trained {run.body} for {run.steps} steps ({run.episodes} episodes); mean return of "
         f"the last {len(last)} episodes {np.mean(last):.1f}; policy: "
-        f"{args.out}/expert_{run.body}.pt"
+        f"{args.out}/expert_{run.body}.pt (record it with coil expert record --policy "
+        f"{args.out}/expert_{run.body}.pt; agent.pt beside it is the last checkpoint, the same "
+        "weights)"
     )
     return 0
 

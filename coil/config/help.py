@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 from coil.config.keys import settings
 from coil.config.parse import describe
@@ -19,4 +20,11 @@ def settings_help() -> str:
     for key, s in settings(RunConfig).items():
         text = f"  {key}={describe(s.type).upper().replace(' ', '_')}  (default "
         lines.append(text + json.dumps(s.default) + ")" + (f"  {s.help}" if s.help else ""))
-    return "\n".join(lines)
+    return plain("\n".join(lines))
+
+
+def plain(text: str) -> str:
+    """Docstring text as ``--help`` shows it: reST roles (``:mod:`coil.x```) and literal
+    quotes (````x````) dropped, so a terminal shows the words, not the markup."""
+    text = re.sub(r":(?:mod|func|class|meth|data|attr):`~?([^`]+)`", r"\1", text)
+    return text.replace("``", "")
