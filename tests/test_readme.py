@@ -12,6 +12,7 @@ import coil
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
+FLAT = " ".join(README.split())  # phrases across line breaks
 STAT = re.compile(r"\d+\.\d+ ± \d+\.\d+")
 
 
@@ -73,15 +74,15 @@ def _reproduction_steps() -> int:
 
 
 def test_the_readme_baselines_and_timings_are_the_reports():
-    assert "baseline is 0.088 on `cheetah-2to3`" in README
+    assert "baseline is 0.088 on `cheetah-2to3`" in FLAT
     assert "cheetah-2to3 W₁ 0.088" in (ROOT / "docs/results/reproduction.md").read_text()
-    seconds = re.search(r"(\d+) s per run of this schedule", README).group(1)
+    seconds = re.search(r"(\d+) s per run of this schedule", FLAT).group(1)
     bf16 = (ROOT / "docs/results/bf16/README.md").read_text()
     float32 = next(line for line in bf16.splitlines() if line.startswith("| float32 |"))
     assert float32.endswith(f"| {seconds} s |")
     config = coil.demo_config()
     steps = config.schedule.total_steps
-    assert f"{steps:,}".replace(",", " ") + " steps, 6 bodies" in README
+    assert f"{steps:,}".replace(",", " ") + " steps, 6 bodies" in FLAT
     episode = config.schedule.max_episode_steps or 1000
     assert steps // (episode * config.schedule.episodes_per_morphology) == 6
 
@@ -90,9 +91,9 @@ def test_the_readme_budgets_are_the_studies():
     from coil.reproduce.spec import CHEETAH, COADAPTATION, PAPER
 
     paper = PAPER["schedule.total_steps"]
-    assert paper == 1_500_000 and "The paper's budget is 1.5 M steps per run" in README
+    assert paper == 1_500_000 and "The paper's budget is 1.5 M steps per run" in FLAT
     low, high = (round(100 * r.steps / paper) for r in (CHEETAH, COADAPTATION))
-    assert f"these are {low}–{high} % of it" in README
+    assert f"these are {low}–{high} % of it" in FLAT
 
 
 def test_the_methods_and_tasks_tables_are_generated_from_the_registries():
