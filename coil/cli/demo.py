@@ -47,7 +47,8 @@ def demo_evidence(reports: Path = REPORTS) -> str:
             "search) is in the repository's reports docs/results/reproduction.md and "
             f"docs/results/{STUDY_REPORT} (the documentation's Results page)."
         )
-    return f"{DEMO_CAVEAT} From {report} (three seeds each): " + " ".join(verdicts)
+    lines = [f"{DEMO_CAVEAT} Measured in {report} (three seeds each):"]
+    return "\n".join(lines + [f"  - {verdict}" for verdict in verdicts])
 
 
 def add_demo_parser(subparsers: argparse._SubParsersAction) -> None:
