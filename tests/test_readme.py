@@ -39,6 +39,16 @@ def test_readme_is_at_most_250_lines_and_keeps_the_two_commands():
     assert lines.index(demo_command) < lines.index(test_command)
 
 
+def test_every_link_in_the_readme_resolves():
+    links = re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", README)
+    assert len(links) >= 10
+    missing = [link for link in links if "://" not in link and not (ROOT / link).exists()]
+    assert not missing, missing
+    nav = (ROOT / "mkdocs.yml").read_text()
+    pages = [link.removeprefix("docs/") for link in links if link.startswith("docs/")]
+    assert all(page in nav for page in pages if page.endswith(".md")), pages
+
+
 def test_every_results_row_matches_its_report():
     rows = _results_rows()
     assert len(rows) >= 5
