@@ -12,6 +12,7 @@ import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from coil.demos.format import Demonstrations
@@ -167,6 +168,8 @@ class Method:
 
     ``probe_bodies``: candidate bodies the loop probes with the current policy between training
     blocks unless ``probe.bodies`` says otherwise (0: none; see ``ProbeSettings``).
+    ``settings``: the run settings (dotted keys) the method is designed with; a config that
+    switches to the method takes them, and settings given beside the method win.
     """
 
     name: str
@@ -174,11 +177,29 @@ class Method:
     optimizer: str
     description: str
     probe_bodies: int = 0
+    settings: Mapping[str, Any] = field(default_factory=dict, hash=False)
 
     @property
     def adapts_morphology(self) -> bool:
         return self.optimizer != "fixed"
 
+
+#: ``coil-pop``: a population search that meets a new body every episode and scores it by that
+#: episode, narrows, then trains on the distribution's mean for the last 40 % of the run.
+POPULATION_SEARCH = {
+    "schedule.episodes_per_morphology": 1,
+    "cmaes.recommend": "mean",
+    "commit.fraction": 0.6,
+    "commit.spread": 0.05,
+}
+#: ``coil-commit``: BO on one-episode scores with BoTorch's default GP (lengthscale priors scaled
+#: with the dimension), recommending the posterior-mean minimiser, committing at 60 % of the run.
+COMMITTING_BO = {
+    "schedule.episodes_per_morphology": 1,
+    "bo.gp": "default",
+    "bo.recommend": "box",
+    "commit.fraction": 0.6,
+}
 
 #: Every named method (the paper's pairs; any other pair is ``REWARDER+OPTIMISER``).
 METHODS: Registry[Method] = Registry(
@@ -200,6 +221,21 @@ METHODS: Registry[Method] = Registry(
             "bo",
             "SAIL + BO, candidate bodies probed with the current policy between blocks",
             probe_bodies=4,
+        ),
+        Method(
+            "coil-pop",
+            "sail",
+            "cmaes",
+            "SAIL + CMA-ES, one episode per body, then commits to the distribution's mean",
+            settings=MappingProxyType(POPULATION_SEARCH),
+        ),
+        Method(
+            "coil-commit",
+            "sail",
+            "bo",
+            "SAIL + BO (BoTorch's default GP), one episode per body, then commits to the "
+            "posterior-mean minimiser",
+            settings=MappingProxyType(COMMITTING_BO),
         ),
     ),
 )

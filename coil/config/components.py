@@ -50,6 +50,7 @@ class BOSection:
     fit_maxiter: int | None = _BO["fit_maxiter"]
     recommend: str = _BO["recommend"]
     auto_threshold: int | None = _BO["auto_threshold"]
+    gp: str = _BO["gp"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,7 @@ class CMAESSection:
 
     popsize: int = _CMAES["popsize"]
     sigma0: float = _CMAES["sigma0"]
+    recommend: str = _CMAES["recommend"]
 
 
 @dataclass(frozen=True)

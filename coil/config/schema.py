@@ -62,7 +62,7 @@ from coil.imitation import REWARDERS
 from coil.io import write_bytes_atomic
 from coil.morpho import OPTIMIZERS
 from coil.rl.sac import SACConfig
-from coil.tasks import get_method
+from coil.tasks import METHODS, get_method
 
 
 @dataclass(frozen=True)
@@ -209,6 +209,43 @@ class ProbeSettings:
     )
 
 
+@dataclass(frozen=True)
+class CommitSettings:
+    """When a body search stops searching and trains only on the body it recommends.
+
+    A search keeps moving the policy across bodies, and a policy that keeps meeting new bodies
+    learns none of them as well as one body trained throughout; committing turns the rest of
+    the budget into training on one body. The commit happens at the first block end in the
+    optimiser's phase where any rule that is set holds; the body is the optimiser's
+    recommendation then (what the run would report), kept to the end. Off unless set.
+    """
+
+    step: int | None = setting(
+        None, at_least(0, optional=True), "commit at the first block end from this step on."
+    )
+    fraction: float | None = setting(
+        None,
+        number_in(0.0, 1.0, optional=True),
+        "commit from this fraction of schedule.total_steps on (the first of step and fraction).",
+    )
+    spread: float | None = setting(
+        None,
+        number_in(0.0, 1.0, low_open=True, optional=True),
+        "commit once the optimiser's search distribution is narrower than this (its largest "
+        "standard deviation in the unit box; population optimisers only, e.g. cmaes).",
+    )
+
+    @property
+    def enabled(self) -> bool:
+        return self.step is not None or self.fraction is not None or self.spread is not None
+
+    def step_due(self, steps: int, total_steps: int) -> bool:
+        """Whether the step rule (``step`` or ``fraction``) holds at ``steps``."""
+        if self.step is not None and steps >= self.step:
+            return True
+        return self.fraction is not None and steps >= self.fraction * total_steps
+
+
 #: Rules of SAC's hyper-parameters (``coil.rl.sac.SACConfig`` is the agent's, declared there).
 SAC_RULES = {
     "batch_size": at_least(1),
@@ -278,6 +315,7 @@ class RunConfig:
     prior: PriorSettings = _section(PriorSettings)
     metric: MetricSettings = _section(MetricSettings)
     probe: ProbeSettings = _section(ProbeSettings)
+    commit: CommitSettings = _section(CommitSettings)
     # each component's own options (components.py); the method's are the ones in use
     gail: GAILSection = _component("gail")
     pwil: PWILSection = _component("pwil")
@@ -331,10 +369,13 @@ class RunConfig:
         ``"1e5"``); other values are taken as they are. Old keys (``optimizer.<name>``,
         ``rewarder.extra.<name>``) go to the selected method's sections. An unknown key lists
         the valid ones; a value of the wrong type or against its field's rule is refused.
-        This config is left unchanged.
+        Switching to a method with settings of its own (:attr:`coil.tasks.Method.settings`)
+        applies those first; the ones given here win. This config is left unchanged.
         """
         method = overrides.get("method", self.method)
         method = method if isinstance(method, str) else ""
+        if method != self.method and method in METHODS:  # a method's own settings, then these
+            overrides = {**METHODS[method].settings, **overrides}
         flat = flatten(migrate(nest(overrides), method, settings(RunConfig)))
         config = parse_settings(self, flat)
         check_rules(config, flat)

@@ -171,6 +171,11 @@ class MorphologyOptimizer(ABC):
         cands = self._probe_candidates(x, y, probe, q, np.random.default_rng(seed))
         return np.stack([self._inside(np.asarray(c, dtype=np.float64)) for c in cands])
 
+    def spread(self) -> float | None:
+        """How wide the search distribution still is (its largest standard deviation in the
+        unit box), for a commit rule; None for optimisers without one (the default)."""
+        return None
+
     def set_env_steps(self, steps: int) -> None:
         """Tell the optimiser how many environment steps have run (schedules use it).
 

@@ -1,7 +1,10 @@
 """Bayesian morphology optimisation (the paper's Algorithm 2).
 
 GP surrogate of y(ξ): BoTorch ``SingleTaskGP`` with a Matérn-5/2 ARD kernel (scaled) and a constant
-mean, hyper-parameters by maximising the exact marginal likelihood with L-BFGS
+mean (``gp="matern"``, the paper's), or with BoTorch's own default kernel and likelihood
+(``gp="default"``: an RBF ARD kernel whose lengthscale prior grows with the dimension, after
+Hvarfner et al. 2024, so that with a few dozen noisy scores the GP does not settle on ignoring
+most parameters), with hyper-parameters by maximising the exact marginal likelihood with L-BFGS
 (``fit_gpytorch_mll``). Inputs are mapped to the unit cube and outputs standardised, so one set of
 kernel settings suits every robot. Only the most recent ``window`` (200) points are used: the
 policy keeps improving, so old distances describe a worse policy and deserve less trust. Next ξ =
@@ -76,12 +79,14 @@ class BayesianOptimizer(MorphologyOptimizer):
         recommend: the best-ξ rule, one of ``box``, ``tried``, ``auto`` (see the module text).
         auto_threshold: observations (in the GP window) from which ``auto`` recommends like
             ``box`` (``None``: ``AUTO_PER_DIM`` × the number of morphology parameters).
+        gp: the kernel, ``matern`` (Matérn-5/2 ARD, scaled; the paper's) or ``default``
+            (BoTorch's default GP: dimension-scaled lengthscale priors).
     """
 
     name = "bo"
     # What the state holds: the settings (the GP is refitted from the history on resume).
     _SETTINGS = ("beta", "window", "num_restarts", "raw_samples", "maxiter", "fit_maxiter",
-                 "recommend", "auto_threshold")  # fmt: skip
+                 "recommend", "auto_threshold", "gp")  # fmt: skip
 
     def __init__(
         self,
@@ -95,8 +100,10 @@ class BayesianOptimizer(MorphologyOptimizer):
         fit_maxiter: int | None = None,
         recommend: str = "auto",
         auto_threshold: int | None = None,
+        gp: str = "matern",
     ) -> None:
         super().__init__(space, seed)
+        self.gp = check_gp(gp)
         self.window = at_least("window", window, 1)
         self.recommend = check_recommend(recommend)
         self.auto_threshold = check_auto_threshold(auto_threshold)
@@ -127,12 +134,13 @@ class BayesianOptimizer(MorphologyOptimizer):
         if self._cache is not None and self._cache[0] == key:
             return self._cache[1]
         train_y = torch.as_tensor(y, dtype=DTYPE).unsqueeze(-1)
+        kernel = {}  # gp="default": BoTorch's own kernel and priors
+        if self.gp == "matern":
+            kernel["covar_module"] = ScaleKernel(
+                MaternKernel(nu=2.5, ard_num_dims=train_x.shape[-1])
+            )
         model = SingleTaskGP(
-            train_x,
-            train_y,
-            covar_module=ScaleKernel(MaternKernel(nu=2.5, ard_num_dims=train_x.shape[-1])),
-            mean_module=mean(),
-            outcome_transform=Standardize(m=1),
+            train_x, train_y, mean_module=mean(), outcome_transform=Standardize(m=1), **kernel
         )
         mll = ExactMarginalLogLikelihood(model.likelihood, model)
         with torch.random.fork_rng():
@@ -273,6 +281,7 @@ class BayesianOptimizer(MorphologyOptimizer):
         # Checkpoints written before the option existed recommend like ``box``.
         self.recommend = check_recommend(state.get("recommend", "box"))
         self.auto_threshold = check_auto_threshold(state.get("auto_threshold"))
+        self.gp = check_gp(state.get("gp", "matern"))
         self._cache = None
 
 
@@ -294,6 +303,16 @@ def check_recommend(rule: str) -> str:
     if rule not in RECOMMEND_RULES:
         raise ValueError(f"recommend is {rule!r}; expected one of {', '.join(RECOMMEND_RULES)}")
     return rule
+
+
+GP_KINDS = ("matern", "default")
+
+
+def check_gp(kind: str) -> str:
+    """``kind`` if it names a GP of :class:`BayesianOptimizer`, else a ValueError naming them."""
+    if kind not in GP_KINDS:
+        raise ValueError(f"gp is {kind!r}; expected one of {', '.join(GP_KINDS)}")
+    return kind
 
 
 def check_auto_threshold(value: int | None) -> int | None:

@@ -6,7 +6,11 @@ told back once every member's ``y`` has appeared in the history. Every generatio
 told (the paper's "whole Ξ"); history entries that CMA did not ask for (the initial default body,
 warm-up morphologies) only serve to pick the starting mean.
 
-Search runs in the unit cube with ``bounds=[0, 1]`` and ``sigma0 = 0.3``. The sampler draws from
+Search runs in the unit cube with ``bounds=[0, 1]`` and ``sigma0 = 0.3``. The recommended body
+is, by ``recommend``, the best observed one (``best``) or the search distribution's mean
+(``mean``): with one noisy episode per body the lowest observed score is mostly luck, while the
+mean averages every generation's ranking. :meth:`CMAES.spread` tells a commit rule how far the
+distribution has narrowed. The sampler draws from
 its own seeded Generator (never numpy's global one), so replaying the told generations rebuilds the
 exact internal state: that is how :meth:`state_dict` avoids pickling the ``cma`` object.
 """
@@ -24,17 +28,33 @@ from coil.robots.morphology import MorphologySpace
 _MATCH_ATOL = 1e-8  # unit-cube distance under which a history ξ "is" an asked candidate
 
 
+RECOMMEND_RULES = ("best", "mean")
+
+
 class CMAES(MorphologyOptimizer):
-    """CMA-ES with population buffering; best = best observed morphology."""
+    """CMA-ES with population buffering.
+
+    Args:
+        popsize: candidates per generation (each scored by one block).
+        sigma0: initial step size in the unit cube.
+        recommend: ``best`` (the best observed body) or ``mean`` (the distribution's mean, once
+            a generation has been told; the best observed before).
+    """
 
     name = "cmaes"
 
     def __init__(
-        self, space: MorphologySpace, seed: int = 0, popsize: int = 5, sigma0: float = 0.3
+        self,
+        space: MorphologySpace,
+        seed: int = 0,
+        popsize: int = 5,
+        sigma0: float = 0.3,
+        recommend: str = "best",
     ) -> None:
         super().__init__(space, seed)
         self.popsize = at_least("popsize", popsize, 2)
         self.sigma0 = float(sigma0)
+        self.recommend = check_recommend(recommend)
         self._reset()
 
     def _reset(self) -> None:
@@ -108,9 +128,27 @@ class CMAES(MorphologyOptimizer):
         self._issued_at[i] = len(y)
         return self.space.from_unit(self._asked[i])
 
+    def _best(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        if self.recommend == "mean" and self._es is not None:
+            self._match(x, y)  # a generation complete in the history is told first (the next
+            self._tell_if_complete()  # proposal would tell it, the same way)
+        if self.recommend == "mean" and self._generations:
+            assert self._es is not None
+            mean = np.asarray(self._es.result.xfavorite, dtype=np.float64)  # phenotype: in bounds
+            return self.space.from_unit(np.clip(mean, 0.0, 1.0))
+        return super()._best(x, y)
+
+    def spread(self) -> float | None:
+        """The distribution's largest standard deviation in the unit cube (None before the
+        first generation was told)."""
+        if self._es is None or not self._generations:
+            return None
+        return float(np.max(self._es.result.stds))
+
     def _extra_state(self) -> dict[str, Any]:
         return {
             "popsize": self.popsize,
+            "recommend": self.recommend,
             "sigma0": self.sigma0,
             "x0": self._x0,
             "cma_seed": self._cma_seed,
@@ -123,6 +161,7 @@ class CMAES(MorphologyOptimizer):
     def _load_extra_state(self, state: dict[str, Any]) -> None:
         self.popsize = int(state["popsize"])
         self.sigma0 = float(state["sigma0"])
+        self.recommend = check_recommend(state.get("recommend", "best"))
         self._reset()
         if state["x0"] is None:
             return
@@ -142,3 +181,10 @@ class CMAES(MorphologyOptimizer):
             raise ValueError("CMA-ES state replay did not reproduce the stored population")
         self._values = [None if v is None else float(v) for v in state["values"]]
         self._issued_at = [None if v is None else int(v) for v in state["issued_at"]]
+
+
+def check_recommend(rule: str) -> str:
+    """``rule`` if it is a recommendation rule of CMA-ES, else a ValueError naming them."""
+    if rule not in RECOMMEND_RULES:
+        raise ValueError(f"recommend is {rule!r}; expected one of {', '.join(RECOMMEND_RULES)}")
+    return rule

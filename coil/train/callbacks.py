@@ -431,6 +431,8 @@ class RunFiles(Callback):
             y=y,
             measured=int(loop.state.history[-1][2]),
             **{f"xi_{n}": v for n, v in body.items()},
+            # 1 from the first block on the committed body: the commit point (commit.*)
+            **({"committed": int(st.committed is not None)} if loop.config.commit.enabled else {}),
         )
         self.logger.scalars(st.steps, "morphology", {"y": y, **body})
 

@@ -96,6 +96,7 @@ from coil.train.problem import Problem, deterministic
 RANDOM_ACTIONS, POLICY = "random actions", "policy"
 REWARDER_WARMUP, IMITATION = "rewarder warm-up", "imitation"
 RANDOM_MORPHOLOGIES, OPTIMISER, FIXED_BODY = "random morphologies", "optimiser", "fixed body"
+COMMITTED = "committed body"  # the search stopped: the recommended body to the end (commit.*)
 
 
 @dataclass
@@ -124,6 +125,9 @@ class LoopState:
     # probe observations in the optimiser's history (coil/train/probes.py): [[xi, y, after],
     # ...], after = blocks in ``history`` before them; empty without probes
     probes: list[list] = field(default_factory=list)
+    # the body the search committed to (commit.*) and the step it did; None: still searching
+    committed: list[float] | None = None
+    committed_at: int | None = None
 
 
 class CoImitation:
@@ -231,6 +235,9 @@ class CoImitation:
     def _body_phase(self, steps: int) -> str:
         if not self.method.adapts_morphology:
             return FIXED_BODY
+        st = self.state
+        if st.committed is not None and st.committed_at is not None and steps >= st.committed_at:
+            return COMMITTED
         warmup = self.config.schedule.morphology_warmup_steps
         return RANDOM_MORPHOLOGIES if steps < warmup else OPTIMISER
 
@@ -436,10 +443,14 @@ class CoImitation:
             return self.problem.start_body
         if body == RANDOM_MORPHOLOGIES:
             return self.space.sample(self.rng)
+        if body == COMMITTED:
+            return np.asarray(self.state.committed, dtype=np.float64)
         return self.optimizer.propose(self._history(), self._optimizer_context())
 
     def best_morphology(self) -> np.ndarray:
         """The body the run reports: the optimiser's recommendation from the history."""
+        if self.state.committed is not None:
+            return np.asarray(self.state.committed, dtype=np.float64)
         history = self._history()
         if not history or not self.method.adapts_morphology:
             return self.problem.start_body
@@ -633,7 +644,22 @@ class CoImitation:
             for row in rows:
                 self.callbacks.on_probe(self, row)
         with self.clock.section("morphology"):
-            self.state.xi = list(map(float, self._next_morphology()))
+            commit = self.config.commit
+            sched = self.config.schedule
+            searching = self.next_body_from_optimizer() and commit.enabled
+            steps_due = searching and commit.step_due(self.state.steps, sched.total_steps)
+            xi = None if steps_due else self._next_morphology()
+            spread = self.optimizer.spread() if searching and commit.spread is not None else None
+            if steps_due or (spread is not None and spread <= commit.spread):
+                xi = self._commit()
+            self.state.xi = list(map(float, xi))
+
+    def _commit(self) -> np.ndarray:
+        """Stop searching: the optimiser's recommendation now is the body to the end."""
+        xi = self.best_morphology()
+        self.state.committed = list(map(float, xi))
+        self.state.committed_at = self.state.steps
+        return xi
 
     def _score_morphology(self, xi: np.ndarray) -> None:
         """y(ξ) = mean distance of the block's episodes into the history (marked unmeasured when
@@ -695,6 +721,7 @@ class CoImitation:
             "demonstrations_baseline": self.baseline,
             "ground": self.config.metric.ground,
             "position_features": self.config.metric.positions,
+            **({"committed_at_steps": st.committed_at} if self.config.commit.enabled else {}),
             "distance_rule": self.problem.distance_rule(),
             "wall_s": round(st.wall_s, 1),
             "section_s": {name: round(s, 1) for name, s in st.section_s.items()},
