@@ -143,7 +143,10 @@ def _run(config: RunConfig, args: argparse.Namespace) -> int:
     out = Path(
         args.resume or args.out or f"runs/{_task_label(config)}/{config.method}/s{config.seed}"
     )
+    if args.demos:
+        check_encodable(args.demos, "--demos")
     if args.resume:
+        check_encodable(out, "--resume")
         refuse_if_live(out, "resume it")
         demos = run_demonstrations(out, args.demos)
     else:
@@ -179,8 +182,23 @@ def check_new_run_dir(out: Path, option: str = "--out") -> None:
     check_writable(out, option)
 
 
+def check_encodable(path: str | os.PathLike, option: str) -> None:
+    """Refuse a path that is not UTF-8 text (``$'runs/\\xff'``): JSON cannot hold it, so the run
+    would stop after its first files, in a directory nothing can resume."""
+    try:
+        os.fspath(path).encode("utf-8")
+    except UnicodeEncodeError:
+        shown = os.fsencode(path).decode("utf-8", "backslashreplace")
+        raise RunDirectoryError(
+            f"{option} {shown}: the path is not UTF-8 text (coil records paths in JSON); "
+            "choose a name of text characters"
+        ) from None
+
+
 def check_writable(out: Path, option: str) -> None:
-    """Refuse ``out`` if it cannot be created or written (checked before anything is)."""
+    """Refuse ``out`` if it cannot be created or written, or if its name is not text (checked
+    before anything is: the run writes its path into JSON files)."""
+    check_encodable(out, option)
     probe = out
     while not probe.exists():
         if probe.parent == probe:

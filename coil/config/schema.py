@@ -407,6 +407,7 @@ class RunConfig:
                 f"{where or 'configuration'}: expected a JSON object of settings, "
                 f"got {type(d).__name__}"
             )
+        d = {k: v for k, v in d.items() if k != "run"}  # a run's identity, not a setting
         try:
             return cls().with_overrides(flatten(d))
         except ValueError as exc:

@@ -46,7 +46,7 @@ import numpy as np
 from coil.demos.format import FORMAT, FORMAT_VERSION, Demonstrations, jsonable
 from coil.demos.recorder import features_of_states
 from coil.envs import make
-from coil.errors import CoilError, require_module
+from coil.errors import CoilError, one_line, quote, require_module
 from coil.markers import HEADING_AXES
 from coil.robots import MJCF_ENV_ID
 from coil.robots.mjcf import load_body
@@ -74,6 +74,7 @@ def export_minari(
     """Write ``demos`` as the local Minari dataset ``dataset_id`` (under ``MINARI_DATASETS_PATH``,
     default ``~/.minari/datasets``) and return it (a ``MinariDataset``)."""
     minari = _minari("coil demos export --minari")
+    check_dataset_id(dataset_id, Path(minari.storage.get_dataset_path()))
     missing = [k for k in ("observations", "actions", "rewards") if k not in demos.recorded]
     if missing:
         raise CoilError(
@@ -81,7 +82,7 @@ def export_minari(
             "or recorded before coil kept them); a Minari episode needs observations, actions "
             "and rewards: record the policy again (coil expert record)"
         )
-    if dataset_id in minari.list_local_datasets():
+    if dataset_id in _local_datasets(minari):
         raise FileExistsError(
             f"the Minari dataset {dataset_id!r} exists already under {_root()}; choose another "
             "name or version (…-v1)"
@@ -123,6 +124,38 @@ def export_minari(
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return minari.load_dataset(dataset_id)
+
+
+def check_dataset_id(dataset_id: str, root: Path, what: str = "--minari") -> None:
+    """Refuse a dataset id that Minari's own rule (``(namespace/)name-vN``) does not read, or
+    whose folder would lie outside the datasets root: such a folder breaks every later listing
+    of the local datasets, or lands anywhere (``../../x-v0``)."""
+    from minari.dataset.minari_dataset import parse_dataset_id
+
+    try:
+        _, _, version = parse_dataset_id(dataset_id)
+    except (ValueError, TypeError):  # Minari's regex, or no -vN (its int(None))
+        version = None
+    if version is None:
+        raise CoilError(
+            f"{what} {quote(dataset_id)}: not a Minari dataset id; expected "
+            "(namespace/)name-vN, of letters, digits, '-' and '_' (e.g. coil/cheetah3-expert-v0)"
+        )
+    where = (root / dataset_id).resolve()
+    if not where.is_relative_to(root.resolve()) or where == root.resolve():
+        raise CoilError(f"{what} {quote(dataset_id)}: its folder {where} is outside {root}")
+
+
+def _local_datasets(minari: Any) -> list[str]:
+    """Minari's local dataset ids; a folder it cannot read (an invalid name made by hand or by
+    an older coil) is one line naming the root, not Minari's traceback."""
+    try:
+        return list(minari.list_local_datasets())
+    except Exception as exc:  # Minari parses every folder's name and metadata
+        raise CoilError(
+            f"a folder under {_root()} (MINARI_DATASETS_PATH) is not a readable Minari dataset "
+            f"({one_line(exc)}); move it away"
+        ) from None
 
 
 @contextlib.contextmanager
@@ -237,8 +270,9 @@ def import_minari(
     (default: the dataset's coil env's, else ``world``).
     """
     minari = _minari("coil demos import")
-    if dataset_id not in minari.list_local_datasets():
-        known = ", ".join(sorted(minari.list_local_datasets())) or "none"
+    check_dataset_id(dataset_id, Path(minari.storage.get_dataset_path()), "dataset")
+    if dataset_id not in _local_datasets(minari):
+        known = ", ".join(sorted(_local_datasets(minari))) or "none"
         raise FileNotFoundError(
             f"no Minari dataset {dataset_id!r} under {_root()} (MINARI_DATASETS_PATH); "
             f"local datasets: {known}"

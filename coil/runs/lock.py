@@ -8,6 +8,12 @@ takes it. A second writer while the first lives is refused in one line naming th
 Readers (``evaluate``, ``plot``, ``video``) take no lock; :func:`live_writer` tells them whether
 someone writes the run now, so they can say they read an unfinished run.
 
+The writer also holds ``flock`` on the run directory itself (its own file descriptor), so
+deleting or replacing ``.coil.lock`` under a live writer lifts nothing: a second writer is
+refused by the directory's lock. Both are kernel locks of this machine; on a network filesystem
+(NFS, SMB) ``flock`` may be local to each client or missing, and then nothing but the pid and host
+written in the lock file protects a run from a writer on another machine.
+
 Within one process the lock is re-entrant (``coil demo`` holds it while it clears a previous
 demo and while the run it starts takes it again). The file is removed when the last holder
 releases it; an acquirer checks that the file it locked is still the one at the path, so removal
@@ -32,7 +38,7 @@ LOCK_NAME = ".coil.lock"
 #: How long a writer waits for a lock that a reader may be probing for an instant.
 WAIT_S = 0.5
 
-_HELD: dict[str, list[int]] = {}  # real path of the directory -> [fd, holders in this process]
+_HELD: dict[str, list[int]] = {}  # real path of the directory -> [fd, holders, directory fd]
 
 
 def _key(directory: Path) -> str:
@@ -57,6 +63,35 @@ def _read_info(fd: int) -> dict[str, Any] | None:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return None
     return info if isinstance(info, dict) else None
+
+
+def _read_info_at(path: Path) -> dict[str, Any] | None:
+    """What the lock file at ``path`` says (None: no file, or nothing readable in it)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        return _read_info(fd)
+    finally:
+        os.close(fd)
+
+
+def _directory_locked(directory: Path) -> bool:
+    """Whether another process holds ``directory``'s own lock (an instant's shared probe)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)  # closing drops the probe's lock
+    return False
 
 
 def _pid_alive(pid: Any) -> bool:
@@ -102,18 +137,13 @@ class RunLock:
             self._held = True
             return self
         self.directory.mkdir(parents=True, exist_ok=True)
-        for _ in range(10):
-            fd = _open(self.path, os.O_RDWR | os.O_CREAT)
-            try:
-                previous = self._lock(fd)
-                if self._same_file(fd):
-                    break
-            except BaseException:
-                os.close(fd)
-                raise
-            os.close(fd)  # removed or replaced by its last holder meanwhile: try again
-        else:
-            raise RunDirectoryError(f"{self.path}: could not take the lock (it keeps changing)")
+        held_dir = self._lock_directory()
+        try:
+            fd, previous = self._take_file()
+        except BaseException:
+            if held_dir is not None:
+                os.close(held_dir)
+            raise
         if previous:
             print(
                 f"coil: taking over the stale lock of {self.directory}: its writer "
@@ -128,9 +158,48 @@ class RunLock:
         }
         os.ftruncate(fd, 0)
         os.pwrite(fd, json.dumps(info).encode(), 0)
-        _HELD[key] = [fd, 1]
+        _HELD[key] = [fd, 1, -1 if held_dir is None else held_dir]
         self._held = True
         return self
+
+    def _lock_directory(self) -> int | None:
+        """``flock`` the directory's own descriptor (None where the filesystem has no locks):
+        a writer that deleted or replaced the lock file still finds the directory locked."""
+        fd = os.open(self.directory, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+        deadline = time.monotonic() + WAIT_S
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                return fd
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    os.close(fd)
+                    info = _read_info_at(self.path)
+                    raise RunDirectoryError(
+                        f"{self.directory} is in use: {_describe(info)} is writing there (it "
+                        "holds the directory's lock); one writer per run directory (wait for it "
+                        "to end, or stop it)"
+                    ) from None
+                time.sleep(0.05)
+            except OSError as exc:
+                os.close(fd)
+                if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EBADF):
+                    raise
+                return None
+
+    def _take_file(self) -> tuple[int, dict[str, Any] | None]:
+        """The lock file, open and locked, and what a previous, dead writer left in it."""
+        for _ in range(10):
+            fd = _open(self.path, os.O_RDWR | os.O_CREAT)
+            try:
+                previous = self._lock(fd)
+                if self._same_file(fd):
+                    return fd, previous
+            except BaseException:
+                os.close(fd)
+                raise
+            os.close(fd)  # removed or replaced by its last holder meanwhile: try again
+        raise RunDirectoryError(f"{self.path}: could not take the lock (it keeps changing)")
 
     def _lock(self, fd: int) -> dict[str, Any] | None:
         """flock ``fd`` (waiting :data:`WAIT_S` for a reader's probe); returns what a previous,
@@ -187,6 +256,8 @@ class RunLock:
         except OSError:
             pass
         os.close(entry[0])
+        if entry[2] >= 0:
+            os.close(entry[2])  # the directory's lock goes with its descriptor
 
     def __enter__(self) -> RunLock:
         return self.acquire()
@@ -205,6 +276,8 @@ def live_writer(directory: str | os.PathLike) -> dict[str, Any] | None:
     if key in _HELD:
         return _read_info(_HELD[key][0]) or {"pid": os.getpid()}
     path = directory / LOCK_NAME
+    if _directory_locked(directory):  # its lock file may be gone: the directory's lock is not
+        return _read_info_at(path) or {}
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
     except OSError:

@@ -41,6 +41,7 @@ from typing import Any
 from coil.demos.format import Demonstrations
 from coil.errors import IntegrityError, RunDirectoryError
 from coil.io import json_bytes, read_json_object, sha256_bytes, sha256_file, write_bytes_atomic
+from coil.runs.identity import named_demonstrations
 from coil.tasks import SHIPPED_DEMOS
 
 MANIFEST = "manifest.json"
@@ -324,6 +325,10 @@ def run_demonstrations(
     """
     manifest = Manifest.read(run_dir)
     record = manifest.data.get("demonstrations")
+    if record is None:  # no manifest (--unverified): the file config.json names, never another
+        known, named = named_demonstrations(run_dir)
+        if known and named is not None:
+            record = named
     if record is None or not record.get("path"):
         return Demonstrations.load(explicit) if explicit else None
     recorded, sha = record["path"], record["sha256"]
@@ -378,8 +383,18 @@ def _check_recorded_file(
 
 
 def check_demonstrations(run_dir: str | os.PathLike, demos: Any) -> None:
-    """Refuse ``demos`` (as the run selected them) if their content differs from the record."""
+    """Refuse ``demos`` (as the run selected them) if their content differs from the record
+    (the manifest's; without one, the file ``config.json`` names)."""
     record = Manifest.read(run_dir).data.get("demonstrations")
+    if record is None:
+        known, named = named_demonstrations(run_dir)
+        source = getattr(demos, "source", None) or {}
+        if known and (named or {}).get("sha256") != source.get("sha256"):
+            what = named["path"] if named else "demonstrations built in memory (the task's)"
+            raise IntegrityError(
+                f"{run_dir} trained on {what}, not on these demonstrations; refusing to mix "
+                "them (pass --demos with the file it trained on)"
+            )
     if record and record.get("content_hash") and demos.content_hash() != record["content_hash"]:
         where = record.get("path") or "the task's demonstrations"
         raise IntegrityError(
@@ -388,13 +403,17 @@ def check_demonstrations(run_dir: str | os.PathLike, demos: Any) -> None:
         )
 
 
-def record_run_start(run_dir: str | os.PathLike, demos: Any, config: bytes) -> None:
-    """Record ``config.json`` (its bytes, written after) and the demonstrations at the start of
-    a fresh run: the manifest comes first, so a run directory with a config.json always has
-    one."""
+def record_run_start(
+    run_dir: str | os.PathLike, demos: Any, config: bytes, run_id: str | None = None
+) -> None:
+    """Record ``config.json`` (its bytes, written after), the run's id and the demonstrations
+    at the start of a fresh run: the manifest comes first, so a run directory with a
+    config.json always has one."""
     manifest = Manifest.read(run_dir)
     manifest.record_bytes("config.json", config)
     manifest.data["demonstrations"] = demonstrations_record(demos, run_dir)
+    if run_id is not None:
+        manifest.data["run_id"] = run_id
     manifest.write()
 
 

@@ -39,6 +39,7 @@ import dataclasses
 import json
 import math
 import os
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -68,12 +69,21 @@ from coil.metrics.background import BackgroundScores, EpisodeDistances
 from coil.morpho import OptimizerContext, make_optimizer
 from coil.rl.replay import ReplayBuffer
 from coil.rl.sac import SAC
-from coil.runs.checkpoint import open_checkpoint, state_bytes, write_checkpoint
+from coil.runs.checkpoint import has_checkpoint, open_checkpoint, state_bytes, write_checkpoint
+from coil.runs.identity import (
+    check_checkpoint,
+    checkpoint_record,
+    config_bytes,
+    new_identity,
+    read_identity,
+    settings_digest,
+)
 from coil.runs.lock import RunLock
 from coil.runs.manifest import (
     RUN_NAMES,
     check_demonstrations,
     check_run_entries,
+    clear_run_files,
     record_run_files,
     record_run_start,
     remove_stale_temporaries,
@@ -475,6 +485,8 @@ class CoImitation:
                 self._lock.release()
 
     _lock: RunLock | None = None  # held while the run writes its directory
+    _identity: dict[str, Any] | None = None  # config.json's "run": id, demonstrations
+    _digest: str | None = None  # of the settings in config.json (checkpoints record it)
 
     def _run(self, resume: bool) -> dict[str, Any]:
         """The run itself; :meth:`run` releases the lock that :meth:`_prepare` takes."""
@@ -582,6 +594,14 @@ class CoImitation:
         self._lock = RunLock(self.dir).acquire()  # creates the directory; one writer at a time
         check_run_entries(self.dir, "resume the run" if resume else "start a run there")
         remove_stale_temporaries(self.dir)  # of writes a kill cut short
+        if resume and not has_checkpoint(self.dir) and not (self.dir / "summary.json").exists():
+            print(
+                f"coil: {self.dir} has no checkpoint yet (it stopped before its first); "
+                "starting it again from scratch in place, with its settings",
+                file=sys.stderr,
+            )
+            clear_run_files(self.dir)
+            resume = self.resumed = False
         if resume:
             self.load_checkpoint()
             return
@@ -591,8 +611,10 @@ class CoImitation:
                 f"{self.dir} already holds a run ({held[0]}); use --resume to continue "
                 "it or choose another --out"
             )
-        config = json.dumps(self.config.to_dict(), indent=2).encode()  # as RunConfig.save
-        record_run_start(self.dir, self.demos, config)  # the manifest first, then the file
+        self._identity = new_identity(self.demos, self.dir)  # the run's id: see runs/identity
+        config = config_bytes(self.config.to_dict(), self._identity)  # as RunConfig.save, + id
+        self._digest = settings_digest(json.loads(config))
+        record_run_start(self.dir, self.demos, config, self._identity["id"])  # manifest first
         write_bytes_atomic(self.dir / "config.json", config)
         self.pretrain()
 
@@ -748,19 +770,25 @@ class CoImitation:
         """Write ``checkpoint/`` atomically (see :mod:`coil.runs.checkpoint`)."""
         with self.clock.section("checkpoint"):
             rng = {"loop": self.rng.bit_generator.state, "torch": torch.get_rng_state().tolist()}
+            if self._digest is None:  # a resumed run: who it is, from its config.json
+                self._identity, self._digest = read_identity(self.dir)
+            writer = checkpoint_record(self._identity, self._digest)
             state = {"loop": self.state.__dict__, "optimizer": self.optimizer.state_dict(),
-                     "rng": rng, "env_np_random": None}  # fmt: skip
+                     "rng": rng, "env_np_random": None, "run": writer}  # fmt: skip
             write_checkpoint(self.dir, {
                 "agent.pt": self._agent_bytes(),
                 "rewarder.pt": torch_bytes(self.rewarder.state_dict()),
                 "replay.npz": npz_bytes(self.replay.state_dict()),
                 "state.json": state_bytes(state),
-            })  # fmt: skip
+            }, writer)  # fmt: skip
         self.callbacks.on_checkpoint(self)
 
     def load_checkpoint(self) -> None:
         """Restore the newest checkpoint, every file verified against its manifest first."""
-        source, state = open_checkpoint(self.dir)
+        self._identity, self._digest = read_identity(self.dir)
+        source, state = open_checkpoint(  # another run's checkpoint is refused by name
+            self.dir, lambda src, rec: check_checkpoint(src, rec, self._identity, self._digest)
+        )
         for name, restore in (
             ("agent.pt", lambda p: self.agent.load_state_dict(load_torch(p, self.agent.device))),
             ("rewarder.pt",
