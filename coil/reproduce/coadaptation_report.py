@@ -24,7 +24,12 @@ from matplotlib.axes import Axes
 
 from coil.reproduce.claims import Stat, below_verdict, body_of, crossover, number
 from coil.reproduce.collect import labelled_runs
-from coil.reproduce.figures import morphology_best_figure, reference_line, save_png
+from coil.reproduce.figures import (
+    BODIES_TITLE,
+    morphology_best_figure,
+    reference_line,
+    save_png,
+)
 from coil.results.plots import RunRecord, distance_figure
 from coil.train.sweep import RunSpec
 
@@ -130,7 +135,7 @@ def study_figures(
         chosen = _of(runs, label)
         if chosen:
             fig = morphology_best_figure(chosen, TASK)
-            fig.suptitle(f"{TASK}, {label}: the body evaluated (lines) and proposed (dots)")
+            fig.suptitle(f"{TASK}, {label}: {BODIES_TITLE}", fontsize=10)
             written.append(save_png(fig, folder / f"bodies_{label}.png"))
     return written
 
@@ -201,8 +206,8 @@ def study_claims(runs: Sequence[RunRecord]) -> list[dict[str, str]]:
             "claim": f"2to3 at {end}k: {claim} (each run's own {end}k evaluation, "
             "`coadaptation.md`)",
             "W1": f"coil {coil.text()}; {other} {against.text()}",
-            "box": box,
-            "tried": tried,
+            "box": f"coil {box}",  # the columns' numbers are coil's: say so, as the W1 column
+            "tried": f"coil {tried}",
             "W2sq": "",
             "verdict": verdict,
         }

@@ -113,6 +113,13 @@ def morphology_best_figure(runs: Sequence[RunRecord], task: str) -> Figure:
     return fig
 
 
+#: What a body figure's lines and dots are (the legend's "best so far" and "proposed"): the
+#: title of the studies' per-method body figures, after the task and the method.
+BODIES_TITLE = (
+    "best body so far (lines: the body each evaluation scored) and proposed bodies (dots)"
+)
+
+
 def morphology_figures(runs: Sequence[RunRecord], folder: Path) -> list[Path]:
     written = []
     for task in PAPER_TASKS:

@@ -37,7 +37,7 @@ from coil.reproduce.coadaptation_report import (
     stat_at,
 )
 from coil.reproduce.collect import labelled_runs
-from coil.reproduce.figures import morphology_best_figure, save_png
+from coil.reproduce.figures import BODIES_TITLE, morphology_best_figure, save_png
 from coil.results.plots import RunRecord, distance_figure
 from coil.runs.rundir import RunDir
 from coil.train.sweep import RunSpec
@@ -159,7 +159,7 @@ def probe_figures(
     ceiling_and_demonstrator_lines(fig.axes[0], study, check)
     written = [save_png(fig, folder / "distance.png")]
     fig = morphology_best_figure(sorted(probe_runs, key=lambda r: r.seed), TASK)
-    fig.suptitle(f"{TASK}, {METHOD}: the body evaluated (lines) and proposed (dots)")
+    fig.suptitle(f"{TASK}, {METHOD}: {BODIES_TITLE}", fontsize=10)
     written.append(save_png(fig, folder / f"bodies_{METHOD}.png"))
     return written
 
@@ -222,8 +222,8 @@ def probe_claim(
         "claim": f"2to3 at 60k: coil-probe within {GOAL_GAP} of sail on the demonstrator-like "
         "body (each run's own 60k evaluation, `probes.md`)",
         "W1": f"coil-probe {probe.text()}; ceiling {ceiling.text()}",
-        "box": box,
-        "tried": tried,
+        "box": f"{METHOD} {box}",  # the columns' numbers are coil-probe's: say so
+        "tried": f"{METHOD} {tried}",
         "W2sq": "",
         "verdict": goal_verdict(probe, ceiling),
     }

@@ -297,6 +297,20 @@ def _refit_on(runs: Sequence[RunRecord]) -> str:
     return " or ".join(f"`{w}`" for w in sorted(where or {"morphologies.csv"}))
 
 
+def _reported_by(runs: Sequence[RunRecord]) -> str:
+    """Which of the two bodies each coil run reports (``summary.json``), from the runs."""
+    kinds: dict[str, list[str]] = {"box": [], "tried": []}
+    for r in sorted(runs, key=lambda r: (r.task, r.seed)):
+        if reported_key(r) in kinds:
+            kinds[reported_key(r)].append(f"{r.task} {r.method} s{r.seed}")
+    said = [
+        f"{', '.join(names)} {'reports its' if len(names) == 1 else 'report their'} {kind} body"
+        for kind, names in kinds.items()
+        if names
+    ]
+    return "Reported (`summary.json`): " + "; ".join(said) + "." if said else ""
+
+
 def _runs_lines(runs: Sequence[RunRecord]) -> list[str]:
     return [
         "## Runs",
@@ -311,8 +325,8 @@ def _runs_lines(runs: Sequence[RunRecord]) -> list[str]:
         "## Recommended body: box against tried (coil runs)",
         "",
         "The same final policy, 10 deterministic episodes on each body. Box: BO's GP-mean "
-        "minimiser over the box (what the run reports). Tried: the tried body with the lowest GP "
-        f"mean (the GP refitted on {_refit_on(runs)}).",
+        "minimiser over the box. Tried: the tried body with the lowest GP mean (the GP refitted "
+        f"on {_refit_on(runs)}). {_reported_by(runs)}",
         "",
         *recommendation_rows(runs),
         "",
