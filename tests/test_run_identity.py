@@ -114,6 +114,17 @@ def test_a_run_stopped_before_its_first_checkpoint_restarts_in_place(copy, capsy
     _same_run(copy / "run", out)
 
 
+def test_a_start_cut_short_before_its_config_json_starts_again(copy, capsys):
+    out = copy / "cut"  # a full disk or a kill between the manifest and config.json
+    log = copy / "cut.log"
+    assert wait(spawn(train(copy, "cut"), log, Hook([out / "config.json"], 1, "kill"))) == -9
+    assert (out / "manifest.json").exists() and not (out / "config.json").exists()
+    capsys.readouterr()
+    assert main(train(copy, "cut")) == 0
+    assert "a start cut short before its config.json" in capsys.readouterr().err
+    _same_run(copy / "run", out)
+
+
 def test_an_out_that_is_not_text_is_refused_before_anything_is_written(copy, capsys):
     bad = os.fsdecode(b"runs-\xff\xfe")
     before = snapshot(copy)

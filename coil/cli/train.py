@@ -27,7 +27,7 @@ from coil.demos.format import Demonstrations
 from coil.errors import RunDirectoryError
 from coil.robots.mjcf import load_body, resolve_mjcf
 from coil.runs.lock import refuse_if_live
-from coil.runs.manifest import RUN_MARKERS, run_demonstrations
+from coil.runs.manifest import RUN_MARKERS, run_demonstrations, start_cut_short
 from coil.tasks import BODY_TASK_SEPARATOR, METHODS, TASKS
 
 # The training loop is imported only by the commands that run it: ``coil --help`` builds every
@@ -174,7 +174,7 @@ def check_new_run_dir(out: Path, option: str = "--out") -> None:
         raise RunDirectoryError(f"{option} {out} is a file, not a directory")
     refuse_if_live(out, "start a run there")
     held = [m for m in RUN_MARKERS if (out / m).exists() or (out / m).is_symlink()]
-    if held:
+    if held and not start_cut_short(out):  # a start cut short before config.json: cleared
         raise RunDirectoryError(
             f"{option} {out} already holds a run ({held[0]}); use --resume {out} to continue "
             "it, or choose another --out"

@@ -70,6 +70,15 @@ RUN_MARKERS = ("config.json", "manifest.json", "checkpoint", "summary.json", "po
 RUN_NAMES = (*RUN_FILES, *RUN_DIRS)
 
 
+def start_cut_short(directory: str | os.PathLike) -> bool:
+    """Whether ``directory`` holds only what a run's start writes before its ``config.json``
+    (the manifest): a start cut short there (a full disk, a kill), which a new start may
+    clear, as nothing of a run is in it yet."""
+    directory = Path(directory)
+    present = {n for n in RUN_NAMES if (directory / n).exists() or (directory / n).is_symlink()}
+    return bool(present) and present <= {"manifest.json"}
+
+
 def check_run_entries(directory: str | os.PathLike, action: str = "write there") -> None:
     """Refuse ``directory`` if one of a run's own names in it is a symbolic link (coil would
     write, rewrite or remove through it, perhaps outside the run) or not the kind of entry a run

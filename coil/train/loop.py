@@ -87,6 +87,7 @@ from coil.runs.manifest import (
     record_run_files,
     record_run_start,
     remove_stale_temporaries,
+    start_cut_short,
 )
 from coil.runs.rundir import RunDir, merged_history
 from coil.tasks import Method, get_method
@@ -605,6 +606,10 @@ class CoImitation:
         if resume:
             self.load_checkpoint()
             return
+        if start_cut_short(self.dir):  # only a manifest: a start cut short before config.json
+            print(f"coil: {self.dir} holds a start cut short before its config.json; starting "
+                  "again", file=sys.stderr)  # fmt: skip
+            clear_run_files(self.dir)
         held = [m for m in RUN_NAMES if (self.dir / m).exists()]  # a fresh run: none of them
         if held:
             raise RunDirectoryError(
