@@ -262,16 +262,19 @@ class _Reader:
             raise self.fail(f"{where}{key}", "a non-empty list of names", value)
         return tuple(value)
 
-    def pair(self, data: dict, key: str, where: str) -> tuple[float, float]:
+    def pair(self, data: dict, key: str, where: str, finite: bool = False) -> tuple[float, float]:
+        """``[low, high]`` with low < high; ``finite``: no ±inf (a parameter's bounds; a task's
+        ranges may be open-ended, as Hopper-v5's ``[0.7, inf]`` and Ant-v5's ``[-inf, inf]``)."""
         value = data.get(key)
         if (
             not isinstance(value, list)
             or len(value) != 2
             or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
-            or not all(np.isfinite(v) for v in value)
+            or (finite and not all(np.isfinite(v) for v in value))
             or not value[0] < value[1]
         ):
-            raise self.fail(f"{where}{key}", "[low, high], finite, with low < high", value)
+            expected = "[low, high]" + (", finite," if finite else "") + " with low < high"
+            raise self.fail(f"{where}{key}", expected, value)
         return float(value[0]), float(value[1])
 
 
@@ -585,7 +588,7 @@ def _parse_parameter(
         if kind == "lengthen" and int(find_element(spec, "geom", g).type) not in _LENGTH_TYPES:
             raise r.fail(f"{where}lengthen", "capsule or cylinder geoms", g)
     move = _parse_move(r, spec, p, where, geoms)
-    lower, upper = r.pair(p, "bounds", where)
+    lower, upper = r.pair(p, "bounds", where, finite=True)
     if kind == "lengthen":
         model = spec.compile()
         natural = 2.0 * float(model.geom_size[find_element(spec, "geom", geoms[0]).id, 1])
