@@ -76,7 +76,7 @@ def test_during_a_phase_that_ends_before_the_run_the_time_left_in_it_is_given():
         bar.on_step(loop)
     line = stream.getvalue().splitlines()[-1]
     assert "phase random actions" in line and "1000.0 steps/s" in line
-    assert "0:00:01 left in it" in line and "ETA unknown until the next phase's rate" in line
+    assert "ends in 0:00:01, run ETA after it" in line
 
 
 def test_the_co_imitation_loops_phases_follow_its_schedule():

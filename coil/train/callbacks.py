@@ -209,10 +209,10 @@ class ProgressBar(Callback):
     loop's ``progress_phase()``, where it has one): steps cost differently in each (random
     actions take no update; SAC's take one each), so a rate averaged over the run is far off
     after a phase change. While a phase that ends before the run does is under way, the time
-    left in it is known but not the run's. The bar's note (the loop's ``episode_note``) is cut
-    at its end to keep the line within the terminal's width. ``stream`` (default ``sys.stderr``
-    when the run starts), ``clock`` and ``columns`` (default: the terminal's) are there for
-    tests.
+    left in it is known but not the run's (``ends in 0:00:05, run ETA after it``). The bar's
+    note (the loop's ``episode_note``) is cut at its end to keep the line within the terminal's
+    width. ``stream`` (default ``sys.stderr`` when the run starts), ``clock`` and ``columns``
+    (default: the terminal's) are there for tests.
     """
 
     def __init__(
@@ -303,17 +303,16 @@ class ProgressBar(Callback):
 
     def _eta(self, loop: Loop, now: float) -> str:
         """The phase, its rate and the time left: ``phase imitation, 8.0 steps/s, ETA 0:01:55``
-        (a phase that ends before the run: the time left in it)."""
+        (a phase that ends before the run: the time left in it, the run's ETA once the next
+        phase's rate is known)."""
         phase, end = _phase(loop)
         st, total, rate = loop.state, loop.total_steps, self._rate(loop, now)
         named = "" if phase is None else f"phase {phase}, "
         if rate <= 0:
             return f"{named}ETA unknown"
-        if end is not None and st.steps < end < total:
-            return (
-                f"{named}{rate:.1f} steps/s, {duration((end - st.steps) / rate)} left in it, "
-                "ETA unknown until the next phase's rate"
-            )
+        if end is not None and st.steps < end < total:  # short: it shares a bar's line
+            left = duration((end - st.steps) / rate)
+            return f"{named}{rate:.1f} steps/s, ends in {left}, run ETA after it"
         return f"{named}{rate:.1f} steps/s, ETA {duration((total - st.steps) / rate)}"
 
     # ------------------------------------------------------------------ what is written
