@@ -443,3 +443,17 @@ def test_a_search_without_bo_reports_its_best_body(tmp_path):
     bodies = recommend.recommended_bodies(run)
     assert set(bodies) == {"reported", "default"}
     assert bodies["reported"]["reported"] and not bodies["default"]["reported"]
+
+
+def test_the_results_folder_is_an_argument(repro, tmp_path):
+    """``results`` names the folder of every study (``coil reproduce --results``): the runs and
+    the report are the reproduction's folders in it, and no checkout path is built in."""
+    results = tmp_path / "elsewhere"
+    (results / "reproduction").mkdir(parents=True)
+    repro.rename(results / "reproduction" / "cheetah")
+    result = pipeline.reproduce("cheetah", results=results, figures_only=True, log=lambda s: None)
+    assert len(result["finished"]) == 7
+    assert "coil 0.400 ± 0.082 (n=3)" in (results / "reproduction.md").read_text()
+    assert (results / "reproduction" / "fig5a_2to3.png").is_file()
+    for rep in rp.REPRODUCTIONS.values():
+        assert not any(str(p).startswith("docs") for p in (rep.out, rep.docs, rep.checks or "."))
