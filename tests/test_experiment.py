@@ -215,7 +215,10 @@ def _assert_same_outputs(full: Path, cut: Path, n_episodes: int) -> None:
         assert a, name
         assert a == _csv_without_wall(cut / f"{name}.csv"), name
     for name in ("final_morphology.json", "config.json"):
-        assert json.loads((full / name).read_text()) == json.loads((cut / name).read_text()), name
+        a, b = (json.loads((d / name).read_text()) for d in (full, cut))
+        if name == "config.json":  # each run has its own id; the settings and demos are equal
+            a, b = ({**c, "run": {**c["run"], "id": None}} for c in (a, b))
+        assert a == b, name
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (full, cut))
     assert {k: v for k, v in sa.items() if k not in WALL_SUMMARY} == {
         k: v for k, v in sb.items() if k not in WALL_SUMMARY
