@@ -59,8 +59,9 @@ def _training(out, total: int, terminate: bool = False, **options) -> ExpertTrai
 def test_terminal_steps_are_stored_as_done_and_truncated_ones_are_not(tmp_path, terminate):
     training = _training(tmp_path / "run", 23, terminate)
     run = training.run()
-    assert (run.steps, run.episodes, run.returns) == (25, 5, [5.0] * 5)  # whole episodes
-    assert training.agent.num_updates == 25 - 10 + 1  # one per step from start_steps on
+    # the budget: the fifth episode ends at step 23, as a time limit ends one
+    assert (run.steps, run.episodes, run.returns) == (23, 5, [5.0] * 4 + [3.0])
+    assert training.agent.num_updates == 23 - 10 + 1  # one per step from start_steps on
     replay = training.replay
     obs, done = replay.field("obs"), replay.field("done")
     assert done.tolist() == [float(terminate and t == 4) for t in obs[:, 0]]
@@ -68,7 +69,8 @@ def test_terminal_steps_are_stored_as_done_and_truncated_ones_are_not(tmp_path, 
     assert np.all(np.abs(replay.field("action")) <= 1.0)  # the replay keeps SAC's [-1, 1]
     rows = read_table(tmp_path / "run" / "episodes.csv")
     assert [(r["episode"], r["steps"], r["return"], r["length"]) for r in rows] == [
-        (str(i), str(5 * i), "5.00", "5") for i in range(1, 6)
+        *((str(i), str(5 * i), "5.00", "5") for i in range(1, 5)),
+        ("5", "23", "3.00", "3"),
     ]
     assert (tmp_path / "run" / "expert_countdown.pt").exists()
     assert not (tmp_path / "run" / ".coil.lock").exists()  # released

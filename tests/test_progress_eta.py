@@ -6,11 +6,17 @@ from __future__ import annotations
 
 import io
 import re
+import time
+from pathlib import Path
 from types import SimpleNamespace
+
+import pytest
 
 from coil.train.callbacks import ProgressBar
 from coil.train.expert import ExpertTraining
 from coil.train.loop import CoImitation
+
+HOPPER = str(Path(__file__).resolve().parents[1] / "examples" / "hopper" / "hopper.toml")
 
 
 class Clock:
@@ -95,3 +101,42 @@ def test_the_co_imitation_loops_phases_follow_its_schedule():
         20_000: ("imitation", None),
         1_000_000: ("imitation", None),
     }
+
+
+class _Timed(io.StringIO):
+    """A log that notes when each line was written, in this process's CPU seconds (the run's
+    own work: other processes on the machine slow the wall clock unevenly)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.lines: list[tuple[float, str]] = []
+
+    def write(self, text: str) -> int:
+        self.lines.append((time.process_time(), text))
+        return super().write(text)
+
+
+@pytest.mark.slow
+def test_a_real_experts_eta_is_within_a_quarter_of_the_time_left(tmp_path):
+    """Measured on a run: a hopper expert's 400 random-action steps, then 800 SAC steps, the bar
+    and the log on the process's CPU clock (the estimator's input and its target alike)."""
+    from coil.train.expert import expert_env
+
+    env = expert_env(HOPPER)
+    training = ExpertTraining(env, "hopper", tmp_path / "run", 1200, start_steps=400)
+    log = _Timed()
+    bars = training.callbacks.callbacks
+    bars[[isinstance(cb, ProgressBar) for cb in bars].index(True)] = ProgressBar(
+        stream=log, interval_s=1.0, clock=time.process_time, headline="return"
+    )
+    training.run()
+    end = log.lines[-1][0]
+    checked = 0
+    for at, line in log.lines[:-1]:
+        eta = re.search(r"phase SAC updates, .* ETA (\d+:\d\d:\d\d)", line)
+        if eta is None or end - at < 4.0:
+            continue
+        left = end - at
+        assert abs(_seconds(eta.group(1)) - left) <= 0.25 * left + 1.0, (line, left)
+        checked += 1
+    assert checked >= 2, log.getvalue()
