@@ -57,7 +57,7 @@ def test_a_deleted_lock_file_does_not_admit_a_second_writer(copy, capsys):
     try:
         (out / ".coil.lock").unlink()
         assert live_writer(out) is not None  # the directory's own lock says so
-        one_line(capsys, resume(copy, "live"), f"{out} is in use")
+        one_line(capsys, resume(copy, "live"), f"{out} is in use", ".coil.lock was removed")
     finally:
         go.write_text("")
     assert wait(writer) == 0, (copy / "live.log").read_text()[-2000:]
@@ -98,6 +98,20 @@ def test_another_runs_checkpoint_is_refused_by_name(copy, capsys):
         f"belongs to run {other_id}",
     )
     assert snapshot(copy) == before
+
+
+def test_a_checkpoint_written_under_other_settings_is_refused(copy, capsys):
+    from coil.runs.manifest import Manifest
+
+    run = copy / "run"
+    config = json.loads((run / "config.json").read_text())
+    config["sac"]["lr"] = 0.5  # edited, and the manifest made to agree: only the id still does
+    (run / "config.json").write_text(json.dumps(config, indent=2))
+    manifest = Manifest.read(run)
+    manifest.record("config.json")
+    manifest.write()
+    more = ["--steps", str(7 * EPISODE)]
+    one_line(capsys, resume(copy, "run", *more), "run/checkpoint", "under other settings")
 
 
 def test_a_run_stopped_before_its_first_checkpoint_restarts_in_place(copy, capsys):

@@ -49,6 +49,8 @@ def _describe(info: dict[str, Any] | None) -> str:
     """``coil train (pid 123 on host box, since <started>)`` from a lock's content."""
     if not info:
         return "another coil process"
+    if info.get("lock_file") == "removed":
+        return f"another coil process (its {LOCK_NAME} was removed; the directory's own lock holds)"
     what = info.get("command") or "coil"
     return (
         f"{what} (pid {info.get('pid', '?')} on host {info.get('host', '?')}, since "
@@ -174,7 +176,7 @@ class RunLock:
             except BlockingIOError:
                 if time.monotonic() > deadline:
                     os.close(fd)
-                    info = _read_info_at(self.path)
+                    info = _read_info_at(self.path) or {"lock_file": "removed"}
                     raise RunDirectoryError(
                         f"{self.directory} is in use: {_describe(info)} is writing there (it "
                         "holds the directory's lock); one writer per run directory (wait for it "
@@ -277,7 +279,7 @@ def live_writer(directory: str | os.PathLike) -> dict[str, Any] | None:
         return _read_info(_HELD[key][0]) or {"pid": os.getpid()}
     path = directory / LOCK_NAME
     if _directory_locked(directory):  # its lock file may be gone: the directory's lock is not
-        return _read_info_at(path) or {}
+        return _read_info_at(path) or {"lock_file": "removed"}
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
     except OSError:
