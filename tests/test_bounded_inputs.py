@@ -255,6 +255,12 @@ def test_settings_with_physical_sense_are_bounded(box, tmp_path, value, fragment
     assert not (tmp_path / "run").exists()
 
 
+def test_a_rewarders_network_widths_are_bounded(box, tmp_path):
+    argv = train(tmp_path, "--method", "sail", "--set", "sail.hidden=[100000,100000]")
+    refused(box, "cli", argv, "sail.hidden", "each in [1, 8192]")
+    assert not (tmp_path / "run").exists()
+
+
 def _walker_copy(tmp_path: Path, old: str, new: str) -> Path:
     body = tmp_path / "walker.toml"
     text = (WALKER / "walker.toml").read_text()

@@ -132,6 +132,9 @@ def check_rewarder_options(rewarder: str, options: dict[str, Any]) -> int | None
     the batch it will train on (None for a rewarder not registered)."""
     if rewarder not in REWARDERS:
         return None
+    for key, value in options.items():  # its networks' widths, as SAC's (sac.hidden_sizes)
+        if key.endswith("hidden") and isinstance(value, list | tuple):
+            check_setting(f"{rewarder}.{key}", tuple(value), LAYERS)
     config_cls = REWARDERS[rewarder].config_cls
     names = {f.name for f in dataclasses.fields(config_cls)}
     try:
