@@ -23,6 +23,7 @@ from typing import Any
 
 from coil.errors import IntegrityError
 from coil.io import read_json_object, sha256_bytes
+from coil.runs.paths import portable_path
 
 #: The key of ``config.json`` holding the run's identity (not a setting: RunConfig skips it).
 RUN_KEY = "run"
@@ -33,8 +34,6 @@ _RESUMABLE = (("schedule", "total_steps"), ("device",))
 def new_identity(demos: Any, run_dir: str | os.PathLike) -> dict[str, Any]:
     """A fresh run's identity: a new id and the demonstrations file it trains on (portable
     path and sha256; None for demonstrations built in memory)."""
-    from coil.runs.manifest import portable_path  # manifest imports this module's callers
-
     source = getattr(demos, "source", None) or {}
     named = None
     if source.get("path"):

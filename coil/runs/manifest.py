@@ -42,6 +42,7 @@ from coil.demos.format import Demonstrations
 from coil.errors import IntegrityError, RunDirectoryError
 from coil.io import json_bytes, read_json_object, sha256_bytes, sha256_file, write_bytes_atomic
 from coil.runs.identity import named_demonstrations
+from coil.runs.paths import PACKAGE_DATA, PACKAGE_PREFIX, portable_path
 from coil.tasks import SHIPPED_DEMOS
 
 MANIFEST = "manifest.json"
@@ -259,12 +260,6 @@ class Manifest:
 
 
 # --------------------------------------------------------------------------------- demonstrations
-#: How a manifest names a shipped demonstrations file: relative to the package's data folder
-#: (``package:demos/cmu_jog.npz``), so a committed run finds it on any clone or install.
-PACKAGE_PREFIX = "package:"
-PACKAGE_DATA = SHIPPED_DEMOS.parent
-
-
 def demonstrations_record(demos: Any, run_dir: str | os.PathLike | None = None) -> dict[str, Any]:
     """What a run records about the demonstrations it trains on: the file (path and sha256)
     when they came from one, and the content hash of the features the run uses.
@@ -281,21 +276,6 @@ def demonstrations_record(demos: Any, run_dir: str | os.PathLike | None = None) 
             # also where it was: a run copied elsewhere without its files still finds them
             record["absolute_path"] = os.path.abspath(source["path"])
     return record
-
-
-def portable_path(path: str | os.PathLike, run_dir: str | os.PathLike | None = None) -> str:
-    """``path`` as a manifest stores it: ``package:…`` inside coil's data folder, else relative
-    to ``run_dir`` (absolute where there is no relative path, another drive on Windows)."""
-    absolute = Path(os.path.abspath(path))
-    data = PACKAGE_DATA.resolve()
-    if absolute.resolve().is_relative_to(data):
-        return PACKAGE_PREFIX + absolute.resolve().relative_to(data).as_posix()
-    if run_dir is None:
-        return str(absolute)
-    try:
-        return Path(os.path.relpath(absolute, os.path.abspath(run_dir))).as_posix()
-    except ValueError:
-        return str(absolute)
 
 
 def resolve_recorded_path(run_dir: str | os.PathLike, recorded: str) -> Path:
