@@ -98,3 +98,26 @@ def test_random_search_tried_column_is_its_reported_body(study, tmp_path):
     text = docs.with_suffix(".md").read_text()
     row = next(line for line in text.splitlines() if line.startswith("| coil-rs |"))
     assert row.endswith("| — | 0.400 ± 0.082 (n=3) |")
+
+
+def test_the_report_splits_the_gap_with_the_found_body_controls(study, tmp_path):
+    """Controls: sail on each coil seed's final body ends at 0.30 + 0.01 s (60k, every 20k);
+    ceiling 0.210; coil at 60k 0.690 - 0.01 s, at 150k 0.250 - 0.01 s. So the body costs
+    +0.09..0.11 and training on many bodies -0.05..-0.07: the found body dominates."""
+    for seed in range(3):
+        fake_run(study / f"cheetah-2to3/found-coil/s{seed}", "cheetah-2to3", "sail", seed,
+                 [0.5, 0.4, 0.3 + 0.01 * seed], body=DEFAULT_2TO3)  # fmt: skip
+    docs = tmp_path / "docs" / "coadaptation"
+    pipeline.reproduce("coadaptation", out=study, docs=docs, figures_only=True, log=lambda s: None)
+    text = docs.with_suffix(".md").read_text()
+    assert "| coil s0 | 0.300 | +0.090 | 0.700 | +0.400 | 0.250 | -0.050 |" in text
+    assert "| coil s2 | 0.320 | +0.110 | 0.680 | +0.360 | 0.230 | -0.090 |" in text
+    assert "- coil: the found body costs 0.100 ± 0.008 (n=3)" in text
+    assert "**the found body dominates**" in text
+    assert "found-coil" not in text.split("## What the found bodies")[0]  # not a study arm
+
+
+def test_without_found_body_controls_the_report_says_so(study, tmp_path):
+    docs = tmp_path / "docs" / "coadaptation"
+    pipeline.reproduce("coadaptation", out=study, docs=docs, figures_only=True, log=lambda s: None)
+    assert "No found-body control has finished yet." in docs.with_suffix(".md").read_text()

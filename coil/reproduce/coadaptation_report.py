@@ -37,6 +37,11 @@ TASK = "cheetah-2to3"
 STUDY = ("coil", "sail", "coil-rs")
 CEILING = "sail-demonstrator-body"
 MILESTONES = (60_000, 100_000, 150_000)
+#: The found-body controls: sail pinned on an adaptive run's final body, the ceiling's schedule
+#: (60 000 steps) and the run's seed, in ``OUT/TASK/found-METHOD/sSEED``
+#: (``experiments/found_bodies/train.py``).
+FOUND = "found-"
+FOUND_OF = ("coil", "coil-rs")
 
 
 # ----------------------------------------------------------------------------------- inputs
@@ -140,6 +145,81 @@ def study_figures(
     return written
 
 
+# ------------------------------------------------------------------------ found-body controls
+def found_body_specs(out: Path, seeds: Sequence[int] = (0, 1, 2)) -> list[RunSpec]:
+    """Where the found-body controls of the study in ``out`` live (one per adaptive run)."""
+    return [
+        RunSpec(TASK, "sail", seed, out / TASK / f"{FOUND}{label}" / f"s{seed}", {})
+        for label in FOUND_OF
+        for seed in seeds
+    ]
+
+
+def found_body_split(runs: Sequence[RunRecord]) -> list[dict[str, Any]]:
+    """Per adaptive run with a finished control: the control's W₁ at 60k, the ceiling's mean
+    there, and the run's own W₁ at each milestone. ``body`` = control − ceiling (how far the
+    found body is from a good one); ``many`` = run − control (what training on many bodies
+    costs), at 60k and at the last milestone."""
+    ceiling = stat_at(runs, CEILING, MILESTONES[0])
+    rows = []
+    for label in FOUND_OF:
+        runs_of = {r.seed: r for r in _of(runs, label)}
+        for control in _of(runs, f"{FOUND}{label}"):
+            run = runs_of.get(control.seed)
+            w_control = distance_at(control, MILESTONES[0])
+            if run is None or w_control is None or not control.finished:
+                continue
+            own = {s: distance_at(run, s) for s in (MILESTONES[0], MILESTONES[-1])}
+            rows.append({
+                "run": f"{label} s{control.seed}", "label": label, "control": w_control,
+                "ceiling": ceiling.mean, "own": own,
+                "body": w_control - ceiling.mean,
+                "many": {s: None if w is None else w - w_control for s, w in own.items()},
+            })  # fmt: skip
+    return rows
+
+
+def found_body_lines(runs: Sequence[RunRecord]) -> list[str]:
+    """The split table, each part's mean per method, and which part dominates."""
+    rows = found_body_split(runs)
+    if not rows:
+        return ["No found-body control has finished yet."]
+    start, end = MILESTONES[0] // 1000, MILESTONES[-1] // 1000
+    lines = [
+        f"| run | control W₁ (60k) | control − ceiling | run W₁ ({start}k) | run − control "
+        f"({start}k) | run W₁ ({end}k) | run − control ({end}k) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        a, b = MILESTONES[0], MILESTONES[-1]
+        lines.append(
+            f"| {r['run']} | {number(r['control'])} | {r['body']:+.3f} | {number(r['own'][a])} "
+            f"| {_signed(r['many'][a])} | {number(r['own'][b])} | {_signed(r['many'][b])} |"
+        )
+    lines += [
+        "",
+        f"Ceiling (sail on the demonstrator-like body, 60k): {number(rows[0]['ceiling'])}.",
+    ]
+    for label in FOUND_OF:
+        mine = [r for r in rows if r["label"] == label]
+        if not mine:
+            continue
+        body = Stat([r["body"] for r in mine])
+        many = Stat(
+            [r["many"][MILESTONES[-1]] for r in mine if r["many"][MILESTONES[-1]] is not None]
+        )
+        part = "the found body" if body.mean > many.mean else "training on many bodies"
+        lines.append(
+            f"- {label}: the found body costs {body.text()} (control − ceiling), training on "
+            f"many bodies {many.text()} (run at {end}k − control): **{part} dominates**."
+        )
+    return lines
+
+
+def _signed(x: float | None) -> str:
+    return "—" if x is None or not math.isfinite(x) else f"{x:+.3f}"
+
+
 # ----------------------------------------------------------------------------------- report
 def milestone_rows(runs: Sequence[RunRecord]) -> list[str]:
     lines = [
@@ -218,6 +298,7 @@ def study_claims(runs: Sequence[RunRecord]) -> list[dict[str, str]]:
 def render_study(
     specs: Sequence[RunSpec], runs: Sequence[RunRecord], figures: Sequence[Path],
     check: dict[str, Any] | None, demonstrator_like: dict[str, float],
+    found: Sequence[RunRecord] = (),
 ) -> str:  # fmt: skip
     finished = sum(r.finished for r in runs)
     own = ((check or {}).get("bodies") or {}).get("demonstrator", {}).get("W1", {})
@@ -242,6 +323,15 @@ def render_study(
         "",
         *verdict_lines(runs),
         "",
+        "## What the found bodies are worth",
+        "",
+        "Sail trained on each adaptive run's final body, the ceiling's schedule (60 000 steps) "
+        "and the run's seed (`experiments/found_bodies/train.py`), splits the gap to the "
+        "ceiling in two: how far the found body is from a good one (control − ceiling) and what "
+        "training on many bodies costs (the run − its control).",
+        "",
+        *found_body_lines([*runs, *found]),
+        "",
         "## The body each adaptive seed evaluates last",
         "",
         "| run | steps | body (half-lengths, m) | L1 to the demonstrator-like body (m) | W₁ |",
@@ -259,11 +349,19 @@ def write_study_report(
     specs: Sequence[RunSpec], docs: Path, check: dict[str, Any] | None,
     demonstrator_like: dict[str, float], log: Callable[[str], None] = print,
 ) -> dict[str, Any]:  # fmt: skip
-    """Figures into ``docs/`` and the tables into ``docs.md``."""
+    """Figures into ``docs/`` and the tables into ``docs.md`` (with the found-body controls
+    beside the study's runs, where they exist)."""
+    out = specs[0].dir.parents[2] if specs else Path(".")
     runs = labelled_runs(specs)
+    found = labelled_runs(found_body_specs(out))
     figures = study_figures(runs, docs, check)
     text = render_study(
-        specs, runs, [p.relative_to(docs.parent) for p in figures], check, demonstrator_like
+        specs,
+        runs,
+        [p.relative_to(docs.parent) for p in figures],
+        check,
+        demonstrator_like,
+        found,
     )
     return save_report(specs, runs, figures, docs, text, lambda t: log(f"study report: {t}"))
 
