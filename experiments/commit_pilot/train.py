@@ -1,6 +1,6 @@
 """Pilot the searches that commit: coil-pop and coil-commit, 100 000 steps, seeds 1 and 2.
 
-    PYTHONPATH=/work/snap-commit python experiments/commit_pilot/train.py runs/commit-pilot [WORKERS]
+    PYTHONPATH=/work/snap-commit python experiments/commit_pilot/train.py OUT [WORKERS]
 
 The seeds are those on which the co-adaptation study's coil did not reach the demonstrator-like
 body. Every run takes the study's schedule (``coil/data/reproduce/cheetah.json``) with each
@@ -39,7 +39,11 @@ def _one(spec) -> str:
 
 def main(out: str, workers: int) -> None:
     base = RunConfig.load(SCHEDULE)
-    specs = [s for seed in SEEDS for s in plan([TASK], METHODS, [seed], out, steps=STEPS, base=base)]
+    specs = [
+        spec
+        for seed in SEEDS
+        for spec in plan([TASK], METHODS, [seed], out, steps=STEPS, base=base)
+    ]
     todo = [s for s in specs if run_status(s.dir) != "done"]
     print(f"[{time.strftime('%H:%M:%S')}] {len(specs) - len(todo)} done, {len(todo)} to train:",
           ", ".join(f"{s.method}/s{s.seed}" for s in todo), flush=True)  # fmt: skip

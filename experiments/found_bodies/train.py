@@ -1,6 +1,6 @@
 """Train sail pinned on the final body of each co-adaptation study run (the found-body controls).
 
-    PYTHONPATH=/work/snap-coadapt python experiments/found_bodies/train.py runs/found-bodies [WORKERS] [METHODS]
+    PYTHONPATH=/work/snap-coadapt python experiments/found_bodies/train.py OUT [WORKERS] [METHODS]
 
 Each control is the ceiling control's schedule (sail, 60 000 steps, the reproduction's
 ``cheetah.json``) with the body of the adaptive run's last evaluation (its
