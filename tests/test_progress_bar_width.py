@@ -77,3 +77,21 @@ def test_the_closing_report_names_the_final_evaluation_and_a_loose_baseline(caps
     assert "not mean the imitator is better than its demonstrator" in out
     print_report({**summary, "final_distance": 1.5}, "runs/ant", 60.0)
     assert "below the demonstrations baseline" not in capsys.readouterr().out
+
+
+def test_a_long_title_shrinks_the_eta_before_the_distance_is_cut():
+    stream, loop = Terminal(), _loop(n_params=12)
+    loop.title = "coil ::/home/someone/robots/examples/ant/ant.toml"  # 49 columns
+    _run(ProgressBar(stream=stream, columns=120), loop)
+    last = [d for d in stream.getvalue().split("\r") if "%|" in d][-1].strip("\n")
+    assert len(last) <= 120 and "train dist 0.512" in last, last
+
+
+def test_a_body_file_run_is_titled_by_its_robot():
+    loop = SimpleNamespace(
+        config=SimpleNamespace(method="coil", task="::/home/someone/robots/ant.toml"),
+        env=SimpleNamespace(unwrapped=SimpleNamespace(robot=SimpleNamespace(name="ant"))),
+    )
+    assert CoImitation.title.fget(loop) == "coil ant"
+    loop.config.task = "cheetah-2to3"
+    assert CoImitation.title.fget(loop) == "coil cheetah-2to3"

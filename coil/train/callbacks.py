@@ -301,7 +301,7 @@ class ProgressBar(Callback):
         t0, s0 = self._samples[0]
         return (loop.state.steps - s0) / (now - t0) if now > t0 else 0.0
 
-    def _eta(self, loop: Loop, now: float) -> str:
+    def _eta(self, loop: Loop, now: float, compact: bool = False) -> str:
         """The phase, its rate and the time left: ``phase imitation, 8.0 steps/s, ETA 0:01:55``
         (a phase that ends before the run: the time left in it, the run's ETA once the next
         phase's rate is known)."""
@@ -309,11 +309,16 @@ class ProgressBar(Callback):
         st, total, rate = loop.state, loop.total_steps, self._rate(loop, now)
         named = "" if phase is None else f"phase {phase}, "
         if rate <= 0:
-            return f"{named}ETA unknown"
+            return "ETA unknown" if compact else f"{named}ETA unknown"
         if end is not None and st.steps < end < total:  # short: it shares a bar's line
             left = duration((end - st.steps) / rate)
-            return f"{named}{rate:.1f} steps/s, ends in {left}, run ETA after it"
-        return f"{named}{rate:.1f} steps/s, ETA {duration((total - st.steps) / rate)}"
+            return (
+                "ETA later"
+                if compact
+                else f"{named}{rate:.1f} steps/s, ends in {left}, run ETA after it"
+            )
+        eta = f"ETA {duration((total - st.steps) / rate)}"
+        return eta if compact else f"{named}{rate:.1f} steps/s, {eta}"
 
     # ------------------------------------------------------------------ what is written
     def _postfix(self, loop: Loop, now: float) -> None:
@@ -323,11 +328,19 @@ class ProgressBar(Callback):
         note = self._note
         width = self.columns if self.columns is not None else terminal_width(self.bar.fp)
         if width and note:
-            fixed = dict(self.bar.format_dict, ncols=None, postfix=f"{eta}, ")
-            fixed["bar_format"] = fixed["bar_format"].replace("{bar}", "")
-            room = width - len(tqdm.format_meter(**fixed)) - MIN_BAR
+            room = self._room(width, eta)
+            head = note.split(" ξ[")[0]  # the distance: never cut while the ETA can shrink
+            if room < len(head):
+                eta = self._eta(loop, now, compact=True)
+                room = self._room(width, eta)
             note = note if len(note) <= room else note[: max(0, room - 1)] + "…"
         self.bar.set_postfix_str(f"{eta}, {note}" if note.strip("…") else eta, refresh=False)
+
+    def _room(self, width: int, eta: str) -> int:
+        """Columns left for the note on a bar line of ``width`` after the counts and ``eta``."""
+        fixed = dict(self.bar.format_dict, ncols=None, postfix=f"{eta}, ")
+        fixed["bar_format"] = fixed["bar_format"].replace("{bar}", "")
+        return width - len(tqdm.format_meter(**fixed)) - MIN_BAR
 
     def _line(self, loop: Loop) -> None:
         """One plain progress line: steps, episodes, last headline, phase, rate and ETA."""

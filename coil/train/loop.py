@@ -90,7 +90,7 @@ from coil.runs.manifest import (
     start_cut_short,
 )
 from coil.runs.rundir import RunDir, merged_history
-from coil.tasks import Method, get_method
+from coil.tasks import BODY_TASK_SEPARATOR, Method, get_method
 from coil.train.callbacks import (
     Callback,
     Callbacks,
@@ -554,7 +554,15 @@ class CoImitation:
         return st.episodes % sched.checkpoint_every_episodes == 0 or st.steps >= sched.total_steps
 
     # What the callbacks read besides the state (coil.train.callbacks.Loop).
-    title = property(lambda self: f"{self.config.method} {self.config.task}")
+    @property
+    def title(self) -> str:
+        """What the progress bar calls the run: the method and the task, a robot given by files
+        by its name (its task, ``MJCF::BODY.toml``, holds paths too long for a bar's line)."""
+        task = self.config.task
+        if BODY_TASK_SEPARATOR in task or task.endswith(".toml"):
+            task = self.env.unwrapped.robot.name
+        return f"{self.config.method} {task}"
+
     total_steps = property(lambda self: self.config.schedule.total_steps)
 
     def episode_note(self, row: dict[str, Any]) -> str:
