@@ -18,6 +18,7 @@ from coil.errors import RunDirectoryError, require_module
 from coil.io import write_text_atomic
 from coil.reproduce.coadaptation_report import study_claims, write_study_report
 from coil.reproduce.collect import collect_runs, labelled_runs, source_of
+from coil.reproduce.commit_report import write_commit_report
 from coil.reproduce.demonstrator_check import ensure_demonstrator_check, read_demonstrator_check
 from coil.reproduce.probes_report import probe_claim, write_probes_report
 from coil.reproduce.recommend import ensure_recommendation
@@ -81,6 +82,11 @@ def reproduce(
         report = _study_report(rep, specs, out, docs, log, root)
     elif rep.report == "probes":
         report = _probes_report(rep, specs, out, docs, log, root)
+    elif rep.report == "commit":
+        task = rep.tasks[0]
+        check = read_demonstrator_check(root / rep.checks if rep.checks else out, task)
+        report = write_commit_report(specs, study_specs(root), docs, rep.steps, check,
+                                     demonstrator_like(task), log=log)  # fmt: skip
     else:
         report = write_report(rep, specs, sched, docs, log=log, beside=beside_claims(rep, root))
     result.update(report)

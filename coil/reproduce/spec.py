@@ -73,7 +73,8 @@ class Reproduction:
     arms: tuple[Arm, ...] = ()  # planned first: the controls are shorter
     out: Path = DEFAULT_OUT  # where its runs live, in the results folder (--out)
     docs: Path = DEFAULT_DOCS  # DOCS.md and DOCS/ (figures), in the results folder
-    report: str = "paper"  # "paper": the claims table; "study": coadaptation_report; "probes"
+    report: str = "paper"  # "paper": the claims table; "study": coadaptation_report; "probes";
+    # "commit": commit_report
     # where its demonstrator check is computed and read (None: its run folder); a study beside
     # another on the same code shares that one's
     checks: Path | None = None
@@ -129,7 +130,26 @@ PROBES = Reproduction(
     report="probes",
     checks=COADAPTATION.out,  # the settled start's check (the reproduction's predates it)
 )
-REPRODUCTIONS = {"cheetah": CHEETAH, "coadaptation": COADAPTATION, "probes": PROBES}
+#: Do the searches that commit reach the good body? coil-pop and coil-commit for 100 000 steps
+#: on the seeds where the study's coil did not, beside the study's coil, sail and ceiling
+#: (``coil.reproduce.commit_report``).
+COMMIT_PILOT = Reproduction(
+    name="commit-pilot",
+    groups=(("cheetah-2to3", ("coil-pop", "coil-commit")),),
+    seeds=(1, 2),
+    steps=100_000,
+    config=DATA / "cheetah.json",
+    out=Path("commit-pilot"),
+    docs=Path("commit-pilot"),
+    report="commit",
+    checks=COADAPTATION.out,
+)
+REPRODUCTIONS = {
+    "cheetah": CHEETAH,
+    "coadaptation": COADAPTATION,
+    "probes": PROBES,
+    "commit-pilot": COMMIT_PILOT,
+}
 
 
 def get_reproduction(name: str) -> Reproduction:
