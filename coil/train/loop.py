@@ -41,7 +41,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import count
 from pathlib import Path
@@ -382,26 +382,29 @@ class CoImitation:
         info, reward = self._sac_updates(drawn)
         self._keep_losses({k: v for part in parts for k, v in part.items()}, info, reward)
 
-    def _rewarder_updates(self, drawn: dict[str, torch.Tensor]) -> list[Any]:
+    def _rewarder_updates(self, drawn: dict[str, torch.Tensor]) -> list[Mapping[str, float]]:
         """The rewarder's ``updates_per_step`` updates (each on a fresh imitator batch after the
-        first) and the auxiliary ones; their statistics are lazy mappings (read = device sync)."""
+        first) and the auxiliary ones. What is logged is the mean per key over the updates of
+        each kind (one update's statistics as they are), so no update goes unreported; the
+        statistics stay lazy mappings (read = device sync)."""
         cfg, device = self.config, self.agent.device
         rewarder_batch = self.rewarder.config.batch_size
-        parts = []
+        updates = []
         for k in range(cfg.rewarder.updates_per_step):
             agent = drawn if k == 0 else self.replay.sample(rewarder_batch, device=device)
             idx = torch.randint(0, len(self.demo_feat), (rewarder_batch,), device=device)
-            parts = [
+            updates.append(
                 self.rewarder.update(
                     self.demo_feat[idx],
                     self.demo_next[idx],
                     agent["feat"][:rewarder_batch],
                     agent["next_feat"][:rewarder_batch],
                 )
-            ]
-        for _ in range(cfg.prior.inverse_updates_per_step):
-            parts.append(self.rewarder.update_auxiliary(drawn))
-        return parts
+            )
+        auxiliary = [
+            self.rewarder.update_auxiliary(drawn) for _ in range(cfg.prior.inverse_updates_per_step)
+        ]
+        return [_mean_statistics(part) for part in (updates, auxiliary) if part]
 
     def _sac_updates(self, drawn: dict[str, torch.Tensor]) -> tuple[Any, torch.Tensor]:
         """SAC's ``updates_per_step`` updates with the rewarder's batch rewards and its extra
@@ -824,3 +827,38 @@ class CoImitation:
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
             where = source / "state.json"
             raise IntegrityError(f"{where}: not a checkpoint state ({one_line(exc, 200)})") from exc
+
+
+def _mean_statistics(updates: Sequence[Mapping[str, float]]) -> Mapping[str, float]:
+    """Several updates' statistics as one mapping: the mean per key, read lazily (one update's
+    own mapping is returned as it is, so a step of single updates logs exactly what it did)."""
+    return updates[0] if len(updates) == 1 else _MeanStatistics(updates)
+
+
+class _MeanStatistics(Mapping[str, float]):
+    """The mean per key of several updates' statistics, computed on first read: a step whose
+    statistics nobody reads costs no device sync, as with each update's own mapping."""
+
+    def __init__(self, updates: Sequence[Mapping[str, float]]) -> None:
+        self._updates = updates
+        self._means: dict[str, float] | None = None
+
+    def _keys(self) -> list[str]:
+        return list(dict.fromkeys(k for update in self._updates for k in update))
+
+    def _resolve(self) -> dict[str, float]:
+        if self._means is None:
+            self._means = {}
+            for key in self._keys():
+                values = [float(update[key]) for update in self._updates if key in update]
+                self._means[key] = sum(values) / len(values)
+        return self._means
+
+    def __getitem__(self, key: str) -> float:
+        return self._resolve()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._keys())
+
+    def __len__(self) -> int:
+        return len(self._keys())
