@@ -185,10 +185,15 @@ def _import_qpos(args: argparse.Namespace) -> int:
     _output(args.output)
     _check_robot(args.robot)
     demos = import_qpos(
-        args.files, args.robot, morphology=_morphology(args), fps=args.fps,
-        joint_map=_joint_map(args.map), fill_missing=args.fill_missing, degrees=args.degrees,
+        args.files,
+        args.robot,
+        morphology=_morphology(args),
+        fps=args.fps,
+        joint_map=_joint_map(args.map),
+        fill_missing=args.fill_missing,
+        degrees=args.degrees,
         frame=args.frame or "world",
-    )  # fmt: skip
+    )
     demos.save(args.output)
     notes = demos.provenance["files"]
     _wrote(args.output, demos, f" on {demos.provenance['body']}")

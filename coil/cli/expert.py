@@ -137,9 +137,14 @@ def _record(args: argparse.Namespace) -> int:
     if output.is_dir() or not output.parent.is_dir():
         raise CoilError(f"-o {output}: expected a .npz path in an existing directory")
     demo = record_expert(
-        args.body, args.policy, episodes=args.episodes, seed=args.seed, device=args.device,
-        morphology=xi, feature_frame=args.frame,
-    )  # fmt: skip
+        args.body,
+        args.policy,
+        episodes=args.episodes,
+        seed=args.seed,
+        device=args.device,
+        morphology=xi,
+        feature_frame=args.frame,
+    )
     demo.save(args.output)
     returns = demo.provenance["episode_returns"]
     col = demo.feature_names.index("torso/root/vel_abs/" + frame_axes(args.frame)[0])

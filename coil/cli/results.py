@@ -245,9 +245,12 @@ def _sweep(args: argparse.Namespace) -> int:
     require_module("ray", "coil sweep", RAY_PIP)
     try:
         result = run_sweep(
-            specs, address=args.address, num_cpus=args.num_cpus, gpus_per_run=args.gpus_per_run,
+            specs,
+            address=args.address,
+            num_cpus=args.num_cpus,
+            gpus_per_run=args.gpus_per_run,
             plot=plot_runs,
-        )  # fmt: skip
+        )
     except KeyboardInterrupt:
         print(
             "\ninterrupted: run the same command again to resume (finished runs are kept, "

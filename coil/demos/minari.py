@@ -304,9 +304,13 @@ def _from_export(dataset_id: str, dataset: Any, meta: dict[str, Any]) -> Demonst
             recorded[key].append(np.asarray(sources[key]))
     provenance = {**meta.get("provenance", {}), "minari_dataset": dataset_id}
     return Demonstrations(
-        episodes, tuple(meta["feature_names"]), float(meta["dt"]), provenance,
-        meta.get("terminated"), recorded=recorded,
-    )  # fmt: skip
+        episodes,
+        tuple(meta["feature_names"]),
+        float(meta["dt"]),
+        provenance,
+        meta.get("terminated"),
+        recorded=recorded,
+    )
 
 
 def _episodes(dataset: Any) -> list[Any]:
@@ -346,9 +350,13 @@ def _from_states(
         "skipped_episodes": skipped,
     }
     return Demonstrations(
-        [f["features"] for f in kept], tuple(base.feature_names), base.dt, provenance,
-        [bool(f["terminated"]) for f in kept], recorded=recorded,
-    )  # fmt: skip
+        [f["features"] for f in kept],
+        tuple(base.feature_names),
+        base.dt,
+        provenance,
+        [bool(f["terminated"]) for f in kept],
+        recorded=recorded,
+    )
 
 
 def _import_env(

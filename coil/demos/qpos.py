@@ -330,12 +330,17 @@ def import_qpos(
         "morphology_names": list(base.robot.space.names),
         "env_id": env.spec.id if env.spec is not None else None,
         "tool_version": coil.version.__version__,
-        "retargeting": {"joint_map": dict(joint_map or {}), "fill_missing": fill_missing,
-                        "degrees": degrees, "rule": "coil.demos.qpos"},
+        "retargeting": {
+            "joint_map": dict(joint_map or {}),
+            "fill_missing": fill_missing,
+            "degrees": degrees,
+            "rule": "coil.demos.qpos",
+        },
         "files": notes,
-    }  # fmt: skip
-    return Demonstrations(episodes, tuple(base.feature_names), base.dt, provenance,
-                          recorded=recorded)  # fmt: skip
+    }
+    return Demonstrations(
+        episodes, tuple(base.feature_names), base.dt, provenance, recorded=recorded
+    )
 
 
 def _rate(fps: float | None, own: float | None) -> float:

@@ -102,8 +102,9 @@ def _demonstrations(
         for key in ("observations", "actions", "rewards", "qpos", "qvel")
     }
     episodes = [np.stack(run["features"]) for run in runs]
-    return Demonstrations(episodes, tuple(base.feature_names), base.dt, provenance, terminated,
-                          recorded=recorded)  # fmt: skip
+    return Demonstrations(
+        episodes, tuple(base.feature_names), base.dt, provenance, terminated, recorded=recorded
+    )
 
 
 def features_of_states(env: gym.Env, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:

@@ -56,9 +56,12 @@ class InverseDynamics(nn.Module):
         self.register_buffer("in_std", torch.ones(in_dim))
         self.to(device)
         self.optimizer = torch.optim.Adam(
-            self.parameters(), lr=self.lr, betas=self.betas, weight_decay=self.weight_decay,
+            self.parameters(),
+            lr=self.lr,
+            betas=self.betas,
+            weight_decay=self.weight_decay,
             **cuda_fused(self.device),
-        )  # fmt: skip
+        )
 
     @property
     def device(self) -> torch.device:

@@ -98,8 +98,9 @@ class SAILConfig(RewarderConfig):
             raise ValueError(f"prior_reduction={self.prior_reduction!r}; valid: 'sum', 'mean'")
 
 
-def prior_actions(vae: NextStateVAE, g_inv: InverseDynamics, feat: Tensor, xi: Tensor | None
-                  ) -> Tensor:  # fmt: skip
+def prior_actions(
+    vae: NextStateVAE, g_inv: InverseDynamics, feat: Tensor, xi: Tensor | None
+) -> Tensor:
     """The prior's action ``g_inv(φ(s), f(φ(s)), ξ)``: what reaches the demonstrator's next
     state from ``φ(s)`` (no gradient)."""
     with torch.no_grad():
@@ -154,18 +155,27 @@ class SAIL(Rewarder):
         c = self.config
         self.critic: nn.Module = mlp(self.input_dim, c.hidden, 1).to(self.device)
         self.optimizer = torch.optim.Adam(
-            self.critic.parameters(), lr=c.lr, betas=c.betas, weight_decay=c.weight_decay,
+            self.critic.parameters(),
+            lr=c.lr,
+            betas=c.betas,
+            weight_decay=c.weight_decay,
             **cuda_fused(self.device),
-        )  # fmt: skip
+        )
         self.vae = NextStateVAE(
             self.feat_dim, c.vae_latent, c.vae_hidden, c.vae_beta, c.vae_lr, self.device
         )
         self.g_inv: InverseDynamics | None = None
         if self.act_dim is not None:
             self.g_inv = InverseDynamics(
-                self.feat_dim, self.act_dim, self.xi_dim, c.inv_hidden, c.inv_lr,
-                c.inv_betas, c.inv_weight_decay, self.device,
-            )  # fmt: skip
+                self.feat_dim,
+                self.act_dim,
+                self.xi_dim,
+                c.inv_hidden,
+                c.inv_lr,
+                c.inv_betas,
+                c.inv_weight_decay,
+                self.device,
+            )
         self._ref_feat: Tensor | None = None
         self._ref_next: Tensor | None = None
         self._last_expert_in: Tensor | None = None
@@ -279,8 +289,13 @@ class SAIL(Rewarder):
         if ctx.absorbing:
             self.pretrain_vae(ctx.demo_transitions, epochs=prior.vae_epochs, seed=seed)
         else:
-            self.pretrain_vae(ctx.demos, epochs=prior.vae_epochs, seed=seed,
-                              cache_dir=ctx.cache_dir, body=ctx.body)  # fmt: skip
+            self.pretrain_vae(
+                ctx.demos,
+                epochs=prior.vae_epochs,
+                seed=seed,
+                cache_dir=ctx.cache_dir,
+                body=ctx.body,
+            )
         if prior.pretrain_steps <= 0:
             return
         obs, feats, nexts, xis, actions = ctx.random_transitions(prior.pretrain_steps)

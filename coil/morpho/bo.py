@@ -85,8 +85,17 @@ class BayesianOptimizer(MorphologyOptimizer):
 
     name = "bo"
     # What the state holds: the settings (the GP is refitted from the history on resume).
-    _SETTINGS = ("beta", "window", "num_restarts", "raw_samples", "maxiter", "fit_maxiter",
-                 "recommend", "auto_threshold", "gp")  # fmt: skip
+    _SETTINGS = (
+        "beta",
+        "window",
+        "num_restarts",
+        "raw_samples",
+        "maxiter",
+        "fit_maxiter",
+        "recommend",
+        "auto_threshold",
+        "gp",
+    )
 
     def __init__(
         self,

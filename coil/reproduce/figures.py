@@ -94,14 +94,23 @@ def morphology_best_figure(runs: Sequence[RunRecord], task: str) -> Figure:
             ev, mo = r.evaluations, r.morphologies
             if len(ev.get("steps", [])):
                 ax.plot(
-                    ev["steps"], ev[f"xi_{name}"], color=colour, ls=style, lw=1.5,
+                    ev["steps"],
+                    ev[f"xi_{name}"],
+                    color=colour,
+                    ls=style,
+                    lw=1.5,
                     label=f"{r.method} s{r.seed}, best so far",
-                )  # fmt: skip
+                )
             if len(mo.get("steps", [])):
                 ax.plot(
-                    mo["steps"], mo[f"xi_{name}"], marker, color=colour, ms=3, alpha=0.45,
+                    mo["steps"],
+                    mo[f"xi_{name}"],
+                    marker,
+                    color=colour,
+                    ms=3,
+                    alpha=0.45,
                     label=f"{r.method} s{r.seed}, proposed",
-                )  # fmt: skip
+                )
     reference_bodies(axes, space, task)
     panel_legend(fig, axes)
     methods = ", ".join(sorted({r.method for r in runs}))
@@ -140,9 +149,12 @@ def _diagnostic_lines(run: RunRecord, ax_bo: Axes, ax_critic: Axes, ax_train: Ax
     losses = RunDir(run.path).columns("losses")
     if "rewarder_critic_w_estimate" in losses:
         ax_critic.plot(
-            losses["steps"], losses["rewarder_critic_w_estimate"], style, color=colour,
+            losses["steps"],
+            losses["rewarder_critic_w_estimate"],
+            style,
+            color=colour,
             label=label,
-        )  # fmt: skip
+        )
     ep = run.episodes
     if len(ep.get("distance", [])) >= 5:
         smooth = np.convolve(ep["distance"], np.ones(5) / 5, mode="valid")

@@ -67,8 +67,9 @@ def paired_below(a: Mapping[int, float], b: Mapping[int, float]) -> PairedVerdic
     diff = np.array([a[s] - b[s] for s in seeds], dtype=np.float64)
     improvement = float(np.mean((diff < 0) + 0.5 * (diff == 0))) if len(diff) else math.nan
     if len(diff) < MIN_PAIRS:
-        return PairedVerdict(UNDECIDED, seeds, tuple(diff), math.nan, math.nan, math.nan,
-                             improvement)  # fmt: skip
+        return PairedVerdict(
+            UNDECIDED, seeds, tuple(diff), math.nan, math.nan, math.nan, improvement
+        )
     p = float(stats.wilcoxon(diff, alternative="less").pvalue)
     low, high = mean_interval(diff)
     if p < ALPHA and high < 0:

@@ -85,8 +85,9 @@ def reproduce(
     elif rep.report == "commit":
         task = rep.tasks[0]
         check = read_demonstrator_check(root / rep.checks if rep.checks else out, task)
-        report = write_commit_report(specs, study_specs(root), docs, rep.steps, check,
-                                     demonstrator_like(task), log=log)  # fmt: skip
+        report = write_commit_report(
+            specs, study_specs(root), docs, rep.steps, check, demonstrator_like(task), log=log
+        )
     else:
         report = write_report(rep, specs, sched, docs, log=log, beside=beside_claims(rep, root))
     result.update(report)

@@ -165,8 +165,15 @@ def plan_runs(rep: Reproduction, out: str | Path) -> list[RunSpec]:
     base = RunConfig.load(rep.config)
     specs: list[RunSpec] = []
     for arm in rep.arms:
-        for spec in plan([arm.task], [arm.method], list(rep.seeds), out, steps=arm.steps,
-                         overrides=dict(arm.overrides), base=base):  # fmt: skip
+        for spec in plan(
+            [arm.task],
+            [arm.method],
+            list(rep.seeds),
+            out,
+            steps=arm.steps,
+            overrides=dict(arm.overrides),
+            base=base,
+        ):
             labelled = spec.dir.parent.parent / arm.label / spec.dir.name
             specs.append(dataclasses.replace(spec, dir=labelled))
     for task, methods in rep.groups:

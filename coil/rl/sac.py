@@ -375,8 +375,9 @@ class SAC:
         """
         n = len(obs)
         if not (len(xi) == len(targets) == n):
-            raise ValueError(f"obs, xi and targets need one row each; got {n}, {len(xi)}, "
-                             f"{len(targets)}")  # fmt: skip
+            raise ValueError(
+                f"obs, xi and targets need one row each; got {n}, {len(xi)}, {len(targets)}"
+            )
         flag = obs.new_zeros(n) if self.config.absorbing and absorbing is None else absorbing
         x = self._input(obs, xi if self.morph_dim else obs.new_zeros(n, 0), flag)
         history = []

@@ -219,9 +219,14 @@ class _Reader:
         return float(value)
 
     def integer(
-        self, data: dict, key: str, where: str, default: Any = ..., minimum: int = 1,
+        self,
+        data: dict,
+        key: str,
+        where: str,
+        default: Any = ...,
+        minimum: int = 1,
         maximum: int | None = None,
-    ):  # fmt: skip
+    ):
         allowed = (
             f"an integer ≥ {minimum}"
             if maximum is None

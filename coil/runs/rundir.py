@@ -226,10 +226,14 @@ class RunDir:
         try:
             loop = decode(read_json_object(path, "checkpoint state"))["loop"]
             # [xi, y, measured]; checkpoints from before the flag: [xi, y], every block measured
-            blocks = [(np.asarray(x, dtype=float), float(y), bool(m[0]) if m else True)
-                      for x, y, *m in loop["history"]]  # fmt: skip
-            probes = [(np.asarray(x, dtype=float), float(y), int(after))
-                      for x, y, after in loop.get("probes", [])]  # fmt: skip
+            blocks = [
+                (np.asarray(x, dtype=float), float(y), bool(m[0]) if m else True)
+                for x, y, *m in loop["history"]
+            ]
+            probes = [
+                (np.asarray(x, dtype=float), float(y), int(after))
+                for x, y, after in loop.get("probes", [])
+            ]
             return blocks, probes
         except (KeyError, TypeError, ValueError) as exc:
             raise IntegrityError(f"{path}: no optimiser history in it ({exc!r})") from exc

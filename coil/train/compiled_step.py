@@ -162,9 +162,12 @@ class _Adam:
         self.params = list(params)
         lr = g["lr"]
         self.settings = _AdamSettings(
-            float(lr), float(g["betas"][0]), float(g["betas"][1]), float(g["eps"]),
+            float(lr),
+            float(g["betas"][0]),
+            float(g["betas"][1]),
+            float(g["eps"]),
             float(g["weight_decay"]),
-        )  # fmt: skip
+        )
         self.fused = bool(g.get("fused")) or bool(g.get("capturable"))
 
     def state(self) -> tuple[list[Tensor], list[Tensor], list[Tensor]]:
@@ -366,8 +369,11 @@ class LearningStep:
                 raise
             self._restore_rng(saved)
             self.failed = True
-            print(f"coil: compile: auto: torch.compile failed ({one_line(exc, 200)}); "
-                  "the learning step runs eagerly", file=sys.stderr)  # fmt: skip
+            print(
+                f"coil: compile: auto: torch.compile failed ({one_line(exc, 200)}); "
+                "the learning step runs eagerly",
+                file=sys.stderr,
+            )
             return None
         self.compiled_calls += 1
         self.agent.num_updates += 1
@@ -535,8 +541,15 @@ class LearningStep:
         if self.learn_alpha:
             _adam_step(self._alpha_adam.settings, st["log_alpha"], g_alpha, st["alpha_opt"])
         torch._foreach_lerp_(st["target"], st["critic"], self.tau)
-        order = ["critic_loss", "actor_loss", "alpha", "entropy", "q_mean", "alpha_loss",
-                 "actor_extra_loss"]  # fmt: skip
+        order = [
+            "critic_loss",
+            "actor_loss",
+            "alpha",
+            "entropy",
+            "q_mean",
+            "alpha_loss",
+            "actor_extra_loss",
+        ]
         stats["alpha"] = alpha
         return {k: stats[k] for k in order if k in stats}
 

@@ -116,9 +116,14 @@ class ExpertTraining:
         self.env, self.body, self.dir, self.device = env, body, Path(out), device
         self.config = config or expert_sac_config(device, seed)
         xi = getattr(env.unwrapped, "morphology", None)
-        self.state = ExpertRun(body, total_steps, seed, sac=self.config.to_dict(),
-                               start_steps=start_steps,
-                               morphology=None if xi is None else xi.tolist())  # fmt: skip
+        self.state = ExpertRun(
+            body,
+            total_steps,
+            seed,
+            sac=self.config.to_dict(),
+            start_steps=start_steps,
+            morphology=None if xi is None else xi.tolist(),
+        )
         self.checkpoint_every = checkpoint_every
         bar = ProgressBar(progress, headline="return")
         self.callbacks = Callbacks([RunFiles(), Checkpoints(), bar])
@@ -166,10 +171,16 @@ class ExpertTraining:
         self.agent = SAC(self.obs_dim, self.act_dim, 0, self.config)
         self.replay = ReplayBuffer(st.total_steps, self.obs_dim, self.act_dim, seed=st.seed)
         self.rng = np.random.default_rng(st.seed)
-        settings = {"body": st.body, "total_steps": st.total_steps, "seed": st.seed,
-                    "start_steps": st.start_steps, "sac": st.sac, "morphology": st.morphology,
-                    "body_file": getattr(self.env.unwrapped, "body_file", None),
-                    "tool_version": coil.version.__version__}  # fmt: skip
+        settings = {
+            "body": st.body,
+            "total_steps": st.total_steps,
+            "seed": st.seed,
+            "start_steps": st.start_steps,
+            "sac": st.sac,
+            "morphology": st.morphology,
+            "body_file": getattr(self.env.unwrapped, "body_file", None),
+            "tool_version": coil.version.__version__,
+        }
         write_bytes_atomic(self.dir / "config.json", json_bytes(settings))
 
     def _resume(self) -> None:
@@ -192,8 +203,9 @@ class ExpertTraining:
                 f"{self.state.morphology}; resume with the run's --morphology"
             )
         run.total_steps = max(run.total_steps, self.state.total_steps)
-        self.agent = SAC.from_state_dict(load_torch(self.dir / "agent.pt", self.device),
-                                         self.device)  # fmt: skip
+        self.agent = SAC.from_state_dict(
+            load_torch(self.dir / "agent.pt", self.device), self.device
+        )
         self.config = self.agent.config
         self.replay = ReplayBuffer(max(run.total_steps, 1), self.obs_dim, self.act_dim)
         self.replay.load_state_dict(load_npz(self.dir / "replay.npz"))
@@ -228,8 +240,13 @@ class ExpertTraining:
         st.episodes += 1
         st.returns.append(float(episode_return))
         wall = time.perf_counter() - self._started
-        row = {"episode": st.episodes, "steps": st.steps, "return": f"{episode_return:.2f}",
-               "length": length, "wall_s": f"{wall:.1f}"}  # fmt: skip
+        row = {
+            "episode": st.episodes,
+            "steps": st.steps,
+            "return": f"{episode_return:.2f}",
+            "length": length,
+            "wall_s": f"{wall:.1f}",
+        }
         self.callbacks.on_episode(self, row)
         self.callbacks.on_episode_end(self)
 
@@ -288,16 +305,31 @@ def train_expert(
     counters. See :class:`ExpertTraining`."""
     env = expert_env(body, morphology)
     training = ExpertTraining(
-        env, expert_name(env), out, total_steps, seed, device, config, start_steps,
-        checkpoint_every, progress,
-    )  # fmt: skip
+        env,
+        expert_name(env),
+        out,
+        total_steps,
+        seed,
+        device,
+        config,
+        start_steps,
+        checkpoint_every,
+        progress,
+    )
     return training.run(resume)
 
 
-def record_expert(body: str | os.PathLike, policy_path: str | os.PathLike, *, episodes: int = 10,
-                  seed: int = 0, device: str = "cpu", progress: bool = True,
-                  morphology: np.ndarray | None = None,
-                  feature_frame: str = "world") -> Demonstrations:  # fmt: skip
+def record_expert(
+    body: str | os.PathLike,
+    policy_path: str | os.PathLike,
+    *,
+    episodes: int = 10,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: bool = True,
+    morphology: np.ndarray | None = None,
+    feature_frame: str = "world",
+) -> Demonstrations:
     """Roll the expert out deterministically on ``body`` (an expert robot or a body file) at its
     default morphology or at ``morphology``, its features in ``feature_frame``; the provenance
     names the robot and its body."""

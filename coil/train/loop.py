@@ -180,8 +180,9 @@ class CoImitation:
         self.callbacks = Callbacks([RunFiles(), Checkpoints(), ProgressBar(progress), *callbacks])
         self.resumed = False
         self._last_losses: dict[str, float] = {}
-        self._step = make_learning_step(config, self.agent, self.rewarder, self.demo_feat,
-                                        self.demo_next)  # fmt: skip
+        self._step = make_learning_step(
+            config, self.agent, self.rewarder, self.demo_feat, self.demo_next
+        )
 
     # ------------------------------------------------------------------ building
     def _build_learner(self) -> tuple[SAC, ReplayBuffer]:
@@ -261,7 +262,7 @@ class CoImitation:
             PretrainContext(
                 demos=Demonstrations(
                     list(d.episodes), d.feature_names, d.dt, d.provenance, d.terminated
-                ),  # fmt: skip
+                ),
                 demo_transitions=self.problem.demo_transitions,
                 random_transitions=self._random_transitions,
                 agent=self.agent,
@@ -283,14 +284,26 @@ class CoImitation:
         for episode in count():
             adapts = self.method.adapts_morphology
             xi = self.space.sample(rng) if adapts else self.problem.start_body
-            walk = rollout(self.eval_env, lambda obs: rng.uniform(-1.0, 1.0, act_dim), 1,
-                           10_000_019 + episode, morphology=xi)  # fmt: skip
+            walk = rollout(
+                self.eval_env,
+                lambda obs: rng.uniform(-1.0, 1.0, act_dim),
+                1,
+                10_000_019 + episode,
+                morphology=xi,
+            )
             prev = next(walk)
             for step in walk:
                 if step.diverged:
                     break
-                rows.append((prev.obs, self.problem.phi(prev.info["features"]),
-                             self.problem.phi(step.info["features"]), xi, step.action))  # fmt: skip
+                rows.append(
+                    (
+                        prev.obs,
+                        self.problem.phi(prev.info["features"]),
+                        self.problem.phi(step.info["features"]),
+                        xi,
+                        step.action,
+                    )
+                )
                 if len(rows) == steps:
                     return tuple(
                         np.asarray(col, dtype=np.float32) for col in zip(*rows, strict=True)
@@ -309,8 +322,13 @@ class CoImitation:
         """One training episode on ``xi``: act, store, one learning step per environment step."""
         st, clock, phi = self.state, self.clock, self.problem.phi
         self.rewarder.start_episode()
-        walk = rollout(self.env, lambda obs: self._act(obs, xi), 1,
-                       self.config.seed * 1_000_003 + st.episodes, morphology=xi)  # fmt: skip
+        walk = rollout(
+            self.env,
+            lambda obs: self._act(obs, xi),
+            1,
+            self.config.seed * 1_000_003 + st.episodes,
+            morphology=xi,
+        )
         prev = next(walk)
         st.initial_states = (st.initial_states + [prev.obs.tolist()])[-50:]
         prev_phi = phi(prev.info["features"])
@@ -338,8 +356,13 @@ class CoImitation:
                 cut = True  # the budget ends the episode here, as a time limit does
                 break
         length = len(positions) - 1
-        return {"positions": np.asarray(positions), "return": ep_return, "length": length,
-                "diverged": diverged, "cut": cut}  # fmt: skip
+        return {
+            "positions": np.asarray(positions),
+            "return": ep_return,
+            "length": length,
+            "diverged": diverged,
+            "cut": cut,
+        }
 
     def _store(self, prev: Any, step: Any, prev_phi: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """Store ``prev → step`` (a terminal step the DAC way); returns φ(s')."""
@@ -348,11 +371,29 @@ class CoImitation:
         reward = self.rewarder.step_reward(next_phi)
         if self.problem.absorbing and step.terminated:
             absorb = phi(step.info["features"], absorbing=True)
-            self.replay.add_terminal(prev.obs, step.action, xi, step.reward, prev_phi, absorb,
-                                     0.0, reward, self.rewarder.step_reward(absorb))  # fmt: skip
+            self.replay.add_terminal(
+                prev.obs,
+                step.action,
+                xi,
+                step.reward,
+                prev_phi,
+                absorb,
+                0.0,
+                reward,
+                self.rewarder.step_reward(absorb),
+            )
         else:
-            self.replay.add(prev.obs, step.action, step.obs, xi, step.terminated, step.reward,
-                            prev_phi, next_phi, step_reward=reward)  # fmt: skip
+            self.replay.add(
+                prev.obs,
+                step.action,
+                step.obs,
+                xi,
+                step.terminated,
+                step.reward,
+                prev_phi,
+                next_phi,
+                step_reward=reward,
+            )
         return next_phi
 
     # ------------------------------------------------------------------ learning
@@ -548,8 +589,10 @@ class CoImitation:
         """The run's wall time and its time per section, over every leg so far."""
         st, legs = self.state, self.clock.seconds
         st.wall_s = time.perf_counter() - self._started
-        st.section_s = {name: self._section_base.get(name, 0.0) + legs.get(name, 0.0)
-                        for name in sorted(set(self._section_base) | set(legs))}  # fmt: skip
+        st.section_s = {
+            name: self._section_base.get(name, 0.0) + legs.get(name, 0.0)
+            for name in sorted(set(self._section_base) | set(legs))
+        }
 
     def checkpoint_due(self) -> bool:
         """At every ``checkpoint_every_episodes``-th episode end and at the run's last."""
@@ -618,8 +661,10 @@ class CoImitation:
             self.load_checkpoint()
             return
         if start_cut_short(self.dir):  # only a manifest: a start cut short before config.json
-            print(f"coil: {self.dir} holds a start cut short before its config.json; starting "
-                  "again", file=sys.stderr)  # fmt: skip
+            print(
+                f"coil: {self.dir} holds a start cut short before its config.json; starting again",
+                file=sys.stderr,
+            )
             clear_run_files(self.dir)
         held = [m for m in RUN_NAMES if (self.dir / m).exists()]  # a fresh run: none of them
         if held:
@@ -789,14 +834,23 @@ class CoImitation:
             if self._digest is None:  # a resumed run: who it is, from its config.json
                 self._identity, self._digest = read_identity(self.dir)
             writer = checkpoint_record(self._identity, self._digest)
-            state = {"loop": self.state.__dict__, "optimizer": self.optimizer.state_dict(),
-                     "rng": rng, "env_np_random": None, "run": writer}  # fmt: skip
-            write_checkpoint(self.dir, {
-                "agent.pt": self._agent_bytes(),
-                "rewarder.pt": torch_bytes(self.rewarder.state_dict()),
-                "replay.npz": npz_bytes(self.replay.state_dict()),
-                "state.json": state_bytes(state),
-            }, writer)  # fmt: skip
+            state = {
+                "loop": self.state.__dict__,
+                "optimizer": self.optimizer.state_dict(),
+                "rng": rng,
+                "env_np_random": None,
+                "run": writer,
+            }
+            write_checkpoint(
+                self.dir,
+                {
+                    "agent.pt": self._agent_bytes(),
+                    "rewarder.pt": torch_bytes(self.rewarder.state_dict()),
+                    "replay.npz": npz_bytes(self.replay.state_dict()),
+                    "state.json": state_bytes(state),
+                },
+                writer,
+            )
         self.callbacks.on_checkpoint(self)
 
     def load_checkpoint(self) -> None:
@@ -807,10 +861,12 @@ class CoImitation:
         )
         for name, restore in (
             ("agent.pt", lambda p: self.agent.load_state_dict(load_torch(p, self.agent.device))),
-            ("rewarder.pt",
-             lambda p: self.rewarder.load_state_dict(load_torch(p, self.config.device))),
+            (
+                "rewarder.pt",
+                lambda p: self.rewarder.load_state_dict(load_torch(p, self.config.device)),
+            ),
             ("replay.npz", lambda p: self.replay.load_state_dict(load_npz(p))),
-        ):  # fmt: skip
+        ):
             try:
                 restore(source / name)
             except (KeyError, TypeError, ValueError, RuntimeError) as exc:

@@ -121,12 +121,19 @@ def probe_round(loop: ProbedLoop, distances: EpisodeDistances) -> list[dict[str,
         y = float(np.mean(per_body[k])) if k in per_body else float("nan")
         if math.isfinite(y):
             st.probes.append([list(map(float, xi)), y, len(st.history)])
-        rows.append({
-            "episode": st.episodes, "steps": st.steps, "round": len(st.history), "probe": k,
-            "y": y, "used": int(math.isfinite(y)), "return_mean": returns[k],
-            "length_mean": lengths[k],
-            **{f"xi_{n}": float(v) for n, v in zip(loop.space.names, xi, strict=True)},
-        })  # fmt: skip
+        rows.append(
+            {
+                "episode": st.episodes,
+                "steps": st.steps,
+                "round": len(st.history),
+                "probe": k,
+                "y": y,
+                "used": int(math.isfinite(y)),
+                "return_mean": returns[k],
+                "length_mean": lengths[k],
+                **{f"xi_{n}": float(v) for n, v in zip(loop.space.names, xi, strict=True)},
+            }
+        )
     return rows
 
 

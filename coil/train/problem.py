@@ -289,9 +289,14 @@ class Problem:
         ground = ground or self.ground
         early = self.early_end(ground)
         per_episode = episode_distances(runs, self.demo_positions, ground, early_end=early)
-        absorbed = {} if early is None else {
-            "absorbed": sum(early.missing(len(r)) for r in runs), "absorbing_cost": early.cost,
-        }  # fmt: skip
+        absorbed = (
+            {}
+            if early is None
+            else {
+                "absorbed": sum(early.missing(len(r)) for r in runs),
+                "absorbing_cost": early.cost,
+            }
+        )
         stacked = wasserstein(
             np.concatenate(runs), np.concatenate(self.demo_positions), ground, **absorbed
         )

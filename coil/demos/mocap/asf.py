@@ -190,8 +190,16 @@ class _AsfReader:
     _TEXT_SECTIONS = (":documentation", ":skin")
     _REQUIRED = (":units", ":root", ":bonedata", ":hierarchy")
     _BONE_FIELDS = (
-        "id", "name", "direction", "length", "axis", "dof", "limits", "bodymass", "cofmass"
-    )  # fmt: skip
+        "id",
+        "name",
+        "direction",
+        "length",
+        "axis",
+        "dof",
+        "limits",
+        "bodymass",
+        "cofmass",
+    )
 
     def __init__(self, path: str, lines: list[Line]) -> None:
         self.path = path
