@@ -10,6 +10,7 @@ with its own session, so the tests sharing an expensive fixture carry the same
 """
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -51,3 +52,27 @@ def cmu_dir() -> Path:
     if not CMU_DIR.is_dir():
         pytest.skip(f"CMU mocap files not found at {CMU_DIR}")
     return CMU_DIR
+
+
+# ---- run_safety / run_identity: a finished tiny run and a private copy of it
+@pytest.fixture(scope="module")
+def ws(gait_demos, tmp_path_factory) -> Path:
+    """``tiny.json`` (6 episodes), ``long.json`` (8), the demonstrations and a finished run."""
+    from helpers import safety_config, train
+
+    from coil.cli import main
+
+    root = tmp_path_factory.mktemp("run_safety")
+    safety_config(6).save(root / "tiny.json")
+    safety_config(8).save(root / "long.json")
+    shutil.copy(gait_demos, root / "demos.npz")
+    assert main(train(root, "run")) == 0
+    return root
+
+
+@pytest.fixture
+def copy(ws, tmp_path, monkeypatch) -> Path:
+    """A private copy of the workspace (its run's manifest still names the module's demos)."""
+    shutil.copytree(ws, tmp_path / "ws", symlinks=True)
+    monkeypatch.chdir(tmp_path / "ws")
+    return tmp_path / "ws"

@@ -14,7 +14,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from test_mjcf_robot import MODEL_FIELDS
+from helpers import MODEL_FIELDS
 
 from coil.robots import get_robot
 

@@ -14,7 +14,7 @@ import shutil
 import numpy as np
 import pytest
 import torch
-from test_experiment import EPISODE, tiny_config
+from helpers import EPISODE, tiny_config
 
 from coil.demos.format import Demonstrations
 from coil.morpho import make_optimizer

@@ -8,7 +8,7 @@ import json
 
 import numpy as np
 import pytest
-from test_reproduce import DEFAULT_2TO3, fake_run
+from helpers import DEFAULT_2TO3, fake_run
 
 from coil.io import sha256_file
 from coil.reproduce import pipeline, recommend

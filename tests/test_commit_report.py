@@ -4,7 +4,7 @@ and the report (milestones, paired verdicts, commit points, the pick) from hand-
 from __future__ import annotations
 
 import pytest
-from test_reproduce import DEFAULT_2TO3, fake_run
+from helpers import DEFAULT_2TO3, fake_run
 
 from coil.reproduce import pipeline, recommend
 from coil.reproduce import spec as rp

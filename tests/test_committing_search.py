@@ -4,21 +4,20 @@ end, recorded in ``morphologies.csv`` and identical across a resume."""
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from test_experiment import (
+from helpers import (
     EPISODE,
-    _assert_same_outputs,
-    _train_cmd,
+    assert_same_outputs,
     kill_after_checkpoint,
+    read_rows,
     tiny_config,
+    train_cmd,
 )
 
 from coil.config import RunConfig
@@ -26,11 +25,6 @@ from coil.demos.format import Demonstrations
 from coil.morpho import make_optimizer
 from coil.morpho.synthetic import objective, run
 from coil.train.loop import COMMITTED, OPTIMISER, CoImitation
-
-
-def _rows(path: Path) -> list[dict]:
-    with path.open() as f:
-        return list(csv.DictReader(f))
 
 
 def _found(name: str, n_evals: int, seed: int, **options) -> float:
@@ -133,7 +127,7 @@ def test_the_run_commits_at_the_step_and_trains_on_the_recommended_body_to_the_e
     config = _commit_config()
     loop = CoImitation(config, tmp_path / "run", Demonstrations.load(gait_demos), progress=False)
     summary = loop.run()
-    rows = _rows(tmp_path / "run" / "morphologies.csv")
+    rows = read_rows(tmp_path / "run" / "morphologies.csv")
     assert [int(r["committed"]) for r in rows] == [0, 0, 0, 0, 0, 1, 1, 1]
     assert summary["committed_at_steps"] == 5 * EPISODE == loop.state.committed_at
     names = loop.space.names
@@ -145,7 +139,7 @@ def test_the_run_commits_at_the_step_and_trains_on_the_recommended_body_to_the_e
     np.testing.assert_allclose(committed, loop.space.from_unit(mean), rtol=1e-12)
     assert loop.phases(5 * EPISODE)["body"] == COMMITTED
     assert loop.phases(4 * EPISODE)["body"] == OPTIMISER
-    final = _rows(tmp_path / "run" / "evaluations.csv")[-1]
+    final = read_rows(tmp_path / "run" / "evaluations.csv")[-1]
     np.testing.assert_allclose([float(final[f"xi_{n}"]) for n in names], committed, rtol=1e-5)
 
 
@@ -153,7 +147,7 @@ def test_the_spread_rule_commits_once_the_distribution_is_narrow(tmp_path, gait_
     config = _commit_config().with_overrides({"commit.step": "none", "commit.spread": 1.0})
     loop = CoImitation(config, tmp_path / "run", Demonstrations.load(gait_demos), progress=False)
     loop.run()
-    rows = _rows(tmp_path / "run" / "morphologies.csv")
+    rows = read_rows(tmp_path / "run" / "morphologies.csv")
     # blocks 4 and 5 are the first generation (popsize 2); told at block 5's end, every
     # spread is under 1.0: committed from block 6 on
     assert [int(r["committed"]) for r in rows] == [0, 0, 0, 0, 0, 1, 1, 1]
@@ -162,7 +156,7 @@ def test_the_spread_rule_commits_once_the_distribution_is_narrow(tmp_path, gait_
 def test_a_run_without_commit_settings_writes_no_committed_column(tmp_path, gait_demos):
     config = tiny_config("coil-cmaes", 4 * EPISODE)
     CoImitation(config, tmp_path / "run", Demonstrations.load(gait_demos), progress=False).run()
-    assert "committed" not in _rows(tmp_path / "run" / "morphologies.csv")[0]
+    assert "committed" not in read_rows(tmp_path / "run" / "morphologies.csv")[0]
     assert "committed_at_steps" not in json.loads((tmp_path / "run" / "summary.json").read_text())
 
 
@@ -175,21 +169,21 @@ def test_a_run_killed_before_its_commit_resumes_across_it_to_the_uninterrupted_r
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     full, cut = tmp_path / "full", tmp_path / "cut"
     proc = subprocess.Popen(
-        _train_cmd(gait_demos, config_file, cut, "coil-pop"), env=env,
+        train_cmd(gait_demos, config_file, cut, "coil-pop"), env=env,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     reference = subprocess.Popen(  # the uninterrupted run meanwhile, on the other core
-        _train_cmd(gait_demos, config_file, full, "coil-pop"), env=env,
+        train_cmd(gait_demos, config_file, full, "coil-pop"), env=env,
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
     )  # fmt: skip
     kill_after_checkpoint(proc, cut, episodes=3, timeout_s=300)
     state = json.loads((cut / "checkpoint" / "state.json").read_text())["loop"]
     assert state["episodes"] < 5 and state["committed"] is None  # before the commit
     subprocess.run(
-        _train_cmd(gait_demos, config_file, cut, "coil-pop", resume=True), check=True, env=env,
+        train_cmd(gait_demos, config_file, cut, "coil-pop", resume=True), check=True, env=env,
         capture_output=True,
     )  # fmt: skip
     _, err = reference.communicate(timeout=300)
     assert reference.returncode == 0, err.decode()[-2000:]
-    _assert_same_outputs(full, cut, n_episodes=8)
-    assert [int(r["committed"]) for r in _rows(cut / "morphologies.csv")][-3:] == [1, 1, 1]
+    assert_same_outputs(full, cut, n_episodes=8)
+    assert [int(r["committed"]) for r in read_rows(cut / "morphologies.csv")][-3:] == [1, 1, 1]

@@ -141,13 +141,7 @@ def test_compiled_run_reproduces_itself_after_sigkill_and_resume(gait_demos, tmp
     import os
     import subprocess
 
-    from test_experiment import (
-        EPISODE,
-        _assert_same_outputs,
-        _train_cmd,
-        kill_after_checkpoint,
-        tiny_config,
-    )
+    from helpers import EPISODE, assert_same_outputs, kill_after_checkpoint, tiny_config, train_cmd
 
     config = tiny_config("sail", steps=8 * EPISODE)
     config = config.replace(compile="on")
@@ -156,13 +150,13 @@ def test_compiled_run_reproduces_itself_after_sigkill_and_resume(gait_demos, tmp
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     full, cut = tmp_path / "full", tmp_path / "cut"
     proc = subprocess.Popen(
-        _train_cmd(gait_demos, config_file, cut, "sail"),
+        train_cmd(gait_demos, config_file, cut, "sail"),
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     reference = subprocess.Popen(
-        _train_cmd(gait_demos, config_file, full, "sail"),
+        train_cmd(gait_demos, config_file, full, "sail"),
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
@@ -171,12 +165,12 @@ def test_compiled_run_reproduces_itself_after_sigkill_and_resume(gait_demos, tmp
     kill_after_checkpoint(proc, cut, episodes=4, timeout_s=900)
     assert not (cut / "summary.json").exists(), "the run finished before it was killed"
     subprocess.run(
-        _train_cmd(gait_demos, config_file, cut, "sail", resume=True),
+        train_cmd(gait_demos, config_file, cut, "sail", resume=True),
         check=True,
         env=env,
         capture_output=True,
     )
     _, err = reference.communicate(timeout=900)
     assert reference.returncode == 0, err.decode()[-2000:]
-    _assert_same_outputs(full, cut, n_episodes=8)
+    assert_same_outputs(full, cut, n_episodes=8)
     assert json.loads((full / "config.json").read_text())["compile"] == "on"

@@ -1,22 +1,26 @@
 """Algorithm 1 end to end at toy budgets: every method, run files, resume, divergence, config."""
 
-import csv
 import json
 import os
-import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import (
+    EPISODE,
+    assert_same_outputs,
+    kill_after_checkpoint,
+    read_rows,
+    tensorboard_scalars,
+    tiny_config,
+    train_cmd,
+)
 
 from coil.config import RunConfig, parse_set_arguments
 from coil.tasks import METHODS
 from coil.train.loop import CoImitation
 
-EPISODE = 40
 RUN_FILES = [
     "config.json",
     "summary.json",
@@ -29,48 +33,10 @@ RUN_FILES = [
 ]
 
 
-def tiny_config(method: str, steps: int = 6 * EPISODE) -> RunConfig:
-    config = RunConfig(task="cheetah-2to3", method=method, seed=3)
-    overrides = {
-        "schedule.total_steps": steps,
-        "schedule.max_episode_steps": EPISODE,
-        "schedule.random_action_steps": EPISODE,
-        "schedule.rewarder_warmup_steps": 2 * EPISODE,
-        "schedule.morphology_warmup_steps": 3 * EPISODE,
-        "schedule.episodes_per_morphology": 1,
-        "schedule.eval_every_episodes": 3,
-        "schedule.eval_episodes": 1,
-        "schedule.checkpoint_every_episodes": 1,
-        "sac.batch_size": 32,
-        "sac.hidden_sizes": "16,16",
-        "rewarder.batch_size": 32,
-        "prior.pretrain_steps": 80,
-        "prior.vae_epochs": 2,
-        "prior.inverse_epochs": 1,
-    }
-    rewarder, optimizer = METHODS[method].rewarder, METHODS[method].optimizer
-    if rewarder == "pwil":
-        overrides["pwil.episode_length"] = EPISODE
-    else:
-        overrides[f"{rewarder}.hidden"] = "[16, 16]"
-    if optimizer == "bo":
-        overrides.update({"bo.num_restarts": 2, "bo.raw_samples": 16, "bo.maxiter": 20})
-    if optimizer == "qfunction":
-        overrides.update(
-            {"qfunction.n_particles": 8, "qfunction.n_iters": 4, "qfunction.epsilon_steps": 100}
-        )
-    return config.with_overrides(overrides)
-
-
 @pytest.fixture
 def demo_file(gait_demos) -> Path:
     """Demonstrations of a 2-segment cheetah driven by a fixed open-loop gait (session-wide)."""
     return gait_demos
-
-
-def _rows(path: Path) -> list[dict]:
-    with path.open() as f:
-        return list(csv.DictReader(f))
 
 
 WARMUP_EPISODES = 3  # tiny_config: morphology_warmup_steps = 3 episodes of random bodies
@@ -97,7 +63,7 @@ def test_every_method_completes_with_finite_metrics(method, demo_file, tmp_path)
     for name in RUN_FILES:
         assert (tmp_path / method / name).exists(), name
     assert (tmp_path / method / "tensorboard").is_dir()
-    episodes = _rows(tmp_path / method / "episodes.csv")
+    episodes = read_rows(tmp_path / method / "episodes.csv")
     assert [int(r["episode"]) for r in episodes] == list(range(1, 7))
     assert all(np.isfinite(float(r["distance"])) for r in episodes)
     assert np.isfinite(summary["final_distance"]) and summary["steps"] == 6 * EPISODE
@@ -116,140 +82,8 @@ def test_every_method_completes_with_finite_metrics(method, demo_file, tmp_path)
     else:
         assert proposed == []
         np.testing.assert_allclose(xis, np.tile(space.default, (len(xis), 1)))
-    losses = _rows(tmp_path / method / "losses.csv")
+    losses = read_rows(tmp_path / method / "losses.csv")
     assert losses and all(np.isfinite(float(r["sac_critic_loss"])) for r in losses)
-
-
-# Wall-clock quantities, the only things a resumed run may differ in.
-WALL_COLUMNS = {"steps_per_s"}
-WALL_SUMMARY = {"wall_s", "section_s"}  # wall-clock figures: differ between equal runs
-
-
-def _train_cmd(demo_file: Path, config_file: Path, out: Path, method: str, resume: bool = False):
-    cmd = [sys.executable, "-m", "coil.cli", "train", "--no-progress"]
-    if resume:
-        return [*cmd, "--resume", str(out), "--demos", str(demo_file)]
-    return [
-        *cmd,
-        "--config",
-        str(config_file),
-        "--task",
-        "cheetah-2to3",
-        "--method",
-        method,
-        "--seed",
-        "3",
-        "--demos",
-        str(demo_file),
-        "--out",
-        str(out),
-    ]
-
-
-def _csv_without_wall(path: Path) -> list[dict]:
-    return [{k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in _rows(path)]
-
-
-def _tensorboard_scalars(directory: Path) -> dict[tuple[str, int], float]:
-    """Every scalar as TensorBoard shows it: files in the order they were started, and a run's
-    purge marker (written on resume) discards the older files' events from its step on."""
-    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
-    from tensorboard.util.tensor_util import make_ndarray
-
-    def events(path: Path) -> list:
-        out = []
-        try:
-            for event in EventFileLoader(str(path)).Load():
-                out.append(event)
-        except Exception:  # a record cut off by SIGKILL ends that file
-            pass
-        return out
-
-    files = [events(p) for p in directory.glob("events.out.tfevents.*")]
-    files.sort(key=lambda evs: evs[0].wall_time if evs else 0.0)
-    scalars: dict[tuple[str, int], float] = {}
-    for file in files:
-        for event in file:
-            if event.HasField("session_log") and event.session_log.status == 1:  # START
-                scalars = {k: v for k, v in scalars.items() if k[1] < event.step}
-            for value in event.summary.value:
-                if value.metadata.plugin_data.plugin_name == "hparams":
-                    continue  # the run's hyper-parameters, not a scalar (tests/test_plots.py)
-                if not any(w in value.tag for w in WALL_COLUMNS):
-                    number = (
-                        float(make_ndarray(value.tensor))
-                        if value.HasField("tensor")
-                        else value.simple_value
-                    )
-                    scalars[(value.tag, event.step)] = number
-    return scalars
-
-
-def _assert_same_tree(a, b, where: str) -> None:
-    """Nested dicts / lists of tensors, arrays and plain values, compared exactly."""
-    import torch
-
-    if isinstance(a, torch.Tensor):
-        assert isinstance(b, torch.Tensor) and torch.equal(a, b), where
-    elif isinstance(a, dict):
-        assert isinstance(b, dict) and a.keys() == b.keys(), where
-        for k in a:
-            _assert_same_tree(a[k], b[k], f"{where}.{k}")
-    elif isinstance(a, list | tuple):
-        assert len(a) == len(b), where
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _assert_same_tree(x, y, f"{where}[{i}]")
-    elif isinstance(a, np.ndarray):
-        np.testing.assert_array_equal(a, b, err_msg=where)
-    else:
-        assert a == b, where
-
-
-def _assert_same_outputs(full: Path, cut: Path, n_episodes: int) -> None:
-    episodes = _csv_without_wall(cut / "episodes.csv")
-    assert [int(r["episode"]) for r in episodes] == list(range(1, n_episodes + 1)), (
-        "lost or duplicated episodes"
-    )
-    for name in ("episodes", "morphologies", "evaluations", "losses"):
-        a = _csv_without_wall(full / f"{name}.csv")
-        assert a, name
-        assert a == _csv_without_wall(cut / f"{name}.csv"), name
-    for name in ("final_morphology.json", "config.json"):
-        a, b = (json.loads((d / name).read_text()) for d in (full, cut))
-        if name == "config.json":  # each run has its own id; the settings and demos are equal
-            a, b = ({**c, "run": {**c["run"], "id": None}} for c in (a, b))
-        assert a == b, name
-    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (full, cut))
-    assert {k: v for k, v in sa.items() if k not in WALL_SUMMARY} == {
-        k: v for k, v in sb.items() if k not in WALL_SUMMARY
-    }
-    import torch
-
-    _assert_same_tree(
-        torch.load(full / "policy.pt", weights_only=True),
-        torch.load(cut / "policy.pt", weights_only=True),
-        "policy.pt",
-    )
-    # ... and its bytes: serialisation depends on the values only (coil.io.canonical)
-    assert (full / "policy.pt").read_bytes() == (cut / "policy.pt").read_bytes(), "policy.pt"
-
-
-def kill_after_checkpoint(proc, run_dir, episodes: int, timeout_s: float) -> None:
-    """SIGKILL ``proc`` once ``run_dir`` holds a checkpoint of at least ``episodes`` episodes
-    (or after ``timeout_s``)."""
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        state = run_dir / "checkpoint" / "state.json"
-        if state.exists():
-            try:
-                done = json.loads(state.read_text())["loop"]["episodes"]
-            except (json.JSONDecodeError, KeyError):
-                done = 0  # caught mid-write
-            if done >= episodes:
-                break
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
 
 
 @pytest.fixture(
@@ -269,14 +103,14 @@ def killed_and_resumed(request, gait_demos, tmp_path_factory) -> tuple[Path, Pat
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     full, cut = root / "full", root / "cut"
     proc = subprocess.Popen(
-        _train_cmd(gait_demos, config_file, cut, method),
+        train_cmd(gait_demos, config_file, cut, method),
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     # The uninterrupted run meanwhile, on the other core.
     reference = subprocess.Popen(
-        _train_cmd(gait_demos, config_file, full, method),
+        train_cmd(gait_demos, config_file, full, method),
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
@@ -284,7 +118,7 @@ def killed_and_resumed(request, gait_demos, tmp_path_factory) -> tuple[Path, Pat
     kill_after_checkpoint(proc, cut, episodes=4, timeout_s=300)
     assert not (cut / "summary.json").exists(), "the run finished before it was killed"
     subprocess.run(
-        _train_cmd(gait_demos, config_file, cut, method, resume=True),
+        train_cmd(gait_demos, config_file, cut, method, resume=True),
         check=True,
         env=env,
         capture_output=True,
@@ -299,13 +133,13 @@ def test_sigkill_and_resume_reproduce_the_uninterrupted_run(killed_and_resumed):
     """Every output file of the killed-and-resumed run equals the uninterrupted run's:
     episodes, morphologies, evaluations and losses CSV, summary.json (wall time aside),
     final_morphology.json, config.json, every tensor of policy.pt and its bytes."""
-    _assert_same_outputs(*killed_and_resumed, n_episodes=8)
+    assert_same_outputs(*killed_and_resumed, n_episodes=8)
 
 
 @pytest.mark.slow
 def test_resumed_tensorboard_scalars_equal_the_uninterrupted_runs(killed_and_resumed):
     full, cut = killed_and_resumed
-    ta, tb = _tensorboard_scalars(full / "tensorboard"), _tensorboard_scalars(cut / "tensorboard")
+    ta, tb = tensorboard_scalars(full / "tensorboard"), tensorboard_scalars(cut / "tensorboard")
     assert {"episode/distance", "morphology/y", "train/sac/critic_loss"} <= {t for t, _ in ta}
     assert tb.keys() <= ta.keys()
     for key in tb:  # NaN (a diverged episode's distance) equals NaN here
@@ -341,7 +175,7 @@ def test_each_episode_simulates_the_body_it_logs(demo_file, tmp_path):
 
     base.reset, base.step = reset, step
     run.run()
-    episodes = _rows(tmp_path / "bodies" / "episodes.csv")
+    episodes = read_rows(tmp_path / "bodies" / "episodes.csv")
     assert len(models) == len(episodes) == 5
     robot = get_robot("cheetah3")
     default = robot.build(None)
@@ -436,7 +270,7 @@ def test_diverging_simulation_ends_the_episode_not_the_run(demo_file, tmp_path):
     base.step = poisoned_step
     summary = run.run()
     assert summary["diverged_episodes"] == 1
-    episodes = _rows(tmp_path / "nan" / "episodes.csv")
+    episodes = read_rows(tmp_path / "nan" / "episodes.csv")
     assert [int(r["diverged"]) for r in episodes][:2] == [0, 1]
     assert np.isnan(float(episodes[1]["distance"]))
     assert int(episodes[1]["length"]) == 9

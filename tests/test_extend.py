@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_experiment import EPISODE, tiny_config
+from helpers import EPISODE, tiny_config
 
 from coil.demos.format import Demonstrations
 from coil.imitation import REWARDERS, RewarderContext, rewarder_names

@@ -9,6 +9,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from helpers import MODEL_FIELDS
 
 from coil.envs import make
 from coil.markers import FeatureSelection
@@ -24,25 +25,6 @@ from coil.robots.mjcf import (
 ROOT = Path(__file__).resolve().parents[1]
 WALKER = ROOT / "examples" / "walker" / "walker.toml"
 WALKER_XML = "gymnasium:walker2d_v5.xml"
-MODEL_FIELDS = [
-    "body_mass",
-    "body_inertia",
-    "body_pos",
-    "body_quat",
-    "body_ipos",
-    "geom_size",
-    "geom_pos",
-    "geom_quat",
-    "geom_friction",
-    "jnt_range",
-    "jnt_pos",
-    "qpos0",
-    "dof_damping",
-    "dof_armature",
-    "actuator_gear",
-    "actuator_ctrlrange",
-    "dof_invweight0",
-]
 
 
 JOINT_MARKER = {"thigh": "hip", "leg": "knee", "foot": "ankle"}  # the marker a segment hangs from

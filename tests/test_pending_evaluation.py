@@ -9,7 +9,7 @@ import json
 import time
 
 import pytest
-from test_experiment import EPISODE, _assert_same_outputs, tiny_config
+from helpers import EPISODE, assert_same_outputs, tiny_config
 
 from coil.demos.format import Demonstrations
 from coil.train.callbacks import Callback
@@ -58,7 +58,7 @@ def test_a_checkpoint_with_a_pending_evaluation_resumes_to_the_same_outputs(
     assert [int(r["episode"]) for r in _rows(cut / "evaluations.csv")] == [3]
 
     CoImitation(config, cut, demos, progress=False).run(resume=True)
-    _assert_same_outputs(tmp_path / "full", cut, n_episodes=8)
+    assert_same_outputs(tmp_path / "full", cut, n_episodes=8)
     assert [int(r["episode"]) for r in _rows(cut / "evaluations.csv")] == [3, 6, 8]
 
 

@@ -19,14 +19,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_experiment import (
+from helpers import (
     EPISODE,
-    _assert_same_outputs,
-    _assert_same_tree,
-    _csv_without_wall,
-    _tensorboard_scalars,
-    _train_cmd,
+    assert_same_outputs,
+    assert_same_tree,
+    csv_without_wall,
+    tensorboard_scalars,
     tiny_config,
+    train_cmd,
 )
 
 from coil.config import RunConfig
@@ -91,11 +91,11 @@ def test_probes_leave_the_replay_the_rewarder_and_sac_untouched(tmp_path, gait_d
     assert not any(len(e) == 3 for h in seen[0] for e in h)
     # ... but the bodies trained on, the replay, the rewarder, SAC and the RNG streams are equal
     for name in ("episodes", "losses"):
-        assert _csv_without_wall(tmp_path / "p0" / "run" / f"{name}.csv") == _csv_without_wall(
+        assert csv_without_wall(tmp_path / "p0" / "run" / f"{name}.csv") == csv_without_wall(
             tmp_path / "p2" / "run" / f"{name}.csv"
         ), name
     assert len(off.replay) == len(on.replay) == 8 * EPISODE
-    _assert_same_tree(_state_arrays(off), _state_arrays(on), "state")
+    assert_same_tree(_state_arrays(off), _state_arrays(on), "state")
 
 
 # ------------------------------------------------------------------ BO's history
@@ -166,11 +166,11 @@ def test_sigkill_during_a_probe_resumes_to_the_uninterrupted_runs_tables(tmp_pat
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     full, cut = tmp_path / "full", tmp_path / "cut"
     subprocess.run(
-        _train_cmd(gait_demos, config_file, full, "coil-probe"), check=True, env=env,
+        train_cmd(gait_demos, config_file, full, "coil-probe"), check=True, env=env,
         capture_output=True,
     )  # fmt: skip
     killed = subprocess.run(
-        [sys.executable, "-c", DIE_DURING_PROBE, *_train_cmd(gait_demos, config_file, cut,
+        [sys.executable, "-c", DIE_DURING_PROBE, *train_cmd(gait_demos, config_file, cut,
                                                              "coil-probe")[3:]],
         env={**env, "KILL_AT_PROBE": "8"}, capture_output=True,
     )  # fmt: skip
@@ -179,10 +179,10 @@ def test_sigkill_during_a_probe_resumes_to_the_uninterrupted_runs_tables(tmp_pat
     assert state["episodes"] == 4 and len(state["probes"]) == 4  # rounds 3 and 4
     assert [int(r["episode"]) for r in _rows(cut / "probes.csv")] == [3, 3, 4, 4, 5, 5]
     subprocess.run(
-        _train_cmd(gait_demos, config_file, cut, "coil-probe", resume=True), check=True,
+        train_cmd(gait_demos, config_file, cut, "coil-probe", resume=True), check=True,
         env=env, capture_output=True,
     )  # fmt: skip
-    _assert_same_outputs(full, cut, n_episodes=8)
+    assert_same_outputs(full, cut, n_episodes=8)
     assert _rows(full / "probes.csv") == _rows(cut / "probes.csv")
     # the time per section counts both legs (the killed one up to its checkpoint)
     sections = [json.loads((run / "summary.json").read_text()) for run in (full, cut)]
@@ -190,7 +190,7 @@ def test_sigkill_during_a_probe_resumes_to_the_uninterrupted_runs_tables(tmp_pat
     assert sections[1]["section_s"]["probe"] > 0
     assert sum(sections[1]["section_s"].values()) <= sections[1]["wall_s"] + 0.2
     assert len(_rows(cut / "probes.csv")) == 10
-    ta, tb = _tensorboard_scalars(full / "tensorboard"), _tensorboard_scalars(cut / "tensorboard")
+    ta, tb = tensorboard_scalars(full / "tensorboard"), tensorboard_scalars(cut / "tensorboard")
     assert {"probe/y_0", "probe/y_1"} <= {tag for tag, _ in ta}
     assert ta.keys() == tb.keys()
     for key in ta:  # NaN (a diverged episode's distance) equals NaN here

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import DEFAULT_2TO3, fake_run
 
-from coil.config import RunConfig
 from coil.errors import IntegrityError
 from coil.io import sha256_file
 from coil.reproduce import claims, collect, pipeline, recommend, report
@@ -17,83 +17,6 @@ from coil.reproduce import spec as rp
 from coil.results.plots import load_run
 from coil.runs.manifest import record_run_files
 from coil.train.sweep import run_status
-
-DEFAULT_2TO3 = {
-    "bthigh": 0.145,
-    "bshin": 0.15,
-    "bfoot": 0.094,
-    "fthigh": 0.133,
-    "fshin": 0.106,
-    "ffoot": 0.07,
-}
-DEFAULT_3TO2 = {"bthigh": 0.145, "bfoot": 0.094, "fthigh": 0.133, "ffoot": 0.07}
-
-
-def fake_run(
-    path: Path,
-    task: str,
-    method: str,
-    seed: int,
-    curve,
-    body=None,
-    every: int = 20_000,
-    summary_extra: dict | None = None,
-) -> Path:
-    """A finished run directory as a run leaves it (config, summary, CSVs), built by hand:
-    evaluations every ``every`` steps (20k, 40k, 60k, ...) with distances ``curve`` (the last
-    is the final); ``summary_extra`` adds keys to its summary.json."""
-    body = dict(body or (DEFAULT_2TO3 if task == "cheetah-2to3" else DEFAULT_3TO2))
-    path.mkdir(parents=True)
-    RunConfig(task=task, method=method, seed=seed).save(path / "config.json")
-    names = list(body)
-    rows = ["episode,steps,distance_mean,distance_std,distance_stacked,baseline,"]
-    rows[0] += ",".join(f"xi_{n}" for n in names)
-    for k, d in enumerate(curve):
-        xi = ",".join(str(body[n]) for n in names)
-        rows.append(f"{20 * (k + 1)},{every * (k + 1)},{d},0.01,{d},0.088,{xi}")
-    (path / "evaluations.csv").write_text("\n".join(rows) + "\n")
-    morph = ["episode,steps,index,y," + ",".join(f"xi_{n}" for n in names)]
-    for k in range(3):
-        xi = ",".join(str(body[n] * (1 + 0.1 * k)) for n in names)
-        morph.append(f"{5 * (k + 1)},{5000 * (k + 1)},{k + 1},{1.0 - 0.1 * k},{xi}")
-    (path / "morphologies.csv").write_text("\n".join(morph) + "\n")
-    (path / "episodes.csv").write_text("episode,steps,distance\n1,1000,1.0\n")
-    summary = {
-        "task": task,
-        "method": method,
-        "seed": seed,
-        "steps": 60_000,
-        "episodes": 60,
-        "morphologies": 3,
-        "best_morphology": body,
-        "final_distance": float(curve[-1]),
-        "demonstrations_baseline": 0.088,
-        "ground": "euclidean",
-        "position_features": "norm",
-        "wall_s": 2100.0 + seed,
-        **(summary_extra or {}),
-    }
-    (path / "summary.json").write_text(json.dumps(summary))
-    record_run_files(path, {n: sha256_file(path / n) for n in ("config.json", "summary.json")})
-    final = float(curve[-1])
-
-    def scored(xi: dict[str, float], w1: float) -> dict:
-        return {"xi": xi, "W1": {"distance_stacked": w1}, "W2sq": {"distance_stacked": w1**2}}
-
-    bodies = {"default": scored(body, final)}
-    if method == "coil":  # BO's bodies: the tried one scores the final distance, box worse
-        bodies = {"box": scored(body, final + 0.2),
-                  "tried": {**scored(body, final), "index": 3, "y": 0.8},
-                  "default": scored(body, final + 0.1)}  # fmt: skip
-    recommendation = {
-        "summary_sha256": sha256_file(path / "summary.json"),
-        "observations": 3,
-        "baseline": {"W1": 0.088, "W2sq": 0.012},
-        "reported": "tried" if method == "coil" else "default",
-        "bodies": bodies,
-    }
-    (path / "recommendation.json").write_text(json.dumps(recommendation))
-    return path
 
 
 def shrunk(**zeros: float) -> dict[str, float]:

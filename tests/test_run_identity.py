@@ -3,8 +3,8 @@
 Each test is one case that got through before: a second writer after ``rm .coil.lock``, a
 resume falling back to other demonstrations, another run's checkpoint copied in, a run stopped
 before its first checkpoint, a path that JSON cannot hold, a Minari name outside the datasets
-root, SIGTERM. Writers run in forked children, as in ``test_run_safety`` (whose workspace and
-helpers these share).
+root, SIGTERM. Writers run in forked children, as in ``test_run_safety``, whose workspace
+(``conftest.py``'s ``ws`` and ``copy``) and helpers (``helpers.py``) these share.
 """
 
 from __future__ import annotations
@@ -16,13 +16,14 @@ import signal
 from pathlib import Path
 
 import pytest
-import test_run_safety as safety
-from helpers import one_line
-from test_experiment import EPISODE, WALL_SUMMARY, _csv_without_wall
-from test_run_safety import (
+from helpers import (
+    EPISODE,
     TABLES,
+    WALL_SUMMARY,
     Hook,
+    csv_without_wall,
     episodes_of,
+    one_line,
     resume,
     snapshot,
     spawn,
@@ -34,13 +35,11 @@ from test_run_safety import (
 from coil.cli import main
 from coil.runs.lock import live_writer
 
-ws, copy = safety.ws, safety.copy  # the fixtures: a finished tiny run, a private copy of it
-
 
 def _same_run(a: Path, b: Path) -> None:
     """Every table, the summary (wall time aside) and ``policy.pt`` equal."""
     for table in TABLES:
-        assert _csv_without_wall(a / f"{table}.csv") == _csv_without_wall(b / f"{table}.csv")
+        assert csv_without_wall(a / f"{table}.csv") == csv_without_wall(b / f"{table}.csv")
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
     assert {k: v for k, v in sa.items() if k not in WALL_SUMMARY} == {
         k: v for k, v in sb.items() if k not in WALL_SUMMARY

@@ -9,7 +9,6 @@ kills — or the rename of its temporary over it) or an append (half a row, then
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -17,185 +16,34 @@ import signal
 import socket
 import subprocess
 import sys
-import time
-import traceback
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from helpers import one_line
-from test_experiment import EPISODE, WALL_SUMMARY, _csv_without_wall, tiny_config
+from helpers import (
+    EPISODE,
+    TABLES,
+    WALL_SUMMARY,
+    Hook,
+    csv_without_wall,
+    episodes_of,
+    one_line,
+    resume,
+    snapshot,
+    spawn,
+    train,
+    wait,
+    wait_for,
+)
 
 from coil.cli import main
 from coil.demos.format import Demonstrations
 from coil.runs.manifest import Manifest
 
-TABLES = ("episodes", "morphologies", "evaluations", "losses")
-METHOD = "gail+random"  # adapts the body, no pre-training: the cheapest run with every table
-
-
-def _config(episodes: int):
-    config = tiny_config("gail", steps=episodes * EPISODE).with_overrides({"method": METHOD})
-    return config.replace(seed=3)
-
-
 # --------------------------------------------------------------------------------- children
-class Hook:
-    """An audit hook that acts once at the ``nth`` write of a file named in ``names`` (paths):
-    ``kill`` (a rewrite starts: a truncating open is carried out, then SIGKILL; a rename onto
-    the file: SIGKILL before it), ``append`` (half a row is appended, then SIGKILL) or ``pause``
-    (before a rename onto it: write ``paused`` and wait for ``go``)."""
-
-    def __init__(self, names: list[Path], nth: int, action: str, marker: Path | None = None):
-        self.names = {os.path.abspath(n) for n in names}
-        self.nth, self.action, self.marker = nth, action, marker
-        self.count, self.busy, self.done = 0, False, False
-
-    def __call__(self, event: str, args: tuple) -> None:
-        if self.busy or self.done or event not in ("open", "os.rename"):
-            return
-        self.busy = True
-        try:
-            self._see(event, args)
-        finally:
-            self.busy = False
-
-    def _see(self, event: str, args: tuple) -> None:
-        if event == "os.rename":
-            path, how = os.fspath(args[1]), "rename"
-        else:
-            path, mode, flags = args
-            if not isinstance(path, str | bytes | os.PathLike):
-                return
-            path, flags = os.fspath(path), flags or 0
-            if (mode and "a" in mode) or flags & os.O_APPEND:
-                how = "append"
-            elif (mode and "w" in mode) or flags & os.O_TRUNC:
-                how = "truncate"
-            else:
-                return
-        path = os.fsdecode(path)
-        if os.path.abspath(path) not in self.names:
-            return
-        if (self.action == "append") != (how == "append"):
-            return
-        self.count += 1
-        if self.count < self.nth:
-            return
-        self.done = True
-        if self.action == "pause":
-            self.marker.with_name("paused").write_text(str(os.getpid()))
-            while not self.marker.exists():
-                time.sleep(0.02)
-            return
-        if how == "truncate":
-            os.truncate(path, 0)  # what the open was about to do
-        elif how == "append":  # a row cut short: half of the next episode's line
-            last = Path(path).read_text().splitlines()[-1].split(",")
-            last[0] = str(int(float(last[0])) + 1)
-            line = ",".join(last)
-            with open(path, "a") as f:
-                f.write(line[: len(line) // 2])
-        os.kill(os.getpid(), signal.SIGKILL)
-
-
-def spawn(argv: list[str], log: Path, hook: Hook | None = None) -> int:
-    """``coil argv`` in a forked child (stdout and stderr into ``log``); returns its pid."""
-    pid = os.fork()
-    if pid == 0:  # the child: never returns into pytest
-        status = 99
-        try:
-            fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-            os.dup2(fd, 1)
-            os.dup2(fd, 2)
-            sys.stdout = sys.stderr = open(fd, "w", buffering=1, closefd=False)  # noqa: SIM115
-            if hook is not None:
-                sys.addaudithook(hook)
-            status = main(argv)
-        except BaseException:
-            traceback.print_exc()
-        finally:
-            sys.stderr.flush()
-            os._exit(status)
-    return pid
-
-
-def wait(pid: int, timeout: float = 300) -> int:
-    """The child's exit status (``-9``: SIGKILLed)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        done, status = os.waitpid(pid, os.WNOHANG)
-        if done:
-            return os.waitstatus_to_exitcode(status)
-        time.sleep(0.02)
-    os.kill(pid, signal.SIGKILL)
-    raise AssertionError(f"child {pid} did not end in {timeout} s")
-
-
-def wait_for(path: Path, timeout: float = 120) -> None:
-    deadline = time.monotonic() + timeout
-    while not path.exists():
-        assert time.monotonic() < deadline, f"{path} never appeared"
-        time.sleep(0.02)
-
-
-def snapshot(root: Path) -> dict[str, str]:
-    """Every entry under ``root``: a file's sha256, a link's target, a folder's mark."""
-    out = {}
-    for dirpath, dirnames, filenames in os.walk(root):
-        for name in dirnames + filenames:
-            path = Path(dirpath, name)
-            key = str(path.relative_to(root))
-            if path.is_symlink():
-                out[key] = "-> " + os.readlink(path)
-            elif path.is_dir():
-                out[key] = "dir"
-            else:
-                out[key] = hashlib.sha256(path.read_bytes()).hexdigest()
-    return out
 
 
 # --------------------------------------------------------------------------------- workspace
-@pytest.fixture(scope="module")
-def ws(gait_demos, tmp_path_factory) -> Path:
-    """``tiny.json`` (6 episodes), ``long.json`` (8), the demonstrations and a finished run."""
-    root = tmp_path_factory.mktemp("run_safety")
-    _config(6).save(root / "tiny.json")
-    _config(8).save(root / "long.json")
-    shutil.copy(gait_demos, root / "demos.npz")
-    assert main(train(root, "run")) == 0
-    return root
-
-
-@pytest.fixture
-def copy(ws, tmp_path, monkeypatch) -> Path:
-    """A private copy of the workspace (its run's manifest still names the module's demos)."""
-    shutil.copytree(ws, tmp_path / "ws", symlinks=True)
-    monkeypatch.chdir(tmp_path / "ws")
-    return tmp_path / "ws"
-
-
-def train(root: Path, out: str, config: str = "tiny.json", *extra: str) -> list[str]:
-    return [
-        "train",
-        "--config",
-        str(root / config),
-        "--demos",
-        str(root / "demos.npz"),
-        "--out",
-        str(root / out),
-        "--no-progress",
-        *extra,
-    ]
-
-
-def resume(root: Path, out: str, *extra: str) -> list[str]:
-    return ["train", "--resume", str(root / out), "--no-progress", *extra]
-
-
-def episodes_of(run: Path) -> list[int]:
-    return [int(r["episode"]) for r in _csv_without_wall(run / "episodes.csv")]
 
 
 # --------------------------------------------------------------------------------- one writer
@@ -324,9 +172,9 @@ def test_a_kill_at_every_rewrite_then_resume_gives_the_uninterrupted_run(copy):
         assert status == -signal.SIGKILL, (name, nth, status, log.read_text()[-2000:])
     assert wait(spawn(resume(copy, "cut"), copy / "last.log")) == 0
     for table in TABLES:
-        assert _csv_without_wall(full / f"{table}.csv") == _csv_without_wall(
-            cut / f"{table}.csv"
-        ), table
+        assert csv_without_wall(full / f"{table}.csv") == csv_without_wall(cut / f"{table}.csv"), (
+            table
+        )
     assert episodes_of(cut) == list(range(1, 9))
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (full, cut))
     assert {k: v for k, v in sa.items() if k not in WALL_SUMMARY} == {

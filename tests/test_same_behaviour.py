@@ -2,7 +2,7 @@
 the policy tensors that were recorded before.
 
 ``tests/fixtures/behaviour/METHOD.json`` holds, for one tiny run each (8 episodes of 40 steps,
-seed 3, ``test_experiment.tiny_config``), the episodes, morphologies, evaluations and losses
+seed 3, ``helpers.tiny_config``), the episodes, morphologies, evaluations and losses
 tables (wall-clock columns aside), the sha256 of every tensor of ``policy.pt`` and
 ``final_morphology.json``. coil and coil-cmaes were recorded by commit 5acb458 (the last loop
 before probes), sail, gail, pwil and qfunc by 0f85a7d (the last before the layout rebuild of
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from test_experiment import EPISODE, _csv_without_wall, tiny_config
+from helpers import EPISODE, csv_without_wall, tiny_config
 
 from coil.demos.format import Demonstrations
 from coil.train import loop
@@ -46,7 +46,7 @@ def tensor_hashes(obj, where: str) -> dict[str, str]:
 
 def run_outputs(run: Path) -> dict:
     """What a fixture holds of a finished run."""
-    out: dict = {name: _csv_without_wall(run / f"{name}.csv")
+    out: dict = {name: csv_without_wall(run / f"{name}.csv")
                  for name in ("episodes", "morphologies", "evaluations", "losses")}  # fmt: skip
     out["policy"] = tensor_hashes(torch.load(run / "policy.pt", weights_only=True), "policy")
     out["final_morphology"] = json.loads((run / "final_morphology.json").read_text())
@@ -81,6 +81,6 @@ def test_a_longer_budget_runs_the_shorter_run_first(tmp_path, gait_demos):
     CoImitation(tiny_config("coil", 6 * EPISODE), short, demos, progress=False).run()
     CoImitation(tiny_config("coil", 10 * EPISODE), long, demos, progress=False).run()
     for name in ("episodes", "morphologies", "evaluations", "losses"):
-        a = _csv_without_wall(short / f"{name}.csv")
-        b = [r for r in _csv_without_wall(long / f"{name}.csv") if int(r["steps"]) <= 6 * EPISODE]
+        a = csv_without_wall(short / f"{name}.csv")
+        b = [r for r in csv_without_wall(long / f"{name}.csv") if int(r["steps"]) <= 6 * EPISODE]
         assert a and a == b, name
