@@ -126,9 +126,10 @@ def test_a_killed_export_leaves_no_dataset_and_the_name_free(datasets, body_demo
     assert minari.list_local_datasets() == {}
     assert not (datasets / "coil" / "hopper-v0").exists()
     assert [p.name.startswith(".") for p in datasets.iterdir()] == [True]  # hidden: unlisted
-    # the name is free: exporting again works
+    # the name is free: exporting again works, and the killed export's staging folder goes
     assert main(["demos", "export", str(body_demos), "--minari", "coil/hopper-v0"]) == 0
     assert list(minari.list_local_datasets()) == ["coil/hopper-v0"]
+    assert [p.name for p in datasets.iterdir() if p.name.startswith(".")] == []
 
 
 def test_export_of_a_body_file_that_is_gone_is_one_line(datasets, body_demos, tmp_path, capsys):

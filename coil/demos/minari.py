@@ -99,7 +99,8 @@ def export_minari(
     spec = _env_spec(demos)
     # Written in a hidden folder of the datasets root (Minari lists no hidden folder) and renamed
     # into place once whole: an export that fails or is killed leaves no half-written dataset.
-    staging = Path(tempfile.mkdtemp(prefix=".coil-export-", dir=root))
+    clean_killed_exports(root)
+    staging = Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{os.getpid()}-", dir=root))
     try:
         with _datasets_root(staging), warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # author/e-mail/permalink: user's choice
@@ -124,6 +125,32 @@ def export_minari(
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return minari.load_dataset(dataset_id)
+
+
+#: An export's hidden staging folder in the datasets root: ``.coil-export-PID-XXXXXXXX``.
+STAGING_PREFIX = ".coil-export-"
+
+
+def clean_killed_exports(root: Path) -> list[Path]:
+    """Remove the staging folders of exports whose process is gone (killed before it could
+    clean up); those of live processes are theirs. Returns the folders removed."""
+    removed = []
+    for folder in root.glob(f"{STAGING_PREFIX}*"):
+        pid = folder.name.removeprefix(STAGING_PREFIX).partition("-")[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive
+        return True
+    return True
 
 
 def check_dataset_id(dataset_id: str, root: Path, what: str = "--minari") -> None:
