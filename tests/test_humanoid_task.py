@@ -79,7 +79,10 @@ def humanoid_run(tmp_path_factory) -> CoImitation:
 def test_loop_stores_the_absorbing_chain(humanoid_run):
     run = humanoid_run
     episodes = read_table(run.dir / "episodes.csv")
-    ended_early = sum(int(float(e["length"])) < EPISODE for e in episodes)
+    # falls: episodes shorter than the cap, but for a last one cut at the step budget (a time
+    # limit, which enters no absorbing chain)
+    cut = int(float(episodes[-1]["steps"])) == run.config.schedule.total_steps
+    ended_early = sum(int(float(e["length"])) < EPISODE for e in episodes[: -1 if cut else None])
     assert ended_early >= 3  # random and early policies fall
     replay = run.replay
     flags, next_flags = replay.field("absorbing"), replay.field("next_absorbing")
