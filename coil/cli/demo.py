@@ -70,6 +70,8 @@ def add_demo_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from coil.config import run_threads
+    from coil.config.device import apply_threads
     from coil.train.loop import CoImitation
 
     get_method(args.method)  # unknown: one line with the valid ones
@@ -78,6 +80,7 @@ def _demo(args: argparse.Namespace) -> int:
     check_writable(out, "--out")
     if out.is_dir():
         refuse_if_live(out, "replace it")
+    apply_threads(run_threads(config))
     run = CoImitation(config, out, progress=not args.no_progress)  # checks sizes, writes nothing
     with RunLock(out):  # held from clearing the old demo to the end of the new one
         _clear_previous_demo(out)  # only after every argument was checked

@@ -97,14 +97,13 @@ def add_expert_parser(subparsers) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    import torch
-
+    from coil.config.device import apply_threads
     from coil.train.expert import train_expert
 
     check_device(args.device, "--device")
     xi = body_morphology(args)
     if args.threads:
-        torch.set_num_threads(args.threads)
+        apply_threads(args.threads)
     options = keywords(
         args, "seed", "device", "resume", "checkpoint_every", "start_steps", total_steps="steps"
     )

@@ -138,6 +138,8 @@ def _imitate(args: argparse.Namespace) -> int:
 
 
 def _run(config: RunConfig, args: argparse.Namespace) -> int:
+    from coil.config import run_threads
+    from coil.config.device import apply_threads
     from coil.train.loop import CoImitation
 
     out = Path(
@@ -153,6 +155,7 @@ def _run(config: RunConfig, args: argparse.Namespace) -> int:
         check_new_run_dir(out)
         demos = Demonstrations.load(args.demos) if args.demos else None
     started = time.perf_counter()
+    apply_threads(run_threads(config))
     run = CoImitation(config, out, demos=demos, progress=not args.no_progress)
     summary = run.run(resume=bool(args.resume))
     print_report(summary, str(out), time.perf_counter() - started)

@@ -23,6 +23,7 @@ from coil.config.schema import (
     RunConfig,
     ScheduleConfig,
     replay_size,
+    run_threads,
 )
 from coil.config.validate import MAX_SEED
 
@@ -41,5 +42,6 @@ __all__ = [
     "parse_set_arguments",
     "read_config_file",
     "replay_size",
+    "run_threads",
     "settings_help",
 ]

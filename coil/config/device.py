@@ -1,4 +1,5 @@
-"""Whether a torch device named in the settings exists on this machine."""
+"""Whether a torch device named in the settings exists on this machine, and the one place
+that sets torch's thread count."""
 
 from __future__ import annotations
 
@@ -34,3 +35,13 @@ def check_device(device: str, name: str = "device") -> str:
             raise ConfigError(f"{what}, but MPS is not available on this machine")
         return device
     raise ConfigError(f"{what} is not supported; expected {allowed}")
+
+
+def apply_threads(threads: int | None) -> None:
+    """Set this process's torch intra-op threads to ``threads`` (None: leave them as they are).
+
+    The count is process-wide, so only entry points call this (the ``coil`` commands, a sweep
+    worker, :meth:`coil.train.loop.CoImitation.run`, :func:`coil.train.expert.train_expert`):
+    a library object never changes the threads of the program that built it."""
+    if threads is not None:
+        torch.set_num_threads(threads)

@@ -451,3 +451,11 @@ def replay_size(config: RunConfig) -> int:
     """Transitions the run's replay holds: ``replay_capacity``, but no more than the run can
     fill (its steps, plus room for a resume to a longer budget)."""
     return min(config.replay_capacity, config.schedule.total_steps + 10_000)
+
+
+def run_threads(config: RunConfig) -> int | None:
+    """The torch threads a run's settings ask for: ``sac.num_threads`` where set, else
+    ``threads`` on CPU; None leaves torch's default."""
+    if config.sac.num_threads is not None:
+        return config.sac.num_threads
+    return config.threads if config.threads and config.device == "cpu" else None

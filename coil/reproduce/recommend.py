@@ -25,9 +25,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from coil.config import RunConfig
+from coil.config.device import apply_threads
 from coil.envs.rollout import EVAL_SEED
 from coil.errors import RunDirectoryError
 from coil.io import read_json_object, sha256_file, write_bytes_atomic
@@ -218,7 +218,6 @@ class PolicyOnProblem:
         run = RunDir(run_dir)
         config = run.config().validate()
         run.verified_copy("policy.pt", policy)
-        torch.set_num_threads(1)
         problem = Problem(config, run_demonstrations(run_dir))
         check_demonstrations(run_dir, problem.demos)
         return cls(config, problem, SAC.load(policy, device=config.device))
@@ -255,6 +254,7 @@ def evaluate_recommendations(
         raise RunDirectoryError(f"{run_dir}: no policy to evaluate ({policy} is missing)")
     started = time.perf_counter()
     bodies = bodies if bodies is not None else recommended_bodies(run_dir, source)
+    apply_threads(1)  # the policy's small networks run fastest on one thread
     run = PolicyOnProblem.load(run_dir, policy)
     history, where = read_history(run_dir, source)
     rule = {key: run.problem.distance_rule(ground) for key, ground in GROUNDS.items()}

@@ -54,7 +54,8 @@ class SACConfig:
             2x faster at batch 1024 on CPUs with AMX/AVX512-BF16 and on GPUs; an opt-in
             speed/precision trade.
         seed: seed of the agent's own random generator (action noise); ``None`` draws one.
-        num_threads: if set, ``torch.set_num_threads`` is called with it (process-wide).
+        num_threads: torch threads for the process that trains the agent, applied by the entry
+            point that runs it (:func:`coil.config.device.apply_threads`), not by ``SAC``.
         device: torch device for every tensor of the agent.
     """
 
@@ -150,8 +151,6 @@ class SAC:
                 f"need obs_dim >= 1, act_dim >= 1, morph_dim >= 0; got obs_dim={obs_dim}, "
                 f"act_dim={act_dim}, morph_dim={morph_dim}"
             )
-        if config.num_threads is not None:
-            torch.set_num_threads(config.num_threads)
         self.obs_dim, self.act_dim, self.morph_dim = int(obs_dim), int(act_dim), int(morph_dim)
         self.device = torch.device(config.device)
         self.in_dim = self.obs_dim + self.morph_dim + int(config.absorbing)

@@ -40,6 +40,7 @@ import gymnasium as gym
 import numpy as np
 
 import coil.version
+from coil.config.device import apply_threads
 from coil.demos.format import Demonstrations
 from coil.demos.recorder import record
 from coil.envs import make
@@ -302,7 +303,9 @@ def train_expert(
 ) -> ExpertRun:
     """Train SAC on ``body``'s running reward (an expert robot or a body file) at its default
     morphology or at ``morphology`` (the policy: ``OUT/expert_ROBOT.pt``); returns the run's
-    counters. See :class:`ExpertTraining`."""
+    counters. See :class:`ExpertTraining`. ``config.num_threads``, where set, is applied here
+    (an entry point), not by the agent."""
+    apply_threads(config.num_threads if config is not None else None)
     env = expert_env(body, morphology)
     training = ExpertTraining(
         env,

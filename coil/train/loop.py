@@ -51,7 +51,8 @@ import numpy as np
 import torch
 
 import coil.version
-from coil.config import RunConfig, replay_size
+from coil.config import RunConfig, replay_size, run_threads
+from coil.config.device import apply_threads
 from coil.demos.format import Demonstrations
 from coil.envs.rollout import EVAL_SEED, rollout
 from coil.errors import CoilError, IntegrityError, RunDirectoryError, one_line
@@ -159,8 +160,6 @@ class CoImitation:
         self.dir = Path(run_dir)
         self.run_dir = RunDir(run_dir)
         self.method: Method = get_method(config.method)
-        if config.threads and config.device == "cpu":
-            torch.set_num_threads(config.threads)
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)
         self.problem = Problem(config, demos)
@@ -522,7 +521,10 @@ class CoImitation:
         y(ξ) when its block ends, the next body from the optimiser; evaluations and checkpoints
         on schedule; a final evaluation of the best body. Episode distances are computed on a
         worker beside the learner and collected before anything needs them. The run directory's
-        lock (:mod:`coil.runs.lock`) is held from the first write to the last."""
+        lock (:mod:`coil.runs.lock`) is held from the first write to the last. The settings'
+        torch threads (``threads``, ``sac.num_threads``) are applied here, the run's entry point
+        from Python; the ``coil`` commands apply them before building the loop."""
+        apply_threads(run_threads(self.config))
         try:
             return self._run(resume)
         finally:

@@ -43,9 +43,9 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
-import torch
 
-from coil.config import RunConfig
+from coil.config import RunConfig, run_threads
+from coil.config.device import apply_threads
 from coil.demos.format import Demonstrations
 from coil.errors import require_module
 from coil.runs.lock import refuse_if_live
@@ -131,7 +131,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     """Run (or resume) one spec in this process; its output goes to ``RUN_DIR/sweep.log``."""
     for key, value in WORKER_ENV.items():  # for what reads them later (threads, rendering)
         os.environ.setdefault(key, value)
-    torch.set_num_threads(1)
+    apply_threads(1)
     status = spec.status
     if status == "done":
         return spec.run.summary()
@@ -142,6 +142,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     spec.dir.mkdir(parents=True, exist_ok=True)
     config = spec.run.config() if status == "resume" else RunConfig.from_dict(spec.config)
     config = config.replace(threads=1)
+    apply_threads(run_threads(config))  # sac.num_threads, where set, as the loop's SAC had it
     demos = Demonstrations.load(spec.demos) if spec.demos else None
     with (
         (spec.dir / "sweep.log").open("a") as log,
