@@ -136,6 +136,18 @@ def _masked_mean(values: Tensor, keep: Tensor | None) -> Tensor:
     return (values * keep).sum() / keep.sum().clamp(min=1.0)
 
 
+#: The order of SAC's statistics as :meth:`coil.rl.sac.SAC.update` logs them.
+SAC_STATS_ORDER = (
+    "critic_loss",
+    "actor_loss",
+    "alpha",
+    "entropy",
+    "q_mean",
+    "alpha_loss",
+    "actor_extra_loss",
+)
+
+
 # ------------------------------------------------------------------------------ functional Adam
 @dataclass(frozen=True)
 class _AdamSettings:
@@ -541,17 +553,8 @@ class LearningStep:
         if self.learn_alpha:
             _adam_step(self._alpha_adam.settings, st["log_alpha"], g_alpha, st["alpha_opt"])
         torch._foreach_lerp_(st["target"], st["critic"], self.tau)
-        order = [
-            "critic_loss",
-            "actor_loss",
-            "alpha",
-            "entropy",
-            "q_mean",
-            "alpha_loss",
-            "actor_extra_loss",
-        ]
         stats["alpha"] = alpha
-        return {k: stats[k] for k in order if k in stats}
+        return {k: stats[k] for k in SAC_STATS_ORDER if k in stats}
 
     def _sac_inputs(
         self, b: dict[str, Tensor]
