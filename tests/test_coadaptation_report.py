@@ -112,8 +112,10 @@ def test_the_report_splits_the_gap_with_the_found_body_controls(study, tmp_path)
     text = docs.with_suffix(".md").read_text()
     assert "| coil s0 | 0.300 | +0.090 | 0.700 | +0.400 | 0.250 | -0.050 |" in text
     assert "| coil s2 | 0.320 | +0.110 | 0.680 | +0.360 | 0.230 | -0.090 |" in text
-    assert "- coil: the found body costs 0.100 ± 0.008 (n=3)" in text
-    assert "**the found body dominates**" in text
+    assert (
+        "- **coil's found bodies**: the found body dominates the gap to the ceiling — the found "
+        "body costs 0.100 ± 0.008 (n=3)"
+    ) in text
     assert "found-coil" not in text.split("## What the found bodies")[0]  # not a study arm
 
 

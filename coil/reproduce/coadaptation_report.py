@@ -216,8 +216,9 @@ def found_body_lines(runs: Sequence[RunRecord]) -> list[str]:
         )
         part = "the found body" if body.mean > many.mean else "training on many bodies"
         lines.append(
-            f"- {label}: the found body costs {body.text()} (control − ceiling), training on "
-            f"many bodies {many.text()} (run at {end}k − control): **{part} dominates**."
+            f"- **{label}'s found bodies**: {part} dominates the gap to the ceiling — the found "
+            f"body costs {body.text()} (control − ceiling), training on many bodies "
+            f"{many.text()} (run at {end}k − control)."
         )
     return lines
 
