@@ -45,7 +45,8 @@ FOUND_OF = ("coil", "coil-rs")
 
 
 # ----------------------------------------------------------------------------------- inputs
-def _of(runs: Sequence[RunRecord], label: str) -> list[RunRecord]:
+def of_label(runs: Sequence[RunRecord], label: str) -> list[RunRecord]:
+    """The runs of ``label`` (a method or a control arm's folder), by seed."""
     return sorted((r for r in runs if r.method == label), key=lambda r: r.seed)
 
 
@@ -57,14 +58,14 @@ def distance_at(run: RunRecord, steps: int) -> float | None:
 
 
 def stat_at(runs: Sequence[RunRecord], label: str, steps: int) -> Stat:
-    values = [distance_at(r, steps) for r in _of(runs, label)]
+    values = [distance_at(r, steps) for r in of_label(runs, label)]
     return Stat([v for v in values if v is not None])
 
 
 def recommendation_stat(runs: Sequence[RunRecord], label: str, body: str) -> Stat:
     """10-episode W₁ of each finished run's ``body`` (``box``, ``tried``, ``default``)."""
     values = []
-    for r in _of(runs, label):
+    for r in of_label(runs, label):
         entry = body_of(r, body)
         if "W1" in entry:
             values.append(float(entry["W1"]["distance_stacked"]))
@@ -95,7 +96,7 @@ def best_bodies(
     (m, summed over the parameters) to the demonstrator-like body."""
     lines = []
     for label in labels:
-        for r in _of(runs, label):
+        for r in of_label(runs, label):
             ev = r.evaluations
             xi = {n: float(ev[f"xi_{n}"][-1]) for n in demonstrator_like}
             gap = sum(abs(xi[n] - v) for n, v in demonstrator_like.items())
@@ -138,7 +139,7 @@ def study_figures(
         ceiling_and_demonstrator_lines(fig.axes[0], runs, check)
         written.append(save_png(fig, folder / f"{stem}.png"))
     for label in ("coil", "coil-rs"):
-        chosen = _of(runs, label)
+        chosen = of_label(runs, label)
         if chosen:
             fig = morphology_best_figure(chosen, TASK)
             fig.suptitle(f"{TASK}, {label}: {BODIES_TITLE}", fontsize=10)
@@ -164,8 +165,8 @@ def found_body_split(runs: Sequence[RunRecord]) -> list[dict[str, Any]]:
     ceiling = stat_at(runs, CEILING, MILESTONES[0])
     rows = []
     for label in FOUND_OF:
-        runs_of = {r.seed: r for r in _of(runs, label)}
-        for control in _of(runs, f"{FOUND}{label}"):
+        runs_of = {r.seed: r for r in of_label(runs, label)}
+        for control in of_label(runs, f"{FOUND}{label}"):
             run = runs_of.get(control.seed)
             w_control = distance_at(control, MILESTONES[0])
             if run is None or w_control is None or not control.finished:

@@ -15,12 +15,15 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from coil.reproduce.claims import number
 from coil.reproduce.coadaptation_report import (
     CEILING,
     TASK,
     ceiling_and_demonstrator_lines,
     distance_at,
+    of_label,
     save_report,
     stat_at,
 )
@@ -28,7 +31,6 @@ from coil.reproduce.collect import labelled_runs
 from coil.reproduce.figures import BODIES_TITLE, morphology_best_figure, save_png
 from coil.reproduce.paired import paired_below
 from coil.results.plots import RunRecord, distance_figure
-from coil.runs.rundir import RunDir
 from coil.train.sweep import RunSpec
 
 METHODS = ("coil-pop", "coil-commit")
@@ -38,24 +40,21 @@ MILESTONES = (60_000, 100_000, 150_000)
 GOAL_GAP = 0.1
 
 
-def _of(runs: Sequence[RunRecord], label: str) -> list[RunRecord]:
-    return sorted((r for r in runs if r.method == label), key=lambda r: r.seed)
-
-
 def per_seed(runs: Sequence[RunRecord], label: str, steps: int) -> dict[int, float]:
     """``{seed: W₁}`` of ``label``'s runs at ``steps`` (those that got there)."""
-    values = {r.seed: distance_at(r, steps) for r in _of(runs, label)}
+    values = {r.seed: distance_at(r, steps) for r in of_label(runs, label)}
     return {s: v for s, v in values.items() if v is not None}
 
 
 def commit_point(run: RunRecord) -> tuple[int | None, dict[str, float] | None]:
     """The step of the first block on the committed body and that body (None: no commit)."""
-    rows = RunDir(run.path).table("morphologies")
-    for row in rows:
-        if int(float(row.get("committed", 0) or 0)):
-            body = {k[3:]: float(v) for k, v in row.items() if k.startswith("xi_")}
-            return int(float(row["steps"])), body
-    return None, None
+    mo = run.morphologies
+    on = np.flatnonzero(mo.get("committed", np.zeros(0)) == 1)
+    if not len(on):
+        return None, None
+    i = int(on[0])
+    body = {k.removeprefix("xi_"): float(v[i]) for k, v in mo.items() if k.startswith("xi_")}
+    return int(mo["steps"][i]), body
 
 
 def milestone_table(runs: Sequence[RunRecord], labels: Sequence[str], end: int) -> list[str]:
@@ -84,7 +83,7 @@ def commit_rows(
         "|---|---|---|---|---|",
     ]
     for label in labels:
-        for r in _of(runs, label):
+        for r in of_label(runs, label):
             at, body = commit_point(r)
             if body is None:
                 lines.append(f"| {label} s{r.seed} | not yet | — | — | — |")
@@ -120,7 +119,7 @@ def goal_line(runs: Sequence[RunRecord], label: str, end: int) -> str:
 def pick(runs: Sequence[RunRecord], labels: Sequence[str], end: int) -> str | None:
     """The method with the lowest mean W₁ at ``end`` among those with every run there."""
     stats = {label: stat_at(runs, label, end) for label in labels}
-    ready = {k: s for k, s in stats.items() if s.n and s.n == len(_of(runs, k))}
+    ready = {k: s for k, s in stats.items() if s.n and s.n == len(of_label(runs, k))}
     return min(ready, key=lambda k: ready[k].mean) if len(ready) == len(labels) else None
 
 
@@ -139,7 +138,7 @@ def figures(
         ceiling_and_demonstrator_lines(fig.axes[0], beside, check)
         written.append(save_png(fig, folder / "distance.png"))
     for label in METHODS:
-        mine = _of(runs, label)
+        mine = of_label(runs, label)
         if mine:
             fig = morphology_best_figure(mine, TASK)
             fig.suptitle(f"{TASK}, {label}: {BODIES_TITLE}", fontsize=10)
